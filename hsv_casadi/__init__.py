@@ -1,0 +1,19 @@
+"""hsv-casadi: the NASA Langley winged-cone hypersonic vehicle as CasADi functions.
+
+Public API (SI units, radians):
+
+* :class:`VehicleParams`, :class:`AeroCoefficients` - constants with their sources;
+* :func:`vehicle_model` - cached CasADi Functions of eqs. (1)-(11);
+* :func:`linearize`, :func:`linearize_trim` - A, B, C, D and labelled modes.
+
+Trim lives in the sibling package :mod:`trim`.
+"""
+from .errors import HsvError, InputRangeError, TrimInfeasibleError
+from .linearize import LinearModel, Mode, linearize, linearize_trim, modal_analysis
+from .model import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
+from .params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+
+__version__ = "0.1.0"
+__all__ = ["AeroCoefficients", "HsvError", "INPUT_NAMES", "InputRangeError", "LinearModel", "Mode", "OUTPUT_NAMES",
+           "STATE_NAMES", "TrimInfeasibleError", "UNCERTAINTY_BOUNDS", "UNCERTAINTY_NAMES", "VehicleModel",
+           "VehicleParams", "linearize", "linearize_trim", "modal_analysis", "vehicle_model"]

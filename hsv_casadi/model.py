@@ -1,0 +1,178 @@
+"""Longitudinal winged-cone dynamics as CasADi SX Functions (paper eqs. (1)-(11)).
+
+State, input and parameter vectors
+----------------------------------
+x = [V, h, alpha, gamma, q, beta, beta_dot]   (m/s, m, rad, rad, rad/s, -, 1/s)
+u = [beta_c, delta_e, phi]                    (-, rad, rad)
+p = the five multiplicative uncertainties of Table 1, order of eq. (42), nominally 1.
+
+All Functions are built once per ``(VehicleParams, AeroCoefficients)`` pair and
+cached (:func:`vehicle_model`); call them numerically as often as needed, or
+call them on MX/SX symbols to embed them in larger expressions (controllers,
+integrators, code generation).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+
+from .params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+
+STATE_NAMES: tuple[str, ...] = ("V", "h", "alpha", "gamma", "q", "beta", "beta_dot")
+STATE_UNITS: tuple[str, ...] = ("m/s", "m", "rad", "rad", "rad/s", "-", "1/s")
+INPUT_NAMES: tuple[str, ...] = ("beta_c", "delta_e", "phi")
+INPUT_UNITS: tuple[str, ...] = ("-", "rad", "rad")
+OUTPUT_NAMES: tuple[str, ...] = ("V", "gamma")
+OUTPUT_UNITS: tuple[str, ...] = ("m/s", "rad")
+NX, NU, NP = len(STATE_NAMES), len(INPUT_NAMES), len(UNCERTAINTY_NAMES)
+
+
+def air_density(h, params: VehicleParams):
+    """Air density (kg/m^3) at altitude ``h`` (m), eq. (3)."""
+    return params.sea_level_density * ca.exp(-h / params.density_scale_height)
+
+
+def thrust_coefficient(beta, aero: AeroCoefficients):
+    """Two-branch thrust-coefficient fit of eq. (5); continuous at beta = 1."""
+    return ca.if_else(beta < 1, aero.thrust_lean_slope * beta,
+                      aero.thrust_rich_offset + aero.thrust_rich_slope * beta)
+
+
+def thrust_coefficient_slope(beta, aero: AeroCoefficients):
+    """dC_T/dbeta of the fit of eq. (5) (the rich branch at beta = 1 exactly, like the fit itself)."""
+    return ca.if_else(beta < 1, aero.thrust_lean_slope, aero.thrust_rich_slope)
+
+
+def _terms(x, u, p, params: VehicleParams, aero: AeroCoefficients) -> dict:
+    """Every intermediate quantity of eqs. (1)-(5), as symbolic expressions."""
+    V, h, alpha, gamma, q, beta, beta_dot = (x[i] for i in range(NX))
+    beta_c, delta_e, phi = (u[i] for i in range(NU))
+    eps_CL, eps_CD, eps_CMa, eps_CMq, eps_CMde = (p[i] for i in range(NP))
+    P, A = params, aero
+
+    rho = air_density(h, P)
+    dynamic_pressure = 0.5 * rho * V**2
+    r = h + P.earth_radius
+    c_e = eps_CMde * P.elevator_coefficient  # Table 1: uncertainty on the elevator derivative
+
+    # eq. (5), each coefficient scaled by its Table 1 multiplier.
+    C_L = eps_CL * A.lift_alpha * alpha
+    C_D = eps_CD * (A.drag_alpha2 * alpha**2 + A.drag_alpha * alpha + A.drag_zero)
+    C_T = thrust_coefficient(beta, A)
+    C_M_alpha = eps_CMa * (A.moment_alpha2 * alpha**2 + A.moment_alpha * alpha + A.moment_zero)
+    pitch_damping_poly = A.pitch_damping_alpha2 * alpha**2 + A.pitch_damping_alpha * alpha + A.pitch_damping_zero
+    C_M_q = eps_CMq * q * P.mean_chord / (2 * V) * pitch_damping_poly
+    C_M_de0 = -c_e * alpha
+
+    # eq. (2)
+    qS = dynamic_pressure * P.reference_area
+    lift, drag, thrust = qS * C_L, qS * C_D, qS * C_T
+    elevator_moment = qS * P.mean_chord * c_e * delta_e
+    nozzle_moment = thrust * P.nozzle_arm * ca.sin(phi)
+    control_moment = elevator_moment + nozzle_moment
+    aero_moment = qS * P.mean_chord * (C_M_alpha + C_M_de0 + C_M_q)
+    pitching_moment = aero_moment + control_moment
+
+    # eq. (1)
+    mu = P.gravitational_parameter
+    V_dot = (thrust * ca.cos(alpha + phi) - drag) / P.mass - mu * ca.sin(gamma) / r**2
+    gamma_dot = (lift + thrust * ca.sin(alpha + phi)) / (P.mass * V) - (mu - V**2 * r) * ca.cos(gamma) / (V * r**2)
+    h_dot = V * ca.sin(gamma)
+    alpha_dot = q - gamma_dot
+    q_dot = pitching_moment / P.pitch_inertia
+    # eq. (4)
+    wn, zeta = P.engine_natural_frequency, P.engine_damping
+    beta_ddot = -2 * zeta * wn * beta_dot - wn**2 * beta + wn**2 * beta_c
+
+    return dict(
+        V=V, h=h, alpha=alpha, gamma=gamma, q=q, beta=beta, phi=phi, delta_e=delta_e, r=r, rho=rho,
+        dynamic_pressure=dynamic_pressure, c_e=c_e, C_L=C_L, C_D=C_D, C_T=C_T, C_M_alpha=C_M_alpha,
+        C_M_q=C_M_q, C_M_de0=C_M_de0, pitch_damping_poly=pitch_damping_poly,
+        lift=lift, drag=drag, thrust=thrust, elevator_moment=elevator_moment, nozzle_moment=nozzle_moment,
+        control_moment=control_moment, pitching_moment=pitching_moment,
+        xdot=ca.vertcat(V_dot, h_dot, alpha_dot, gamma_dot, q_dot, beta_dot, beta_ddot),
+    )
+
+
+@dataclass(frozen=True)
+class VehicleModel:
+    """Cached CasADi Functions of one vehicle.  Build with :func:`vehicle_model`.
+
+    Attributes
+    ----------
+    dynamics : casadi.Function
+        ``(x[7], u[3], p[5]) -> xdot[7]``, eqs. (1) and (4).
+    forces : casadi.Function
+        ``(x, u, p) -> (lift, drag, thrust, pitching_moment, control_moment, dynamic_pressure)``,
+        N, N, N, N m, N m, Pa; eqs. (2), (3), (5).  ``pitching_moment`` is M_yy and
+        ``control_moment`` is Delta M.
+    output : casadi.Function
+        ``x -> y = [V, gamma]``.
+    decomposition : casadi.Function
+        ``(x, u, p, V_r, V_r_dot) -> (M_q, M_star, sigma_gamma, sigma_V, thrust_per_throttle)``,
+        the terms of eqs. (8), (10) and (28) (1/s, rad/s^2, rad/s, m/s^2, N).
+    params, aero :
+        The constants the Functions were built from.
+    """
+
+    params: VehicleParams
+    aero: AeroCoefficients
+    dynamics: ca.Function
+    forces: ca.Function
+    output: ca.Function
+    decomposition: ca.Function
+    trim_terms: ca.Function
+
+
+@lru_cache(maxsize=32)
+def vehicle_model(params: VehicleParams = VehicleParams(), aero: AeroCoefficients = AeroCoefficients()) -> VehicleModel:
+    """Build (once per constant set) and return the vehicle's CasADi Functions."""
+    x = ca.SX.sym("x", NX)
+    u = ca.SX.sym("u", NU)
+    p = ca.SX.sym("p", NP)
+    t = _terms(x, u, p, params, aero)
+
+    dynamics = ca.Function("hsv_dynamics", [x, u, p], [t["xdot"]], ["x", "u", "p"], ["xdot"])
+    forces = ca.Function(
+        "hsv_forces", [x, u, p],
+        [t["lift"], t["drag"], t["thrust"], t["pitching_moment"], t["control_moment"], t["dynamic_pressure"]],
+        ["x", "u", "p"], ["lift", "drag", "thrust", "pitching_moment", "control_moment", "dynamic_pressure"])
+    output = ca.Function("hsv_output", [x], [ca.vertcat(x[0], x[3])], ["x"], ["y"])
+
+    # eqs. (7)-(11) and (27)-(28): the split the L1 loops are designed on.
+    V, alpha, gamma, r = t["V"], t["alpha"], t["gamma"], t["r"]
+    mu, m, I_yy = params.gravitational_parameter, params.mass, params.pitch_inertia
+    theta = alpha + gamma
+    M_q = (t["rho"] * V * params.reference_area * params.mean_chord**2 / (4 * I_yy)
+           * p[3] * t["pitch_damping_poly"])  # eq. (8), with the Table 1 multiplier on C_M(q)
+    M_star = t["dynamic_pressure"] * params.reference_area * params.mean_chord / I_yy * (t["C_M_alpha"] + t["C_M_de0"])
+    T_over_mV = t["thrust"] / (m * V)
+    gamma_dot = t["xdot"][3]
+    sigma_gamma = gamma_dot + T_over_mV * gamma - T_over_mV * theta  # eq. (10)
+    V_r = ca.SX.sym("V_r")
+    V_r_dot = ca.SX.sym("V_r_dot")
+    V_e = V - V_r
+    thrust_per_throttle = t["dynamic_pressure"] * params.reference_area * thrust_coefficient_slope(t["beta"], aero)
+    sigma_V = (-thrust_per_throttle / m * t["beta"] + 2 * mu * ca.sin(gamma) / r**2 * V_e
+               + t["xdot"][0] - V_r_dot)  # eq. (28)
+    decomposition = ca.Function(
+        "hsv_decomposition", [x, u, p, V_r, V_r_dot], [M_q, M_star, sigma_gamma, sigma_V, thrust_per_throttle],
+        ["x", "u", "p", "V_r", "V_r_dot"], ["M_q", "M_star", "sigma_gamma", "sigma_V", "thrust_per_throttle"])
+
+    # Absolute sizes of the terms of the V, gamma and q equations: the denominators of the
+    # relative trim residual (a residual is judged against the largest forces it balances).
+    Tc, Ts = t["thrust"] * ca.cos(alpha + t["phi"]), t["thrust"] * ca.sin(alpha + t["phi"])
+    qSc = t["dynamic_pressure"] * params.reference_area * params.mean_chord
+    scale_V = (ca.fabs(Tc) + ca.fabs(t["drag"])) / m + ca.fabs(mu * ca.sin(gamma)) / r**2
+    scale_gamma = ((ca.fabs(t["lift"]) + ca.fabs(Ts)) / (m * V)
+                   + (mu / r**2 + V**2 / r) * ca.fabs(ca.cos(gamma)) / V)
+    scale_q = (qSc * (ca.fabs(t["C_M_alpha"]) + ca.fabs(t["C_M_de0"]) + ca.fabs(t["C_M_q"]))
+               + ca.fabs(t["elevator_moment"]) + ca.fabs(t["nozzle_moment"])) / I_yy
+    trim_terms = ca.Function(
+        "hsv_trim_terms", [x, u, p],
+        [ca.vertcat(scale_V, scale_gamma, scale_q), t["elevator_moment"], t["nozzle_moment"], qSc],
+        ["x", "u", "p"], ["scales", "elevator_moment", "nozzle_moment", "qSc"])
+
+    return VehicleModel(params, aero, dynamics, forces, output, decomposition, trim_terms)

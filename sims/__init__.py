@@ -1,0 +1,1 @@
+"""Simulation studies of the paper's Section 4."""
