@@ -144,6 +144,69 @@ def cmd_trim_map(args) -> int:
     return 0
 
 
+def cmd_simulate(args) -> int:
+    from hsv_casadi.controller import ControllerSettings
+    from sims.scenarios import SCENARIOS, SimulationOptions, save_results, simulate_scenario
+
+    import dataclasses
+
+    params = _parse_set(args.set)
+    scenario = SCENARIOS[args.scenario]
+    if args.duration is not None:
+        if not 0 < args.duration <= 1e5:
+            raise CliError(f"--duration must be in (0, 1e5] s, got {args.duration:g}")
+        scenario = dataclasses.replace(scenario, duration=args.duration)
+    settings = ControllerSettings(dt=args.dt, norm=args.norm, velocity_reference=args.velocity_reference)
+    options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings, substeps=args.substeps,
+                                params=params)
+    out = Path(args.out or f"results/{scenario.name}")
+    print(f"hsv simulate: {scenario.name} ({scenario.description}), "
+          f"{'nominal' if args.nominal else f'seed {args.seed}'}, dt = {args.dt:g} s, backend: casadi-vm "
+          "(CasADi SX virtual machine, mapaccum chunks)", file=sys.stderr)
+    result = simulate_scenario(scenario, options, progress=not args.quiet)
+    paths = save_results(result, out)
+    if not args.no_plots:
+        from sims.plots import plot_scenario
+        paths.update(plot_scenario(result, out))
+    if args.json:
+        print(json.dumps(result.to_json()))
+        return 0
+    print(f"backend: {result.backend}")
+    head = f"  {'run':<36} {'max|V-Vr| m/s':>14} {'max|g-gr| deg':>14} {'% of step':>9} {'rms V':>8} " \
+           f"{'rms g deg':>10} {'sat (thr/elev/noz)':>19} {'wall s':>7}"
+    print(head)
+    for m in result.metrics:
+        sat = f"{m['saturated_throttle_samples']}/{m['saturated_elevator_samples']}/{m['saturated_nozzle_samples']}"
+        print(f"  {m['label']:<36} {m['max_abs_V_error_mps']:>14.4g} {m['max_abs_gamma_error_deg']:>14.4g} "
+              f"{m['gamma_error_pct_of_step']:>9.3g} {m['rms_V_error_mps']:>8.3g} {m['rms_gamma_error_deg']:>10.3g} "
+              f"{sat:>19} {m['wall_time_s']:>7.2f}")
+    for p in paths.values():
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_l1_check(args) -> int:
+    from hsv_casadi import l1
+    from hsv_casadi.controller import pitch_loop
+
+    loop = pitch_loop()
+    A = np.array(loop.A_m)
+    L_chi = args.L_chi if args.L_chi is not None else max(abs(b) for b in loop.bounds.chi)
+    cond = l1.l1_condition(L_chi, e1=A[1, 0], e2=A[1, 1], k=loop.feedback_gain, omega_c=6.0)
+    out = {"G_theta_L1_norm": cond.g_norm, "L_chi": L_chi, "L_chi_source": "--L-chi" if args.L_chi is not None
+           else "projection bound of chi_hat (pitch loop)", "max_L_chi": cond.max_L_chi,
+           "product": cond.g_norm * L_chi, "condition_18_holds": bool(cond.holds)}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print("L1-norm condition (18) of the pitch loop: ||G_theta||_L1 * L_chi < 1")
+        print(f"  ||G_theta||_L1 = {cond.g_norm:.6f}   (G_theta = H_theta (1 - C_theta), eq. (19))")
+        print(f"  L_chi          = {L_chi:g}   ({out['L_chi_source']})")
+        print(f"  product        = {out['product']:.4f}  -> (18) {'holds' if cond.holds else 'FAILS'}")
+        print(f"  largest admissible L_chi = {cond.max_L_chi:.4f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hsv", description="Winged-cone hypersonic vehicle: trim, linearization "
                                      "and flight-control design on CasADi.")
@@ -173,6 +236,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     _add_vehicle_flags(p)
     p.set_defaults(func=cmd_trim_map)
+
+    p = sub.add_parser("simulate", help="run the paper's Section 4 simulation studies")
+    p.add_argument("--scenario", choices=("paper-case1", "paper-case2"), default="paper-case2",
+                   help="paper-case1: kappa = 0, 0.3, 0.6, 1; paper-case2: mode transitions (default)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the Table 1 uncertainty realization (default 1)")
+    p.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1")
+    p.add_argument("--duration", type=float, help="simulated time, s (default: the scenario's 800 s)")
+    p.add_argument("--dt", type=float, default=1e-3, help="controller period and integration step, s (default 1e-3)")
+    p.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per controller period")
+    p.add_argument("--norm", choices=("truncated", "instantaneous"), default="truncated",
+                   help="||x_t||_Loo in the predictors: truncated (sup over [0, t], default) or instantaneous")
+    p.add_argument("--velocity-reference", choices=("error", "literal"), default="error",
+                   help="eq. (32): r = 0 for the error state (default) or k_g V_r as printed")
+    p.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
+    _add_vehicle_flags(p)
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("l1-check", help="check the L1-norm condition (18) of the pitch loop")
+    p.add_argument("--L-chi", type=float, help="L_chi to check (default: the chi_hat projection bound)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_l1_check)
     return parser
 
 

@@ -126,9 +126,21 @@ class VehicleModel:
     trim_terms: ca.Function
 
 
-@lru_cache(maxsize=32)
 def vehicle_model(params: VehicleParams = VehicleParams(), aero: AeroCoefficients = AeroCoefficients()) -> VehicleModel:
-    """Build (once per constant set) and return the vehicle's CasADi Functions."""
+    """Build (once per constant set) and return the vehicle's CasADi Functions.
+
+    Parameters
+    ----------
+    params : VehicleParams
+        Mass, geometry, environment, engine and actuator constants.
+    aero : AeroCoefficients
+        The eq. (5) fits.
+    """
+    return _vehicle_model(params, aero)  # positional, so vehicle_model() and vehicle_model(VehicleParams()) share
+
+
+@lru_cache(maxsize=32)
+def _vehicle_model(params: VehicleParams, aero: AeroCoefficients) -> VehicleModel:
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
     p = ca.SX.sym("p", NP)

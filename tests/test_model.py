@@ -46,7 +46,7 @@ def test_table1_bounds_are_in_eq42_order():
 
 
 def test_model_is_built_once_per_constant_set():
-    assert vehicle_model() is vehicle_model()
+    assert vehicle_model() is vehicle_model() is vehicle_model(VehicleParams(), AeroCoefficients())
     assert vehicle_model(VehicleParams(nozzle_arm=20.0)) is not vehicle_model()
 
 

@@ -1,0 +1,398 @@
+"""The paper's three L1 adaptive loops and the allocation, as one sampled-data CasADi step.
+
+Loops (all with the paper's design numbers):
+
+* pitch (inner) loop, eqs. (12)-(20): state [theta, q], virtual input Delta M_c (rad/s^2);
+* flight-path loop, eqs. (21)-(26): state gamma, virtual input theta_c (rad);
+* velocity loop, eqs. (27)-(33): state V_e = V - V_r, input beta_c.
+
+Each loop is the L1 architecture of Hovakimyan & Cao: the state predictor (14)/(23)/(30),
+the projection-based adaptation laws (15)/(24)/(31), and the control law
+u(s) = -k D(s) (eta_hat(s) - k_g r(s)) of (16)/(25)/(32), with
+eta_hat = omega_hat u + chi_hat ||x_t|| + sigma_hat.
+
+Discretization at the controller period ``dt`` (what the generated C will run):
+
+1. u_k = -k C_D z_k (D(s) is strictly proper, so no algebraic loop);
+2. x_tilde_k = x_hat_k - x_k; each estimate takes one projected Euler step
+   (:func:`hsv_casadi.l1.projected_update`);
+3. eta_hat_k is formed with the *updated* estimates (semi-implicit / symplectic Euler:
+   with Gamma up to 1.5e5 the predictor-adaptation pair oscillates at ~270 rad/s and
+   plain forward Euler would amplify it);
+4. predictor and D(s) advance by their exact zero-order-hold discretizations.
+
+The allocation turns Delta M = I_yy Delta M_c (eq. (34)) into delta_e and phi with the
+closed form (35), using the kappa filtered by (36)-(37), the *nominal* model's dynamic
+pressure rho(h) V^2 / 2 and thrust q_bar S C_T(beta_c) (the paper: "uses system state V,
+control signal beta_c and Delta M'").
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Optional
+
+import casadi as ca
+import numpy as np
+
+from allocation.closed_form import closed_form_allocation_function, kappa_filter_step_function, kappa_filter_steady_state
+from sims.references import reference_initial_state, reference_step_function
+
+from . import l1
+from .model import air_density, thrust_coefficient
+from .params import AeroCoefficients, VehicleParams
+
+
+def _f(value, unit: str, source: str):
+    return field(default=value, metadata={"unit": unit, "source": source})
+
+
+@dataclass(frozen=True)
+class EstimateBounds:
+    """Projection sets of the three estimates of one loop (paper silent; see docs/FIDELITY.md)."""
+
+    omega: tuple[float, float]
+    chi: tuple[float, float]
+    sigma: tuple[float, float]
+    epsilon: float = 0.1
+
+
+@dataclass(frozen=True)
+class LoopDesign:
+    """Design numbers of one L1 loop.  Matrices are nested tuples (hashable, so Functions cache)."""
+
+    name: str
+    A_m: tuple
+    b: tuple
+    c: tuple
+    Q: tuple
+    adaptation_gain: float
+    feedback_gain: float
+    D_num: tuple
+    D_den: tuple
+    bounds: EstimateBounds
+
+    @property
+    def n(self) -> int:
+        return len(self.b)
+
+    def matrices(self):
+        A = np.array(self.A_m, dtype=float).reshape(self.n, self.n)
+        b = np.array(self.b, dtype=float).reshape(self.n, 1)
+        c = np.array(self.c, dtype=float).reshape(1, self.n)
+        return A, b, c
+
+    @property
+    def P(self) -> np.ndarray:
+        A, _, _ = self.matrices()
+        return l1.lyapunov_P(A, np.array(self.Q, dtype=float).reshape(self.n, self.n))
+
+    @property
+    def k_g(self) -> float:
+        A, b, c = self.matrices()
+        return l1.feedforward_gain(A, b.ravel(), c.ravel())
+
+    def filter_realization(self):
+        """Minimal realization (A, B, C, D) of D(s)."""
+        return l1.tf_to_minimal_ss(np.array(self.D_num), np.array(self.D_den))
+
+
+def pitch_loop(bounds: Optional[EstimateBounds] = None) -> LoopDesign:
+    """Inner loop, eqs. (12)-(20): e1 = -1.3, e2 = -1.8, Gamma = 150000, k = 3, omega_c = 6."""
+    num, den = l1.D_theta(6.0)
+    return LoopDesign("pitch", ((0.0, 1.0), (-1.3, -1.8)), (0.0, 1.0), (1.0, 0.0), ((1.0, 0.0), (0.0, 1.0)),
+                      150000.0, 3.0, tuple(num), tuple(den),
+                      bounds or EstimateBounds(omega=(0.5, 2.0), chi=(-1.9, 1.9), sigma=(-1.0, 1.0)))
+
+
+def flight_path_loop(bounds: Optional[EstimateBounds] = None) -> LoopDesign:
+    """Flight-path loop, eqs. (21)-(26): A_m = -0.24, b = 0.03, Gamma = 120000, k = 12, omega_c = 1.2."""
+    num, den = l1.D_gamma(1.2)
+    return LoopDesign("flight_path", ((-0.24,),), (0.03,), (1.0,), ((1.0,),), 120000.0, 12.0,
+                      tuple(num), tuple(den),
+                      bounds or EstimateBounds(omega=(0.1, 5.0), chi=(-2.0, 2.0), sigma=(-10.0, 10.0)))
+
+
+def velocity_loop(bounds: Optional[EstimateBounds] = None) -> LoopDesign:
+    """Velocity loop, eqs. (27)-(33): A_m = -0.09, b = 0.3, Gamma = 30000, k = 0.1, D = 1/s."""
+    num, den = l1.D_V()
+    return LoopDesign("velocity", ((-0.09,),), (0.3,), (1.0,), ((1.0,),), 30000.0, 0.1, tuple(num), tuple(den),
+                      bounds or EstimateBounds(omega=(5.0, 100.0), chi=(-10.0, 10.0), sigma=(-200.0, 200.0)))
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Everything that defines the sampled-data controller (hashable: it keys the Function cache)."""
+
+    dt: float = _f(1e-3, "s", "assumption: 1 kHz; the pitch predictor/adaptation pair rings at ~270 rad/s (Gamma = 1.5e5)")
+    norm: str = _f("truncated", "-", "||x_t||_Loo of (14): 'truncated' = sup over [0, t] (the book's definition) or 'instantaneous'")
+    velocity_reference: str = _f("error", "-", "eq. (32): 'error' uses r = 0 for the error state V_e; 'literal' uses k_g V_r as printed")
+    pitch: LoopDesign = field(default_factory=pitch_loop)
+    flight_path: LoopDesign = field(default_factory=flight_path_loop)
+    velocity: LoopDesign = field(default_factory=velocity_loop)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.dt, (int, float)) and 0 < self.dt <= 0.01):
+            raise ValueError(f"controller dt must be in (0, 0.01] s, got {self.dt!r}")
+        if self.norm not in ("truncated", "instantaneous"):
+            raise ValueError(f"norm must be 'truncated' or 'instantaneous', got {self.norm!r}")
+        if self.velocity_reference not in ("error", "literal"):
+            raise ValueError(f"velocity_reference must be 'error' or 'literal', got {self.velocity_reference!r}")
+
+
+class _Layout:
+    """Named slices of a flat state vector."""
+
+    def __init__(self, parts: list[tuple[str, int]]):
+        self.slices, start = {}, 0
+        for name, size in parts:
+            self.slices[name] = slice(start, start + size)
+            start += size
+        self.size = start
+
+    def split(self, v) -> dict:
+        return {k: v[s] for k, s in self.slices.items()}
+
+    def join(self, parts: dict):
+        return ca.vertcat(*[parts[k] for k in self.slices])
+
+
+
+@dataclass(frozen=True, eq=False)
+class LoopStep:
+    """One L1 loop discretized at ``dt``: ``step(s, x, r) -> (s_next, u, eta_hat)``.
+
+    ``s`` is the loop state (slices in ``layout``: predictor ``x_hat``, estimates ``omega``,
+    ``chi``, ``sigma``, filter state ``z`` of D(s), running norm ``norm``), ``x`` the measured
+    loop state and ``r`` its reference.
+    """
+
+    design: LoopDesign
+    dt: float
+    step: ca.Function
+    layout: dict
+    D_realization: tuple
+    P: np.ndarray
+    k_g: float
+
+
+def loop_step(loop: LoopDesign, dt: float, norm: str = "truncated") -> LoopStep:
+    """Build one loop's sampled-data step (eqs. (14)-(16), (23)-(25) or (30)-(32)), once per arguments.
+
+    Parameters
+    ----------
+    loop : LoopDesign
+        Design numbers of the loop.
+    dt : float
+        Controller period, s.
+    norm : str
+        ``"truncated"`` (sup of |x| over [0, t]) or ``"instantaneous"`` (|x(t)|) for ||x_t||_Loo.
+    """
+    return _loop_step(loop, float(dt), norm)  # positional: lru_cache keys f(a) and f(a, default) apart
+
+
+@lru_cache(maxsize=32)
+def _loop_step(loop: LoopDesign, dt: float, norm: str) -> LoopStep:
+    A_D, B_D, C_D, D_D = loop.filter_realization()
+    if np.any(np.abs(D_D) > 0):
+        raise ValueError(f"D(s) of the {loop.name} loop must be strictly proper")
+    Am, b, _ = loop.matrices()
+    Ad_p, Bd_p, _, _ = (ca.DM(M) for M in l1.discretize(Am, b, np.eye(loop.n), np.zeros((loop.n, 1)), dt))
+    Ad_D, Bd_D, Cd_D, _ = (ca.DM(M) for M in l1.discretize(A_D, B_D, C_D, D_D, dt))
+    P, k_g = loop.P, loop.k_g
+    Pb = ca.DM(P @ b)
+    layout = _Layout([("x_hat", loop.n), ("omega", 1), ("chi", 1), ("sigma", 1), ("z", A_D.shape[0]), ("norm", 1)])
+    s_sym = ca.SX.sym("s", layout.size)
+    xm = ca.SX.sym("x", loop.n)
+    r = ca.SX.sym("r")
+    s = layout.split(s_sym)
+    u = -loop.feedback_gain * ca.mtimes(Cd_D, s["z"])  # (16)/(25)/(32); D strictly proper: no algebraic loop
+    xnorm = ca.mmax(ca.fabs(xm))
+    nrm = ca.fmax(s["norm"], xnorm) if norm == "truncated" else xnorm
+    y = -ca.mtimes((s["x_hat"] - xm).T, Pb)  # -x_tilde^T P b of (15)/(24)/(31)
+    B, G, eps = loop.bounds, loop.adaptation_gain, loop.bounds.epsilon
+    omega = l1.projected_update(s["omega"], y * u, G, dt, B.omega, eps)
+    chi = l1.projected_update(s["chi"], y * nrm, G, dt, B.chi, eps)
+    sigma = l1.projected_update(s["sigma"], y, G, dt, B.sigma, eps)
+    eta = omega * u + chi * nrm + sigma  # with the updated estimates (semi-implicit Euler)
+    nxt = {"x_hat": ca.mtimes(Ad_p, s["x_hat"]) + ca.mtimes(Bd_p, eta),  # predictor (14), exact ZOH
+           "omega": omega, "chi": chi, "sigma": sigma,
+           "z": ca.mtimes(Ad_D, s["z"]) + ca.mtimes(Bd_D, eta - k_g * r), "norm": nrm}
+    fn = ca.Function(f"l1_{loop.name}_step", [s_sym, xm, r], [layout.join(nxt), u, eta], ["s", "x", "r"],
+                     ["s_next", "u", "eta_hat"])
+    return LoopStep(loop, dt, fn, dict(layout.slices), (A_D, B_D, C_D), P, k_g)
+
+
+AUX_NAMES: tuple[str, ...] = (
+    "V_r", "V_r_dot", "gamma_r", "gamma_r_dot", "theta_c", "delta_M_c", "kappa_f", "beta_c_unclipped",
+    "delta_e_unclipped", "sin_phi_unclipped", "sat_throttle", "sat_elevator", "sat_nozzle",
+    "pitch.omega", "pitch.chi", "pitch.sigma", "flight_path.omega", "flight_path.chi", "flight_path.sigma",
+    "velocity.omega", "velocity.chi", "velocity.sigma", "model_dynamic_pressure", "model_thrust",
+)
+
+
+@dataclass(frozen=True, eq=False)  # hashed by identity: it is built once and cached
+class Controller:
+    """The compiled-once controller of one (vehicle, settings) pair.
+
+    Attributes
+    ----------
+    step : casadi.Function
+        ``(c[n_c], x[7], V_c, gamma_c, kappa_c) -> (c_next, u[3], aux[len(AUX_NAMES)])``:
+        controller state, measured plant state [V, h, alpha, gamma, q, beta, beta_dot],
+        commanded speed (m/s), flight-path angle (rad) and nozzle share; returns the next
+        controller state, the actuator command [beta_c, delta_e, phi] held for ``dt``,
+        and diagnostics named by :data:`AUX_NAMES`.
+    layout : dict
+        Name -> slice of the controller state vector.
+    """
+
+    settings: ControllerSettings
+    params: VehicleParams
+    aero: AeroCoefficients
+    step: ca.Function
+    layout: dict
+    loops: dict
+
+    @property
+    def n_state(self) -> int:
+        return self.step.size1_in(0)
+
+    def initial_state(self, x0, u0, kappa0: float, V0: float, gamma0: float) -> np.ndarray:
+        """Controller state in equilibrium with a trim (plant state ``x0``, input ``u0``, commands V0, gamma0, kappa0).
+
+        Predictors start on the measurement (eqs. (14), (23), (30)); omega_hat starts at the
+        nominal input gain of each loop, chi_hat at 0, and sigma_hat so that the predictor is at
+        rest; the D(s) states reproduce the trim commands.  See docs/FIDELITY.md.
+        """
+        return _initial_state(self, np.asarray(x0, dtype=float), np.asarray(u0, dtype=float), float(kappa0),
+                              float(V0), float(gamma0))
+
+
+def build_controller(settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
+                     aero: AeroCoefficients = AeroCoefficients()) -> Controller:
+    """Build the controller step Function once per (settings, params, aero).
+
+    Parameters
+    ----------
+    settings : ControllerSettings
+        Period, norm and eq. (32) options, the three loop designs.
+    params, aero :
+        The nominal vehicle the allocation's model uses.
+    """
+    return _build_controller(settings, params, aero)
+
+
+@lru_cache(maxsize=16)
+def _build_controller(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients) -> Controller:
+    dt = settings.dt
+    loops = {lp.name: loop_step(lp, dt, settings.norm) for lp in (settings.velocity, settings.flight_path, settings.pitch)}
+    parts = [("ref", 6), ("kappa", 3)] + [(name, ls.step.size1_in(0)) for name, ls in loops.items()]
+    layout = _Layout(parts)
+
+    c = ca.SX.sym("c", layout.size)
+    x = ca.SX.sym("x", 7)
+    V_c, gamma_c, kappa_c = ca.SX.sym("V_c"), ca.SX.sym("gamma_c"), ca.SX.sym("kappa_c")
+    s = layout.split(c)
+    nxt = {}
+
+    zV_n, zg_n, V_r, V_r_dot, gamma_r, gamma_r_dot = reference_step_function(dt)(s["ref"][:3], s["ref"][3:], V_c,
+                                                                                  gamma_c)  # (38)-(41)
+    nxt["ref"] = ca.vertcat(zV_n, zg_n)
+    nxt["kappa"], kappa_f = kappa_filter_step_function(dt)(s["kappa"], kappa_c)  # (36)-(37)
+
+    V, h, alpha, gamma, q = x[0], x[1], x[2], x[3], x[4]
+    v_ref = 0.0 if settings.velocity_reference == "error" else V_r  # eq. (32), see docs/FIDELITY.md
+    nxt["velocity"], beta_c_raw, _ = loops["velocity"].step(s["velocity"], V - V_r, v_ref)
+    nxt["flight_path"], theta_c, _ = loops["flight_path"].step(s["flight_path"], gamma, gamma_r)
+    nxt["pitch"], delta_M_c, _ = loops["pitch"].step(s["pitch"], ca.vertcat(alpha + gamma, q), theta_c)
+
+    beta_c = ca.fmin(ca.fmax(beta_c_raw, params.throttle_min), params.throttle_max)
+    sat_throttle = ca.if_else(beta_c != beta_c_raw, 1.0, 0.0)
+    qbar_model = 0.5 * air_density(h, params) * V**2
+    thrust_model = qbar_model * params.reference_area * thrust_coefficient(beta_c, aero)
+    de, phi, de_raw, sphi_raw, sat_e, sat_n = closed_form_allocation_function(params)(
+        params.pitch_inertia * delta_M_c, kappa_f, qbar_model, thrust_model)  # (34), (35)
+    estimates = []
+    for name in ("pitch", "flight_path", "velocity"):
+        sl = loops[name].layout
+        estimates += [nxt[name][sl[k]] for k in ("omega", "chi", "sigma")]
+    aux = ca.vertcat(V_r, V_r_dot, gamma_r, gamma_r_dot, theta_c, delta_M_c, kappa_f, beta_c_raw, de_raw, sphi_raw,
+                     sat_throttle, sat_e, sat_n, *estimates, qbar_model, thrust_model)
+    step = ca.Function("l1_controller_step", [c, x, V_c, gamma_c, kappa_c],
+                       [layout.join(nxt), ca.vertcat(beta_c, de, phi), aux],
+                       ["c", "x", "V_c", "gamma_c", "kappa_c"], ["c_next", "u", "aux"])
+    flat = dict(layout.slices)
+    for name, ls in loops.items():  # also expose "pitch.omega" etc. as absolute slices
+        base = layout.slices[name].start
+        for k, sl in ls.layout.items():
+            flat[f"{name}.{k}"] = slice(base + sl.start, base + sl.stop)
+    return Controller(settings, params, aero, step, flat, loops)
+
+
+def _filter_equilibrium(A, C, output: float) -> np.ndarray:
+    """State of a realization with an integrator that rests (A z = 0) with C z = output."""
+    _, sv, vt = np.linalg.svd(A)
+    v = vt[-1]
+    if sv[-1] > 1e-9 * max(1.0, sv[0]):
+        raise ValueError("D(s) has no integrator: no rest state with nonzero output")
+    gain = float(np.ravel(C @ v)[0])
+    return v * (output / gain)
+
+
+def nominal_input_gains(ctrl: "Controller", x0: np.ndarray, u0: np.ndarray) -> dict:
+    """Initial omega_hat of each loop: the nominal model's input sensitivity over b.
+
+    velocity: (dV_dot/dbeta) / b_V (eq. (27)); flight path: (dgamma_dot/dalpha at fixed gamma) / b_gamma,
+    i.e. the effect of theta through lift and thrust (eq. (21) puts lift in sigma_gamma; starting
+    omega_hat there keeps C(s) at its design bandwidth); pitch: 1 (Delta M' = Delta M_c, F_M = 1).
+    """
+    from .linearize import jacobian_function
+    from .model import vehicle_model
+
+    A, _, _, _ = (np.array(M) for M in jacobian_function(vehicle_model(ctrl.params, ctrl.aero))(x0, u0, np.ones(5)))
+    S = ctrl.settings
+    return {"velocity": A[0, 5] / S.velocity.b[0], "flight_path": A[3, 2] / S.flight_path.b[0], "pitch": 1.0}
+
+
+def _initial_state(ctrl: Controller, x0: np.ndarray, u0: np.ndarray, kappa0: float, V0: float,
+                   gamma0: float) -> np.ndarray:
+    from sims.references import ReferenceScenario
+
+    S, P, A = ctrl.settings, ctrl.params, ctrl.aero
+    sl = ctrl.layout
+    c0 = np.zeros(ctrl.n_state)
+    c0[sl["ref"]] = np.concatenate(reference_initial_state(ReferenceScenario(V0=V0, gamma0=gamma0)))
+    c0[sl["kappa"]] = kappa_filter_steady_state(kappa0)
+    V, h, alpha, gamma, q, beta = x0[:6]
+    beta_c, delta_e, phi = u0
+    theta = alpha + gamma
+    # The trim moment as the allocation's own model computes it (eq. (2) with nominal c_e, T(beta_c)).
+    qbar = 0.5 * P.sea_level_density * math.exp(-h / P.density_scale_height) * V**2
+    C_T = A.thrust_lean_slope * beta_c if beta_c < 1 else A.thrust_rich_offset + A.thrust_rich_slope * beta_c
+    delta_M = (qbar * P.reference_area * P.mean_chord * P.elevator_coefficient * delta_e
+               + qbar * P.reference_area * C_T * P.nozzle_arm * math.sin(phi))
+    gains = nominal_input_gains(ctrl, x0, u0)
+    loops = {"velocity": (S.velocity, np.array([V - V0]), beta_c),
+             "flight_path": (S.flight_path, np.array([gamma]), theta),
+             "pitch": (S.pitch, np.array([theta, q]), delta_M / P.pitch_inertia)}
+    for name, (loop, xm, u_trim) in loops.items():
+        Am, b, _ = loop.matrices()
+        norm = float(np.max(np.abs(xm)))
+        # Predictor at rest on the measurement: A_m x + b eta = 0 -> eta from the last row of b.
+        eta = float(-(Am @ xm)[-1] / b[-1, 0])
+        omega = gains[name]
+        for label, value, (lo, hi) in (("omega", omega, loop.bounds.omega),
+                                       ("sigma", eta - omega * u_trim, loop.bounds.sigma)):
+            if not lo <= value <= hi:
+                raise ValueError(f"initial {name} {label}_hat = {value:.4g} lies outside its projection "
+                                 f"bounds [{lo:g}, {hi:g}]; widen EstimateBounds.{label}")
+        c0[sl[f"{name}.x_hat"]] = xm
+        c0[sl[f"{name}.omega"]] = omega
+        c0[sl[f"{name}.chi"]] = 0.0
+        c0[sl[f"{name}.sigma"]] = eta - omega * u_trim
+        c0[sl[f"{name}.norm"]] = norm
+        A_D, _, C_D = ctrl.loops[name].D_realization
+        c0[sl[f"{name}.z"]] = _filter_equilibrium(A_D, -loop.feedback_gain * C_D, u_trim)
+    return c0

@@ -1,0 +1,233 @@
+"""Sampled-data closed loop: the L1 controller step driving the continuous plant, rolled in chunks.
+
+One closed-loop step of period ``dt``: the controller samples the plant state, produces
+[beta_c, delta_e, phi], which is held (zero-order hold) while the plant equations (1), (4)
+are integrated over ``dt`` by ``substeps`` classical Runge-Kutta steps with the Table 1
+multipliers of that step.  ``Function.mapaccum`` rolls ``chunk`` such steps inside one CasADi
+call; Python only loops over chunks (to check for NaN/divergence, record a decimated history
+and report progress).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Callable, Optional
+
+import casadi as ca
+import numpy as np
+
+from hsv_casadi.controller import AUX_NAMES, Controller
+from hsv_casadi.errors import HsvError
+from hsv_casadi.model import NP, NX, STATE_NAMES, vehicle_model
+
+#: Names of the per-step outputs of the closed-loop step, in order.
+OUTPUT_NAMES: tuple[str, ...] = ("beta_c", "delta_e", "phi") + AUX_NAMES + (
+    "dynamic_pressure", "thrust", "control_moment")
+#: Exogenous inputs per step.
+EXOGENOUS_NAMES: tuple[str, ...] = ("V_c", "gamma_c", "kappa_c") + tuple(f"p{i}" for i in range(NP))
+
+
+class SimulationDiverged(HsvError, RuntimeError):
+    """The plant state became NaN/inf or left its physical range; the message says when and where."""
+
+
+@lru_cache(maxsize=16)
+def plant_step_function(params, aero, dt: float, substeps: int = 1) -> ca.Function:
+    """``(x, u, p) -> x_next``: RK4 over ``dt`` (``substeps`` steps) with ``u`` and ``p`` held."""
+    model = vehicle_model(params, aero)
+    x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", 3), ca.SX.sym("p", NP)
+    h = dt / substeps
+    xk = x
+    for _ in range(substeps):
+        k1 = model.dynamics(xk, u, p)
+        k2 = model.dynamics(xk + h / 2 * k1, u, p)
+        k3 = model.dynamics(xk + h / 2 * k2, u, p)
+        k4 = model.dynamics(xk + h * k3, u, p)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("hsv_plant_step", [x, u, p], [xk], ["x", "u", "p"], ["x_next"])
+
+
+@lru_cache(maxsize=16)
+def closed_loop_function(controller: Controller, substeps: int = 1) -> ca.Function:
+    """``(X = [x; c], w = [V_c, gamma_c, kappa_c, p]) -> (X_next, out)`` for one controller period."""
+    dt = controller.settings.dt
+    nc = controller.n_state
+    X = ca.SX.sym("X", NX + nc)
+    w = ca.SX.sym("w", len(EXOGENOUS_NAMES))
+    x, c = X[:NX], X[NX:]
+    p = w[3:]
+    c_next, u, aux = controller.step(c, x, w[0], w[1], w[2])
+    plant = plant_step_function(controller.params, controller.aero, dt, substeps)
+    x_next = plant(x, u, p)
+    forces = vehicle_model(controller.params, controller.aero).forces(x, u, p)
+    out = ca.vertcat(u, aux, forces[5], forces[2], forces[4])
+    return ca.Function("hsv_closed_loop_step", [X, w], [ca.vertcat(x_next, c_next), out], ["X", "w"],
+                       ["X_next", "out"])
+
+
+@lru_cache(maxsize=32)
+def chunk_function(controller: Controller, chunk: int, substeps: int = 1) -> ca.Function:
+    """``chunk`` closed-loop steps in one call (``mapaccum``): ``(X0, W[n_w x chunk]) -> (X[:, 1..chunk], OUT)``."""
+    return closed_loop_function(controller, substeps).mapaccum("hsv_closed_loop_chunk", chunk)
+
+
+@dataclass
+class _Accumulator:
+    """Running full-rate statistics, updated once per chunk (vectorized)."""
+
+    n: int = 0
+    max_V_err: float = 0.0
+    t_max_V_err: float = 0.0
+    max_gamma_err: float = 0.0
+    t_max_gamma_err: float = 0.0
+    sum_V_err2: float = 0.0
+    sum_gamma_err2: float = 0.0
+
+    def update(self, t, V_err, gamma_err):
+        i, j = int(np.argmax(np.abs(V_err))), int(np.argmax(np.abs(gamma_err)))
+        if abs(V_err[i]) > self.max_V_err:
+            self.max_V_err, self.t_max_V_err = float(abs(V_err[i])), float(t[i])
+        if abs(gamma_err[j]) > self.max_gamma_err:
+            self.max_gamma_err, self.t_max_gamma_err = float(abs(gamma_err[j])), float(t[j])
+        self.sum_V_err2 += float(V_err @ V_err)
+        self.sum_gamma_err2 += float(gamma_err @ gamma_err)
+        self.n += len(t)
+
+
+@dataclass
+class RunResult:
+    """One closed-loop run: decimated history and full-rate statistics.
+
+    ``history`` maps names (plant states, :data:`OUTPUT_NAMES`, exogenous inputs) to arrays on ``t``.
+    """
+
+    t: np.ndarray
+    history: dict
+    stats: _Accumulator
+    minima: dict
+    maxima: dict
+    saturation_counts: dict
+    steps: int
+    wall_time_s: float
+
+
+# Physical envelope beyond which a run is declared diverged (the model and its fits mean nothing there).
+DIVERGENCE_LIMITS = {"V": (500.0, 12000.0), "h": (0.0, 100000.0), "alpha": (-0.6, 0.6), "q": (-2.0, 2.0)}
+
+
+def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[[int, int], np.ndarray],
+                    n_steps: int, *, chunk: int = 2000, log_every: int = 50, substeps: int = 1,
+                    progress: Optional[Callable[[int, int], None]] = None) -> RunResult:
+    """Run ``n_steps`` closed-loop steps from ``X0``.
+
+    Parameters
+    ----------
+    controller : Controller
+        From :func:`hsv_casadi.controller.build_controller`.
+    X0 : ndarray
+        Initial [plant state; controller state].
+    exogenous : callable(start, stop) -> ndarray (n_w, stop - start)
+        Commands and uncertainty multipliers for steps ``start .. stop - 1``.
+    n_steps : int
+        Number of controller periods.
+    chunk : int
+        Steps per compiled call.
+    log_every : int
+        Keep every ``log_every``-th step in the history (statistics use every step).
+    substeps : int
+        RK4 steps per controller period.
+    progress : callable(done, total), optional
+        Called after each chunk.
+    """
+    dt = controller.settings.dt
+    F = chunk_function(controller, chunk, substeps)
+    X = np.asarray(X0, dtype=float).copy()
+    acc = _Accumulator()
+    idx = {n: i for i, n in enumerate(OUTPUT_NAMES)}
+    kept_t, kept_X, kept_out, kept_w = [np.zeros(1)], [X[:, None]], [], []
+    minima = {n: math.inf for n in ("beta_c", "delta_e", "phi")}
+    maxima = {n: -math.inf for n in ("beta_c", "delta_e", "phi")}
+    sat = {n: 0 for n in ("sat_throttle", "sat_elevator", "sat_nozzle")}
+    t_start = time.perf_counter()
+    done = 0
+    while done < n_steps:
+        m = min(chunk, n_steps - done)
+        W = exogenous(done, done + m)
+        if m < chunk:
+            W = np.hstack([W, np.repeat(W[:, -1:], chunk - m, axis=1)])
+        Xs, OUT = F(X, W)
+        Xs, OUT = np.asarray(Xs)[:, :m], np.asarray(OUT)[:, :m]
+        _check_finite(Xs, OUT, done, dt)
+        t_out = (done + np.arange(m)) * dt  # outputs are at the start of each period
+        acc.update(t_out, np.r_[X[0], Xs[0, :-1]] - OUT[idx["V_r"]], np.r_[X[3], Xs[3, :-1]] - OUT[idx["gamma_r"]])
+        for n in minima:
+            minima[n] = min(minima[n], float(OUT[idx[n]].min()))
+            maxima[n] = max(maxima[n], float(OUT[idx[n]].max()))
+        for n in sat:
+            sat[n] += int(OUT[idx[n]].sum())
+        keep = np.arange(m)[((done + np.arange(m)) % log_every) == 0]
+        kept_out.append(OUT[:, keep])
+        kept_w.append(W[:, keep])
+        keep_x = np.arange(m)[((done + 1 + np.arange(m)) % log_every) == 0]
+        kept_X.append(Xs[:, keep_x])
+        kept_t.append((done + 1 + keep_x) * dt)
+        X = Xs[:, -1]
+        done += m
+        if progress:
+            progress(done, n_steps)
+    wall = time.perf_counter() - t_start
+    t_states = np.concatenate(kept_t)
+    Xh = np.hstack(kept_X)
+    OUTh = np.hstack(kept_out)
+    Wh = np.hstack(kept_w)
+    t_out = np.arange(OUTh.shape[1]) * log_every * dt
+    history = {"t": t_out}
+    # States sampled on the same grid as the outputs (t = k log_every dt).
+    common = np.searchsorted(t_states, t_out - 1e-9 * dt)
+    for i, n in enumerate(STATE_NAMES):
+        history[n] = Xh[i, common]
+    history["theta"] = history["alpha"] + history["gamma"]
+    for i, n in enumerate(OUTPUT_NAMES):
+        history[n] = OUTh[i]
+    for i, n in enumerate(EXOGENOUS_NAMES):
+        history[n] = Wh[i]
+    history["V_error"] = history["V"] - history["V_r"]
+    history["gamma_error"] = history["gamma"] - history["gamma_r"]
+    return RunResult(t_out, history, acc, minima, maxima, sat, n_steps, wall)
+
+
+def _check_finite(Xs: np.ndarray, OUT: np.ndarray, done: int, dt: float) -> None:
+    bad = ~np.isfinite(Xs[:NX])
+    for i, name in enumerate(STATE_NAMES):
+        lo, hi = DIVERGENCE_LIMITS.get(name, (-math.inf, math.inf))
+        bad[i] |= (Xs[i] < lo) | (Xs[i] > hi)
+    if bad.any():
+        k = int(np.argmax(bad.any(axis=0)))
+        names = [STATE_NAMES[i] for i in np.flatnonzero(bad[:, k])]
+        values = ", ".join(f"{n} = {Xs[STATE_NAMES.index(n), k]:.6g}" for n in names)
+        raise SimulationDiverged(f"simulation stopped at t = {(done + k + 1) * dt:.4f} s (step {done + k + 1}): "
+                                 f"{values} is NaN/inf or outside the model's envelope {DIVERGENCE_LIMITS}")
+    if not np.isfinite(Xs[NX:]).all() or not np.isfinite(OUT).all():
+        k = int(np.argmax(~(np.isfinite(Xs[NX:]).all(axis=0) & np.isfinite(OUT).all(axis=0))))
+        raise SimulationDiverged(f"simulation stopped at t = {(done + k + 1) * dt:.4f} s (step {done + k + 1}): "
+                                 "the controller state or output became NaN/inf")
+
+
+def text_progress(label: str) -> Callable[[int, int], None]:
+    """A progress bar on stderr, redrawn at most every 2 %."""
+    state = {"last": -1}
+
+    def report(done: int, total: int) -> None:
+        pct = int(100 * done / total)
+        if pct // 2 == state["last"] and done < total:
+            return
+        state["last"] = pct // 2
+        filled = pct * 30 // 100
+        sys.stderr.write(f"\r{label} [{'#' * filled}{'.' * (30 - filled)}] {pct:3d}%")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+    return report

@@ -1,0 +1,224 @@
+"""The paper's Section 4 simulation studies: scenario definitions, runs, metrics and result files.
+
+* ``paper-case1`` (Section 4.2): four constant allocation settings kappa = 0, 0.3, 0.6, 1 (the
+  paper plots four settings without listing them; this choice spans elevator-only to
+  nozzle-only).
+* ``paper-case2`` (Section 4.3): kappa = 0.2, stepping by +0.6 at 280 s and -0.3 at 550 s.
+
+Both start from the nominal trim at V = 4590.28 m/s, h = 33528 m and track the Section 4.1
+steps (V +500 m/s at 100 s; gamma +0.8 deg at 100 s, -1.1 deg at 350 s, +0.3 deg at 600 s)
+under time-varying Table 1 uncertainty (one seeded realization shared by all runs of a
+scenario), or with all multipliers at 1 (``nominal``).
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from hsv_casadi.controller import ControllerSettings, build_controller
+from hsv_casadi.errors import InputRangeError
+from hsv_casadi.params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+from trim import trim
+
+from .closed_loop import RunResult, run_closed_loop, text_progress
+from .references import ReferenceScenario, command_steps
+from .uncertainty import UncertaintySettings, sample_uncertainty
+
+
+@dataclass(frozen=True)
+class KappaSchedule:
+    """Commanded nozzle share: ``initial``, plus ``step_sizes[i]`` from ``step_times[i]`` (s) on.
+
+    The command is filtered by (36)-(37) inside the controller.
+    """
+
+    initial: float
+    step_times: tuple = ()
+    step_sizes: tuple = ()
+
+    def __post_init__(self) -> None:
+        if len(self.step_times) != len(self.step_sizes):
+            raise InputRangeError("kappa step_times and step_sizes must have the same length")
+        levels = np.cumsum((self.initial,) + tuple(self.step_sizes))
+        if not np.all((levels >= 0) & (levels <= 1)):
+            raise InputRangeError(f"kappa schedule levels {levels.tolist()} must stay in [0, 1]")
+
+    def value(self, t) -> np.ndarray:
+        """Commanded kappa at times ``t`` (s), vectorized."""
+        t = np.asarray(t, dtype=float)
+        if not self.step_times:
+            return np.full(t.shape, float(self.initial))
+        return self.initial + (t[..., None] >= np.asarray(self.step_times)) @ np.asarray(self.step_sizes, float)
+
+    @property
+    def label(self) -> str:
+        if not self.step_times:
+            return f"κ = {self.initial:g}"
+        levels = np.cumsum((self.initial,) + tuple(self.step_sizes))
+        return "κ: " + f"{levels[0]:g}" + "".join(f" → {lv:g} @{t:g} s" for lv, t in zip(levels[1:], self.step_times))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A simulation study: the runs (one per kappa schedule), duration and references."""
+
+    name: str
+    description: str
+    runs: tuple
+    duration: float = 800.0
+    reference: ReferenceScenario = field(default_factory=ReferenceScenario)
+    altitude: float = 33528.0
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "paper-case1": Scenario("paper-case1", "Section 4.2: constant allocation settings",
+                            tuple(KappaSchedule(k) for k in (0.0, 0.3, 0.6, 1.0))),
+    "paper-case2": Scenario("paper-case2", "Section 4.3: mode transitions",
+                            (KappaSchedule(0.2, (280.0, 550.0), (0.6, -0.3)),)),
+}
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """How to run a scenario."""
+
+    seed: int = 1
+    nominal: bool = False
+    controller: ControllerSettings = field(default_factory=ControllerSettings)
+    substeps: int = 1
+    log_interval: float = 0.05  # s between recorded samples (statistics use every step)
+    chunk: int = 2000
+    uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
+    uncertainty_interval: float = 0.1  # s; the realization is sampled on this grid and interpolated,
+    # so it is the same continuous process whatever the controller step
+    params: VehicleParams = field(default_factory=VehicleParams)
+    aero: AeroCoefficients = field(default_factory=AeroCoefficients)
+
+
+@dataclass
+class ScenarioResult:
+    """Runs of one scenario with their metrics, and the uncertainty realization they shared."""
+
+    scenario: Scenario
+    options: SimulationOptions
+    schedules: list
+    runs: list  # RunResult
+    metrics: list  # dict per run
+    uncertainty_t: np.ndarray
+    uncertainty: np.ndarray
+    backend: str = "casadi-vm"
+
+    def to_json(self) -> dict:
+        return {"scenario": self.scenario.name, "description": self.scenario.description,
+                "backend": self.backend, "seed": None if self.options.nominal else self.options.seed,
+                "nominal": self.options.nominal, "duration_s": self.scenario.duration,
+                "controller_dt_s": self.options.controller.dt, "substeps": self.options.substeps,
+                "norm": self.options.controller.norm,
+                "velocity_reference": self.options.controller.velocity_reference,
+                "uncertainty_correlation_time_s": self.options.uncertainty.correlation_time,
+                "runs": self.metrics}
+
+
+def uncertainty_realization(duration: float, options: SimulationOptions):
+    """(t, values[n, 5]) of the Table 1 multipliers for a run (all ones if ``options.nominal``)."""
+    t, values = sample_uncertainty(duration + options.uncertainty_interval, options.uncertainty_interval,
+                                   options.seed, options.uncertainty)
+    if options.nominal:
+        values = np.ones_like(values)
+    return t, values
+
+
+def simulate_scenario(scenario: Scenario, options: SimulationOptions = SimulationOptions(),
+                      progress: bool = True) -> ScenarioResult:
+    """Run every kappa schedule of ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        E.g. ``SCENARIOS["paper-case2"]``.
+    options : SimulationOptions
+        Seed, nominal flag, controller settings, integration and logging.
+    progress : bool
+        Show a progress bar on stderr.
+    """
+    ctrl = build_controller(options.controller, options.params, options.aero)
+    dt = options.controller.dt
+    n_steps = int(round(scenario.duration / dt))
+    t_u, p_u = uncertainty_realization(scenario.duration, options)
+    ref = scenario.reference
+    runs, metrics = [], []
+    for i, schedule in enumerate(scenario.runs):
+        point = trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, params=options.params, aero=options.aero)
+        X0 = np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)])
+
+        def exogenous(start, stop, schedule=schedule):
+            t = np.arange(start, stop) * dt
+            V_c, gamma_c = command_steps(t, ref)
+            p = np.vstack([np.interp(t, t_u, p_u[:, j]) for j in range(p_u.shape[1])])
+            return np.vstack([V_c, gamma_c, schedule.value(t), p])
+
+        label = f"{scenario.name} run {i + 1}/{len(scenario.runs)} ({schedule.label})"
+        result = run_closed_loop(ctrl, X0, exogenous, n_steps, chunk=options.chunk,
+                                 log_every=max(1, int(round(options.log_interval / dt))),
+                                 substeps=options.substeps, progress=text_progress(label) if progress else None)
+        runs.append(result)
+        metrics.append(run_metrics(result, schedule, scenario, options))
+    return ScenarioResult(scenario, options, list(scenario.runs), runs, metrics, t_u, p_u)
+
+
+def run_metrics(run: RunResult, schedule: KappaSchedule, scenario: Scenario, options: SimulationOptions) -> dict:
+    """The numbers quoted for one run (SI, except the ``_deg`` keys)."""
+    s = run.stats
+    ref = scenario.reference
+    largest_gamma_step = max(abs(x) for x in ref.gamma_step_sizes)
+    largest_V_step = max(abs(x) for x in ref.V_step_sizes)
+    deg = math.degrees
+    return {
+        "kappa": schedule.initial if not schedule.step_times else {
+            "initial": schedule.initial, "step_times_s": list(schedule.step_times),
+            "step_sizes": list(schedule.step_sizes)},
+        "label": schedule.label,
+        "max_abs_V_error_mps": s.max_V_err, "t_max_abs_V_error_s": s.t_max_V_err,
+        "max_abs_gamma_error_deg": deg(s.max_gamma_err), "t_max_abs_gamma_error_s": s.t_max_gamma_err,
+        "gamma_error_pct_of_step": 100.0 * s.max_gamma_err / largest_gamma_step,
+        "V_error_pct_of_step": 100.0 * s.max_V_err / largest_V_step,
+        "rms_V_error_mps": math.sqrt(s.sum_V_err2 / s.n), "rms_gamma_error_deg": deg(math.sqrt(s.sum_gamma_err2 / s.n)),
+        "beta_c_min": run.minima["beta_c"], "beta_c_max": run.maxima["beta_c"],
+        "delta_e_min_deg": deg(run.minima["delta_e"]), "delta_e_max_deg": deg(run.maxima["delta_e"]),
+        "phi_min_deg": deg(run.minima["phi"]), "phi_max_deg": deg(run.maxima["phi"]),
+        "saturated_throttle_samples": run.saturation_counts["sat_throttle"],
+        "saturated_elevator_samples": run.saturation_counts["sat_elevator"],
+        "saturated_nozzle_samples": run.saturation_counts["sat_nozzle"],
+        "samples": run.steps, "wall_time_s": run.wall_time_s,
+    }
+
+
+def save_results(result: ScenarioResult, out_dir) -> dict:
+    """Write ``metrics.json``, ``histories.npz`` and ``uncertainty.csv``; return the paths.
+
+    Parameters
+    ----------
+    result : ScenarioResult
+        Output of :func:`simulate_scenario`.
+    out_dir : path
+        Output folder (created).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"metrics": out / "metrics.json", "histories": out / "histories.npz", "uncertainty": out / "uncertainty.csv"}
+    paths["metrics"].write_text(json.dumps(result.to_json(), indent=2))
+    arrays = {}
+    for i, run in enumerate(result.runs):
+        for k, v in run.history.items():
+            arrays[f"run{i}/{k}"] = v
+    arrays["labels"] = np.array([s.label for s in result.schedules])
+    np.savez_compressed(paths["histories"], **arrays)
+    header = "t_s," + ",".join(UNCERTAINTY_NAMES)
+    np.savetxt(paths["uncertainty"], np.column_stack([result.uncertainty_t, result.uncertainty]), delimiter=",",
+               header=header, comments="", fmt="%.10g")
+    return paths

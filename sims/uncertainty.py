@@ -1,0 +1,229 @@
+"""Time-varying aerodynamic uncertainty multipliers of Table 1 / eq. (42).
+
+The paper states only that the multipliers are "time-varying" and that each "obeys a
+continuous normal distribution" with the Table 1 bounds as "three sigma limits".  The
+time structure is therefore an assumption of this module: each multiplier is
+
+    eps_i(t) = clip(1 + x_i(t), lo_i, hi_i),
+
+with x_i a zero-mean, band-limited Gaussian process of standard deviation
+sigma_i = (hi_i - lo_i) / 6: white noise through two identical first-order lags of time
+constant T = tau / 2 (a second-order Gauss-Markov process).  Its autocorrelation is
+(1 + |lag| / T) exp(-|lag| / T), its integral time scale is tau (``correlation_time``), and
+its spectrum falls at 40 dB/decade above 1 / (2 pi T) Hz, so the multipliers are smooth
+(differentiable) rather than rough like a first-order (Ornstein-Uhlenbeck) process, whose
+high-frequency content would drive the actuators with noise the paper's figures do not show.
+
+The two-state process is discretized exactly on t_k = k dt (transition exp(A dt) and the
+exact noise covariance by Van Loan's method), starts from its stationary distribution, and
+is run by two ``lfilter`` passes (the transition matrix is triangular): no Python loop per
+sample.  Clipping at 3 sigma affects a fraction erfc(3 / sqrt 2) ~ 0.27 % of the samples
+(:func:`clipped_fraction` counts them).
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import expm, solve_continuous_lyapunov
+from scipy.signal import lfilter
+
+from hsv_casadi.errors import InputRangeError
+from hsv_casadi.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
+from sims.references import time_grid
+
+NP = len(UNCERTAINTY_NAMES)
+
+
+def _f(value, unit: str, source: str):
+    return field(default=value, metadata={"unit": unit, "source": source})
+
+
+@dataclass(frozen=True)
+class UncertaintySettings:
+    """Statistics of the multipliers; order of ``UNCERTAINTY_NAMES`` (eq. (42))."""
+
+    bounds: tuple[tuple[float, float], ...] = _f(UNCERTAINTY_BOUNDS, "-", "Table 1 error bounds")
+    n_sigma: float = _f(3.0, "-", "Table 1 header and Section 4.1: the bounds are three-sigma limits")
+    mean: float = _f(1.0, "-", "eq. (42): multiplicative uncertainties with unity nominal values")
+    correlation_time: float = _f(10.0, "s", "assumption (paper: only 'time-varying'): integral time scale of "
+                                             "the process; slower than the pitch loop (~1 s), faster than the "
+                                             "~100 s reference maneuvers, so the multipliers wander within every maneuver")
+
+    def __post_init__(self) -> None:
+        try:
+            b = tuple((float(lo), float(hi)) for lo, hi in self.bounds)
+        except (TypeError, ValueError):
+            raise InputRangeError(f"bounds must be {NP} pairs (lo, hi), got {self.bounds!r}") from None
+        if len(b) != NP:
+            raise InputRangeError(f"bounds must have {NP} pairs, one per {', '.join(UNCERTAINTY_NAMES)}; got {len(b)}")
+        for name, v, lo in (("n_sigma", self.n_sigma, 0.0), ("correlation_time", self.correlation_time, 0.0)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > lo):
+                raise InputRangeError(f"{name} must be a finite number > 0, got {v!r}")
+        if not (isinstance(self.mean, (int, float)) and math.isfinite(self.mean)):
+            raise InputRangeError(f"mean must be finite, got {self.mean!r}")
+        for name, (lo, hi) in zip(UNCERTAINTY_NAMES, b):
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise InputRangeError(f"bounds of {name} must be finite with lo < hi, got [{lo}, {hi}]")
+            # sigma = (hi - lo) / (2 n_sigma) is the 3-sigma reading of Table 1 only for a box centred on the mean.
+            if abs(0.5 * (lo + hi) - self.mean) > 1e-12:
+                raise InputRangeError(f"bounds of {name} [{lo}, {hi}] are not symmetric about the mean {self.mean}")
+        object.__setattr__(self, "bounds", b)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower bounds, shape (5,)."""
+        return np.array([lo for lo, _ in self.bounds])
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper bounds, shape (5,)."""
+        return np.array([hi for _, hi in self.bounds])
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """Standard deviations (hi - lo) / (2 n_sigma), shape (5,)."""
+        return (self.upper - self.lower) / (2.0 * self.n_sigma)
+
+
+def sample_uncertainty(duration: float, dt: float, seed, settings: UncertaintySettings = UncertaintySettings()):
+    """Seeded time histories of the five multipliers on t_k = k dt (see module docstring).
+
+    Parameters
+    ----------
+    duration : float
+        Last grid time (inclusive, rounded down to the grid), s, >= 0.
+    dt : float
+        Sample period, s, > 0 (the discretization is exact for any dt).
+    seed : int or numpy.random.SeedSequence
+        Passed to ``numpy.random.default_rng``; equal seeds give identical samples, and a longer
+        duration with the same seed and dt extends the same history (draws are row-major in time).
+    settings : UncertaintySettings
+
+    Returns
+    -------
+    t : ndarray, shape (n,)
+    values : ndarray, shape (n, 5)
+        Columns in the order of ``UNCERTAINTY_NAMES``, clipped to the Table 1 bounds.
+    """
+    if seed is None:
+        raise InputRangeError("seed must be given (an int >= 0 or a SeedSequence) so that samples are reproducible")
+    t = time_grid(duration, dt)
+    n = t.size
+    rng = np.random.default_rng(seed)
+    w = rng.standard_normal((n, 2, NP))
+    Ad, L, L0 = _second_order_matrices(float(dt), settings.correlation_time)
+    e = np.einsum("ij,kjn->kin", L, w)  # exact process noise, covariance L L^T per step
+    e[0] = np.einsum("ij,jn->in", L0, w[0])  # stationary start
+    a = Ad[0, 0]
+    x1 = lfilter([1.0], [1.0, -a], e[:, 0, :], axis=0)
+    # x2_k = a x2_{k-1} + Ad[1, 0] x1_{k-1} + e2_k
+    drive = e[:, 1, :].copy()
+    drive[1:] += Ad[1, 0] * x1[:-1]
+    x2 = lfilter([1.0], [1.0, -a], drive, axis=0)
+    return t, np.clip(settings.mean + x2 * settings.sigma, settings.lower, settings.upper)
+
+
+def _second_order_matrices(dt: float, tau: float):
+    """Transition matrix and Cholesky factors of the step and stationary covariances (unit output variance)."""
+    T = tau / 2.0
+    A = np.array([[-1.0 / T, 0.0], [1.0 / T, -1.0 / T]])
+    G = np.array([[1.0], [0.0]])
+    P_inf = solve_continuous_lyapunov(A, -G @ G.T)
+    scale = 1.0 / math.sqrt(P_inf[1, 1])  # noise intensity giving var(x2) = 1
+    Gs = G * scale
+    # Van Loan: expm([[-A, G G^T], [0, A^T]] dt) gives the exact discrete covariance.
+    M = np.block([[-A, Gs @ Gs.T], [np.zeros((2, 2)), A.T]]) * dt
+    E = expm(M)
+    Ad = E[2:, 2:].T
+    Qd = Ad @ E[:2, 2:]
+    Qd = 0.5 * (Qd + Qd.T)
+    return Ad, _psd_factor(Qd), _psd_factor(P_inf * scale**2)
+
+
+def _psd_factor(Q: np.ndarray) -> np.ndarray:
+    """L with L L^T = Q for a symmetric positive semi-definite Q (Cholesky fails on tiny dt)."""
+    vals, vecs = np.linalg.eigh(Q)
+    return vecs * np.sqrt(np.clip(vals, 0.0, None))
+
+
+def clipped_fraction(values, settings: UncertaintySettings = UncertaintySettings()) -> np.ndarray:
+    """Fraction of samples of each multiplier lying on a Table 1 bound (i.e. clipped), shape (5,).
+
+    The unclipped process hits a bound exactly with probability 0, so this counts the clipping.
+
+    Parameters
+    ----------
+    values : array_like, shape (n, 5)
+        Samples from :func:`sample_uncertainty`.
+    settings : UncertaintySettings
+        Supplies the bounds.
+    """
+    v = np.asarray(values, dtype=float)
+    if v.ndim != 2 or v.shape[1] != NP or v.shape[0] == 0:
+        raise InputRangeError(f"values must have shape (n, {NP}) with n >= 1, got {v.shape}")
+    return np.mean((v <= settings.lower) | (v >= settings.upper), axis=0)
+
+
+def expected_clipped_fraction(settings: UncertaintySettings = UncertaintySettings()) -> float:
+    """Stationary probability of a sample being clipped: P(|N(0, 1)| > n_sigma) = erfc(n_sigma / sqrt 2).
+
+    Parameters
+    ----------
+    settings : UncertaintySettings
+        Supplies n_sigma (3 for Table 1: 0.27 %).
+    """
+    return math.erfc(settings.n_sigma / math.sqrt(2.0))
+
+
+def constant_uncertainty(values, n: int, settings: UncertaintySettings = UncertaintySettings(),
+                         check_bounds: bool = True) -> np.ndarray:
+    """Time-invariant history: ``values`` (5 multipliers, order of ``UNCERTAINTY_NAMES``) repeated ``n`` times.
+
+    Parameters
+    ----------
+    values : array_like, shape (5,)
+        The multipliers.
+    n : int
+        Number of samples, >= 1.
+    settings : UncertaintySettings
+        Supplies the bounds used by ``check_bounds``.
+    check_bounds : bool
+        Reject values outside the Table 1 box (default); False allows stress tests beyond it.
+
+    Returns
+    -------
+    ndarray, shape (n, 5)
+
+    Raises
+    ------
+    InputRangeError
+        On a wrong length, a non-finite value, ``n`` < 1, or (``check_bounds``) a value outside
+        its Table 1 bounds; the message names the multiplier and its range.
+    """
+    v = np.asarray(values, dtype=float).reshape(-1)
+    if v.size != NP:
+        raise InputRangeError(f"values must have {NP} entries ({', '.join(UNCERTAINTY_NAMES)}), got {v.size}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise InputRangeError(f"n must be an integer >= 1, got {n!r}")
+    for name, x, (lo, hi) in zip(UNCERTAINTY_NAMES, v, settings.bounds):
+        if not math.isfinite(x):
+            raise InputRangeError(f"{name} must be finite, got {x}")
+        if check_bounds and not lo <= x <= hi:
+            raise InputRangeError(f"{name} = {x:g} is outside its Table 1 range [{lo:g}, {hi:g}]")
+    return np.tile(v, (int(n), 1))
+
+
+def corners(settings: UncertaintySettings = UncertaintySettings()) -> np.ndarray:
+    """The 2^5 = 32 corners of the Table 1 box, shape (32, 5), columns in the order of ``UNCERTAINTY_NAMES``.
+
+    Rows follow ``itertools.product`` over (lo, hi): the first multiplier varies slowest.
+
+    Parameters
+    ----------
+    settings : UncertaintySettings
+        Supplies the bounds.
+    """
+    return np.array(list(itertools.product(*settings.bounds)))

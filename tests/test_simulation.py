@@ -1,0 +1,145 @@
+"""Closed-loop scenarios: the acceptance figures of the paper's Section 4 reproduction."""
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hsv_casadi.cli import main
+from hsv_casadi.controller import ControllerSettings, build_controller
+from sims import SCENARIOS, SimulationDiverged, SimulationOptions, run_closed_loop, scenario_figures, simulate_scenario
+from sims.closed_loop import EXOGENOUS_NAMES
+from trim import trim
+
+
+@pytest.fixture(scope="module")
+def nominal_case2():
+    return simulate_scenario(SCENARIOS["paper-case2"], SimulationOptions(nominal=True), progress=False)
+
+
+def short(name, duration):
+    return dataclasses.replace(SCENARIOS[name], duration=duration)
+
+
+def test_nominal_case2_meets_the_acceptance_bounds(nominal_case2):
+    m = nominal_case2.metrics[0]
+    assert m["samples"] == 800_000  # the whole 800 s at 1 kHz
+    assert m["max_abs_gamma_error_deg"] < 0.1
+    assert m["max_abs_V_error_mps"] < 5.0
+    h = nominal_case2.runs[0].history
+    assert abs(h["V_r"][-1] - 5090.28) < 0.5 and abs(math.degrees(h["gamma_r"][-1])) < 0.01  # last step settled
+    assert abs(h["V_error"][-1]) < 0.05 and abs(math.degrees(h["gamma_error"][-1])) < 0.005
+
+
+def test_nominal_case2_allocation_follows_the_filtered_kappa(nominal_case2):
+    h = nominal_case2.runs[0].history
+    P = nominal_case2.options.params
+    nozzle = h["model_thrust"] * P.nozzle_arm * np.sin(h["phi"])
+    elevator = h["model_dynamic_pressure"] * P.reference_area * P.mean_chord * P.elevator_coefficient * h["delta_e"]
+    demanded = P.pitch_inertia * h["delta_M_c"]
+    np.testing.assert_allclose(nozzle + elevator, demanded, rtol=1e-9, atol=1e-6)  # eq. (34)-(35), no saturation
+    np.testing.assert_allclose(nozzle, h["kappa_f"] * demanded, rtol=1e-9, atol=1e-6)
+    assert h["kappa_f"][np.searchsorted(h["t"], 270.0)] == pytest.approx(0.2, abs=1e-9)
+    assert h["kappa_f"][np.searchsorted(h["t"], 500.0)] == pytest.approx(0.8, abs=1e-3)
+    assert h["kappa_f"][-1] == pytest.approx(0.5, abs=1e-3)
+
+
+def test_estimates_stay_inside_their_projection_sets(nominal_case2):
+    h = nominal_case2.runs[0].history
+    settings = nominal_case2.options.controller
+    for loop in (settings.pitch, settings.flight_path, settings.velocity):
+        for est in ("omega", "chi", "sigma"):
+            lo, hi = getattr(loop.bounds, est)
+            v = h[f"{loop.name}.{est}"]
+            assert v.min() >= lo and v.max() <= hi
+
+
+def test_seeded_run_reproduces_exactly_and_seeds_differ():
+    sc = short("paper-case2", 150.0)
+    a = simulate_scenario(sc, SimulationOptions(seed=7), progress=False)
+    b = simulate_scenario(sc, SimulationOptions(seed=7), progress=False)
+    c = simulate_scenario(sc, SimulationOptions(seed=8), progress=False)
+    strip = lambda m: {k: v for k, v in m.items() if k != "wall_time_s"}  # noqa: E731
+    assert strip(a.metrics[0]) == strip(b.metrics[0])
+    np.testing.assert_array_equal(a.runs[0].history["gamma_error"], b.runs[0].history["gamma_error"])
+    np.testing.assert_array_equal(a.uncertainty, b.uncertainty)
+    assert a.metrics[0]["max_abs_gamma_error_deg"] != c.metrics[0]["max_abs_gamma_error_deg"]
+
+
+def test_halving_the_step_changes_peak_errors_by_less_than_one_percent():
+    sc = short("paper-case2", 250.0)  # V step and first gamma step, with uncertainty
+    base = simulate_scenario(sc, SimulationOptions(seed=3), progress=False).metrics[0]
+    finer_plant = simulate_scenario(sc, SimulationOptions(seed=3, substeps=2), progress=False).metrics[0]
+    finer_all = simulate_scenario(sc, SimulationOptions(seed=3, controller=ControllerSettings(dt=5e-4)),
+                                  progress=False).metrics[0]
+    for other in (finer_plant, finer_all):
+        for k in ("max_abs_V_error_mps", "max_abs_gamma_error_deg"):
+            assert other[k] == pytest.approx(base[k], rel=0.01)
+
+
+def test_case1_runs_four_kappa_settings_with_the_same_throttle():
+    res = simulate_scenario(short("paper-case1", 150.0), SimulationOptions(nominal=True), progress=False)
+    assert [m["kappa"] for m in res.metrics] == [0.0, 0.3, 0.6, 1.0]
+    # Section 4.2: the throttle history is (nearly) the same for all kappa; the nozzle share grows with kappa.
+    beta = np.array([r.history["beta_c"] for r in res.runs])
+    assert np.max(np.abs(beta - beta[0])) < 0.01
+    phi_peak = [abs(m["phi_min_deg"]) for m in res.metrics]
+    de_peak = [abs(m["delta_e_min_deg"]) for m in res.metrics]
+    assert phi_peak[0] == 0.0 and all(np.diff(phi_peak) > 0) and all(np.diff(de_peak) < 0)
+
+
+def test_figures_have_units_one_line_per_run_and_a_legend():
+    res = simulate_scenario(short("paper-case1", 20.0), SimulationOptions(nominal=True), progress=False)
+    figs = scenario_figures(res)
+    assert set(figs) == {"references", "tracking_errors", "controls", "states", "uncertainty"}
+    for name in ("tracking_errors", "controls", "states"):
+        axes = [a for a in figs[name].axes if a.get_visible()]
+        for ax in axes:
+            assert "[" in ax.get_ylabel() and ax.get_xlabel() in ("", "time [s]")
+            assert len(ax.get_lines()) == 4  # one per kappa
+        legend = axes[0].get_legend()
+        assert legend is not None and [t.get_text() for t in legend.get_texts()] == [
+            "κ = 0", "κ = 0.3", "κ = 0.6", "κ = 1"]
+
+
+def test_nan_stops_the_simulation_and_says_where():
+    point = trim(4590.28, 33528.0)
+    ctrl = build_controller()
+    X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.0, point.V, 0.0)]
+
+    def exogenous(a, b):
+        w = np.tile(np.r_[point.V, 0.0, 0.0, np.ones(5)][:, None], (1, b - a))
+        w[len(EXOGENOUS_NAMES) - 5, (np.arange(a, b) >= 1500)] = np.nan  # C_L multiplier NaN from t = 1.5 s
+        return w
+
+    with pytest.raises(SimulationDiverged, match=r"t = 1\.50[0-9]* s"):
+        run_closed_loop(ctrl, X0, exogenous, 3000, chunk=1000)
+
+
+def test_simulate_cli_writes_metrics_histories_and_figures(capsys, tmp_path):
+    code = main(["simulate", "--scenario", "paper-case1", "--duration", "5", "--nominal", "--quiet", "--json",
+                 "--out", str(tmp_path)])
+    out = capsys.readouterr()
+    assert code == 0 and "backend: casadi-vm" in out.err
+    d = json.loads(out.out)
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert d["scenario"] == saved["scenario"] == "paper-case1" and len(saved["runs"]) == 4
+    for k in ("kappa", "max_abs_V_error_mps", "max_abs_gamma_error_deg", "gamma_error_pct_of_step",
+              "rms_V_error_mps", "rms_gamma_error_deg", "delta_e_min_deg", "phi_max_deg",
+              "saturated_elevator_samples", "wall_time_s"):
+        assert k in saved["runs"][0]
+    z = np.load(tmp_path / "histories.npz")
+    assert "run3/phi" in z.files and len(z["run0/t"]) == 100
+    for f in ("references.png", "tracking_errors.png", "controls.png", "states.png", "uncertainty.png",
+              "uncertainty.csv"):
+        assert (tmp_path / f).stat().st_size > 0
+
+
+def test_l1_check_cli(capsys):
+    assert main(["l1-check", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["G_theta_L1_norm"] == pytest.approx(0.48635, abs=1e-4)
+    assert d["condition_18_holds"] is True and d["L_chi"] == 1.9
+    assert main(["l1-check", "--json", "--L-chi", "2.5"]) == 0
+    assert json.loads(capsys.readouterr().out)["condition_18_holds"] is False
