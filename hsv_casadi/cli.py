@@ -17,6 +17,10 @@ NOMINAL_V = 4590.28  # m/s, paper Section 2 / 4.1 trim condition
 NOMINAL_H = 33528.0  # m
 
 
+BACKEND_TEXT = {"compiled": "CasADi-generated C compiled with -O3, mapaccum chunks",
+                "vm": "CasADi SX virtual machine, mapaccum chunks"}
+
+
 class CliError(Exception):
     """A usage error reported as one line with exit code 2."""
 
@@ -158,11 +162,11 @@ def cmd_simulate(args) -> int:
         scenario = dataclasses.replace(scenario, duration=args.duration)
     settings = ControllerSettings(dt=args.dt, norm=args.norm, velocity_reference=args.velocity_reference)
     options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings, substeps=args.substeps,
-                                params=params)
+                                params=params, backend=args.backend)
     out = Path(args.out or f"results/{scenario.name}")
     print(f"hsv simulate: {scenario.name} ({scenario.description}), "
-          f"{'nominal' if args.nominal else f'seed {args.seed}'}, dt = {args.dt:g} s, backend: casadi-vm "
-          "(CasADi SX virtual machine, mapaccum chunks)", file=sys.stderr)
+          f"{'nominal' if args.nominal else f'seed {args.seed}'}, dt = {args.dt:g} s, backend: {args.backend} "
+          f"({BACKEND_TEXT[args.backend]})", file=sys.stderr)
     result = simulate_scenario(scenario, options, progress=not args.quiet)
     paths = save_results(result, out)
     if not args.no_plots:
@@ -171,7 +175,7 @@ def cmd_simulate(args) -> int:
     if args.json:
         print(json.dumps(result.to_json()))
         return 0
-    print(f"backend: {result.backend}")
+    print(f"backend: {options.backend} ({BACKEND_TEXT[options.backend]})")
     head = f"  {'run':<36} {'max|V-Vr| m/s':>14} {'max|g-gr| deg':>14} {'% of step':>9} {'rms V':>8} " \
            f"{'rms g deg':>10} {'sat (thr/elev/noz)':>19} {'wall s':>7}"
     print(head)
@@ -249,6 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="||x_t||_Loo in the predictors: truncated (sup over [0, t], default) or instantaneous")
     p.add_argument("--velocity-reference", choices=("error", "literal"), default="error",
                    help="eq. (32): r = 0 for the error state (default) or k_g V_r as printed")
+    p.add_argument("--backend", choices=("compiled", "vm"), default="compiled",
+                   help="compiled: generated C at -O3 (default); vm: CasADi virtual machine, for debugging")
     p.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

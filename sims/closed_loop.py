@@ -68,10 +68,23 @@ def closed_loop_function(controller: Controller, substeps: int = 1) -> ca.Functi
                        ["X_next", "out"])
 
 
+BACKENDS = ("compiled", "vm")
+
+
 @lru_cache(maxsize=32)
-def chunk_function(controller: Controller, chunk: int, substeps: int = 1) -> ca.Function:
-    """``chunk`` closed-loop steps in one call (``mapaccum``): ``(X0, W[n_w x chunk]) -> (X[:, 1..chunk], OUT)``."""
-    return closed_loop_function(controller, substeps).mapaccum("hsv_closed_loop_chunk", chunk)
+def chunk_function(controller: Controller, chunk: int, substeps: int = 1, backend: str = "compiled") -> ca.Function:
+    """``chunk`` closed-loop steps in one call (``mapaccum``): ``(X0, W[n_w x chunk]) -> (X[:, 1..chunk], OUT)``.
+
+    ``backend="compiled"`` returns the same Function as generated C, compiled and cached
+    (:func:`hsv_casadi.codegen.compiled`); ``"vm"`` evaluates it in CasADi's virtual machine.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    fn = closed_loop_function(controller, substeps).mapaccum("hsv_closed_loop_chunk", chunk)
+    if backend == "vm":
+        return fn
+    from hsv_casadi.codegen import compiled
+    return compiled(fn)
 
 
 @dataclass
@@ -119,8 +132,8 @@ DIVERGENCE_LIMITS = {"V": (500.0, 12000.0), "h": (0.0, 100000.0), "alpha": (-0.6
 
 
 def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[[int, int], np.ndarray],
-                    n_steps: int, *, chunk: int = 2000, log_every: int = 50, substeps: int = 1,
-                    progress: Optional[Callable[[int, int], None]] = None) -> RunResult:
+                    n_steps: int, *, chunk: int = 5000, log_every: int = 50, substeps: int = 1,
+                    backend: str = "compiled", progress: Optional[Callable[[int, int], None]] = None) -> RunResult:
     """Run ``n_steps`` closed-loop steps from ``X0``.
 
     Parameters
@@ -139,12 +152,24 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
         Keep every ``log_every``-th step in the history (statistics use every step).
     substeps : int
         RK4 steps per controller period.
+    backend : str
+        ``"compiled"`` (generated C, default) or ``"vm"`` (CasADi virtual machine, for debugging).
     progress : callable(done, total), optional
         Called after each chunk.
     """
     dt = controller.settings.dt
-    F = chunk_function(controller, chunk, substeps)
-    X = np.asarray(X0, dtype=float).copy()
+    F = chunk_function(controller, chunk, substeps, backend)
+    # Zero-copy evaluation: CasADi is column-major, so an (n x chunk) matrix is a C-order (chunk, n) array.
+    X_in = np.asarray(X0, dtype=float).copy()
+    W_buf = np.zeros((chunk, F.size1_in(1)))
+    X_buf = np.zeros((chunk, F.size1_out(0)))
+    OUT_buf = np.zeros((chunk, F.size1_out(1)))
+    buf, evaluate = F.buffer()
+    for i, a in enumerate((X_in, W_buf)):
+        buf.set_arg(i, memoryview(a))
+    for i, a in enumerate((X_buf, OUT_buf)):
+        buf.set_res(i, memoryview(a))
+    X = X_in.copy()
     acc = _Accumulator()
     idx = {n: i for i, n in enumerate(OUTPUT_NAMES)}
     kept_t, kept_X, kept_out, kept_w = [np.zeros(1)], [X[:, None]], [], []
@@ -158,8 +183,10 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
         W = exogenous(done, done + m)
         if m < chunk:
             W = np.hstack([W, np.repeat(W[:, -1:], chunk - m, axis=1)])
-        Xs, OUT = F(X, W)
-        Xs, OUT = np.asarray(Xs)[:, :m], np.asarray(OUT)[:, :m]
+        X_in[:] = X
+        W_buf[:] = W.T
+        evaluate()
+        Xs, OUT = X_buf.T[:, :m].copy(), OUT_buf.T[:, :m].copy()
         _check_finite(Xs, OUT, done, dt)
         t_out = (done + np.arange(m)) * dt  # outputs are at the start of each period
         acc.update(t_out, np.r_[X[0], Xs[0, :-1]] - OUT[idx["V_r"]], np.r_[X[3], Xs[3, :-1]] - OUT[idx["gamma_r"]])

@@ -92,7 +92,8 @@ class SimulationOptions:
     controller: ControllerSettings = field(default_factory=ControllerSettings)
     substeps: int = 1
     log_interval: float = 0.05  # s between recorded samples (statistics use every step)
-    chunk: int = 2000
+    chunk: int = 5000
+    backend: str = "compiled"  # generated C; "vm" runs the same Functions in CasADi's virtual machine
     uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
     uncertainty_interval: float = 0.1  # s; the realization is sampled on this grid and interpolated,
     # so it is the same continuous process whatever the controller step
@@ -111,11 +112,9 @@ class ScenarioResult:
     metrics: list  # dict per run
     uncertainty_t: np.ndarray
     uncertainty: np.ndarray
-    backend: str = "casadi-vm"
-
     def to_json(self) -> dict:
         return {"scenario": self.scenario.name, "description": self.scenario.description,
-                "backend": self.backend, "seed": None if self.options.nominal else self.options.seed,
+                "backend": self.options.backend, "seed": None if self.options.nominal else self.options.seed,
                 "nominal": self.options.nominal, "duration_s": self.scenario.duration,
                 "controller_dt_s": self.options.controller.dt, "substeps": self.options.substeps,
                 "norm": self.options.controller.norm,
@@ -165,7 +164,8 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         label = f"{scenario.name} run {i + 1}/{len(scenario.runs)} ({schedule.label})"
         result = run_closed_loop(ctrl, X0, exogenous, n_steps, chunk=options.chunk,
                                  log_every=max(1, int(round(options.log_interval / dt))),
-                                 substeps=options.substeps, progress=text_progress(label) if progress else None)
+                                 substeps=options.substeps, backend=options.backend,
+                                 progress=text_progress(label) if progress else None)
         runs.append(result)
         metrics.append(run_metrics(result, schedule, scenario, options))
     return ScenarioResult(scenario, options, list(scenario.runs), runs, metrics, t_u, p_u)

@@ -121,7 +121,7 @@ def test_simulate_cli_writes_metrics_histories_and_figures(capsys, tmp_path):
     code = main(["simulate", "--scenario", "paper-case1", "--duration", "5", "--nominal", "--quiet", "--json",
                  "--out", str(tmp_path)])
     out = capsys.readouterr()
-    assert code == 0 and "backend: casadi-vm" in out.err
+    assert code == 0 and "backend: compiled" in out.err
     d = json.loads(out.out)
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert d["scenario"] == saved["scenario"] == "paper-case1" and len(saved["runs"]) == 4
