@@ -211,6 +211,23 @@ def cmd_l1_check(args) -> int:
     return 0
 
 
+def cmd_export_c(args) -> int:
+    from .export import export_c
+    files = export_c(args.out, params=_parse_set(args.set))
+    for f in files:
+        print(f"wrote {f}")
+    print(f"build: make -C {args.out}  (or cmake -S {args.out} -B {args.out}/build)")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import print_report, run_benchmark, save_report
+    report = run_benchmark(repeats=args.repeats, process=not args.no_process)
+    print_report(report)
+    print(f"wrote {save_report(report, args.out)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hsv", description="Winged-cone hypersonic vehicle: trim, linearization "
                                      "and flight-control design on CasADi.")
@@ -261,6 +278,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     _add_vehicle_flags(p)
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("export-c", help="write plant, controller and allocator as a standalone C99 library")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    _add_vehicle_flags(p)
+    p.set_defaults(func=cmd_export_c)
+
+    p = sub.add_parser("bench", help="time the paper-case2 closed loop on each backend")
+    p.add_argument("--repeats", type=int, default=3, help="timed runs per configuration (default 3)")
+    p.add_argument("--no-process", action="store_true", help="skip the whole-process timing of hsv simulate")
+    p.add_argument("--out", default="results/bench.json", metavar="FILE", help="JSON report")
+    p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("l1-check", help="check the L1-norm condition (18) of the pitch loop")
     p.add_argument("--L-chi", type=float, help="L_chi to check (default: the chi_hat projection bound)")

@@ -28,7 +28,6 @@ control signal beta_c and Delta M'").
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Optional
@@ -37,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from allocation.closed_form import closed_form_allocation_function, kappa_filter_step_function, kappa_filter_steady_state
-from sims.references import reference_initial_state, reference_step_function
+from sims.references import reference_step_function
 
 from . import l1
 from .model import air_density, thrust_coefficient
@@ -331,68 +330,67 @@ def _build_controller(settings: ControllerSettings, params: VehicleParams, aero:
     return Controller(settings, params, aero, step, flat, loops)
 
 
-def _filter_equilibrium(A, C, output: float) -> np.ndarray:
-    """State of a realization with an integrator that rests (A z = 0) with C z = output."""
-    _, sv, vt = np.linalg.svd(A)
-    v = vt[-1]
-    if sv[-1] > 1e-9 * max(1.0, sv[0]):
-        raise ValueError("D(s) has no integrator: no rest state with nonzero output")
-    gain = float(np.ravel(C @ v)[0])
-    return v * (output / gain)
+@lru_cache(maxsize=16)
+def init_function(ctrl: Controller) -> ca.Function:
+    """``(x0[7], u0[3], kappa0, V0, gamma0) -> c0``: the controller state at rest on a trim, as a CasADi Function.
 
-
-def nominal_input_gains(ctrl: "Controller", x0: np.ndarray, u0: np.ndarray) -> dict:
-    """Initial omega_hat of each loop: the nominal model's input sensitivity over b.
-
-    velocity: (dV_dot/dbeta) / b_V (eq. (27)); flight path: (dgamma_dot/dalpha at fixed gamma) / b_gamma,
-    i.e. the effect of theta through lift and thrust (eq. (21) puts lift in sigma_gamma; starting
-    omega_hat there keeps C(s) at its design bandwidth); pitch: 1 (Delta M' = Delta M_c, F_M = 1).
+    Symbolic so that it exports to C with the step (``hsv_controller_init`` takes any trim).
+    Predictors start on the measurement (eqs. (14), (23), (30)); omega_hat at each loop's nominal
+    input sensitivity over b: (dV_dot/dbeta)/b_V, (dgamma_dot/dalpha)/b_gamma (eq. (21) puts lift in
+    sigma_gamma; starting omega_hat at the real sensitivity keeps C(s) at its design bandwidth) and
+    1 for the pitch loop (Delta M' = Delta M_c, F_M = 1); chi_hat = 0; sigma_hat so that
+    A_m x + b eta_hat = 0; D(s) states so that the first commands reproduce u0.  See docs/FIDELITY.md.
     """
-    from .linearize import jacobian_function
     from .model import vehicle_model
 
-    A, _, _, _ = (np.array(M) for M in jacobian_function(vehicle_model(ctrl.params, ctrl.aero))(x0, u0, np.ones(5)))
-    S = ctrl.settings
-    return {"velocity": A[0, 5] / S.velocity.b[0], "flight_path": A[3, 2] / S.flight_path.b[0], "pitch": 1.0}
+    S, P, A = ctrl.settings, ctrl.params, ctrl.aero
+    x0, u0 = ca.SX.sym("x0", 7), ca.SX.sym("u0", 3)
+    kappa0, V0, gamma0 = ca.SX.sym("kappa0"), ca.SX.sym("V0"), ca.SX.sym("gamma0")
+    V, h, alpha, gamma, q = x0[0], x0[1], x0[2], x0[3], x0[4]
+    beta_c, delta_e, phi = u0[0], u0[1], u0[2]
+    theta = alpha + gamma
+    # The trim moment as the allocation's own model computes it (eq. (2) with nominal c_e, T(beta_c)).
+    qbar = 0.5 * air_density(h, P) * V**2
+    thrust = qbar * P.reference_area * thrust_coefficient(beta_c, A)
+    delta_M = qbar * P.reference_area * P.mean_chord * P.elevator_coefficient * delta_e + thrust * P.nozzle_arm * ca.sin(phi)
+    J = ca.jacobian(vehicle_model(P, A).dynamics(x0, u0, ca.DM.ones(5)), x0)
+    parts = {"ref": ca.vertcat(V0, V0, 0, gamma0, gamma0, 0), "kappa": ca.vertcat(kappa0, kappa0, 0)}
+    loops = {"velocity": (S.velocity, V - V0, beta_c, J[0, 5] / S.velocity.b[0]),
+             "flight_path": (S.flight_path, gamma, theta, J[3, 2] / S.flight_path.b[0]),
+             "pitch": (S.pitch, ca.vertcat(theta, q), delta_M / P.pitch_inertia, 1.0)}
+    for name, (loop, xm, u_trim, omega) in loops.items():
+        Am, b, _ = loop.matrices()
+        eta = -ca.mtimes(ca.DM(Am[-1:, :]), xm) / b[-1, 0]  # predictor at rest: A_m x + b eta = 0
+        A_D, _, C_D = ctrl.loops[name].D_realization
+        v = _integrator_direction(A_D)
+        z = ca.DM(v) * (u_trim / float(-loop.feedback_gain * (C_D @ v).item()))  # D(s) at rest with output u_trim
+        ls = ctrl.loops[name].layout
+        vals = {"x_hat": xm, "omega": omega, "chi": 0.0, "sigma": eta - omega * u_trim, "z": z,
+                "norm": ca.mmax(ca.fabs(xm))}
+        parts[name] = ca.vertcat(*[vals[k] for k in ls])
+    c0 = ca.vertcat(*[parts[k] for k in ("ref", "kappa", "velocity", "flight_path", "pitch")])
+    return ca.Function("l1_controller_init", [x0, u0, kappa0, V0, gamma0], [c0],
+                       ["x0", "u0", "kappa0", "V0", "gamma0"], ["c0"])
+
+
+def _integrator_direction(A: np.ndarray) -> np.ndarray:
+    """Unit null vector of A (the rest direction of a realization with an integrator)."""
+    _, sv, vt = np.linalg.svd(A)
+    if sv[-1] > 1e-9 * max(1.0, sv[0]):
+        raise ValueError("D(s) has no integrator: no rest state with nonzero output")
+    return vt[-1]
 
 
 def _initial_state(ctrl: Controller, x0: np.ndarray, u0: np.ndarray, kappa0: float, V0: float,
                    gamma0: float) -> np.ndarray:
-    from sims.references import ReferenceScenario
-
-    S, P, A = ctrl.settings, ctrl.params, ctrl.aero
-    sl = ctrl.layout
-    c0 = np.zeros(ctrl.n_state)
-    c0[sl["ref"]] = np.concatenate(reference_initial_state(ReferenceScenario(V0=V0, gamma0=gamma0)))
-    c0[sl["kappa"]] = kappa_filter_steady_state(kappa0)
-    V, h, alpha, gamma, q, beta = x0[:6]
-    beta_c, delta_e, phi = u0
-    theta = alpha + gamma
-    # The trim moment as the allocation's own model computes it (eq. (2) with nominal c_e, T(beta_c)).
-    qbar = 0.5 * P.sea_level_density * math.exp(-h / P.density_scale_height) * V**2
-    C_T = A.thrust_lean_slope * beta_c if beta_c < 1 else A.thrust_rich_offset + A.thrust_rich_slope * beta_c
-    delta_M = (qbar * P.reference_area * P.mean_chord * P.elevator_coefficient * delta_e
-               + qbar * P.reference_area * C_T * P.nozzle_arm * math.sin(phi))
-    gains = nominal_input_gains(ctrl, x0, u0)
-    loops = {"velocity": (S.velocity, np.array([V - V0]), beta_c),
-             "flight_path": (S.flight_path, np.array([gamma]), theta),
-             "pitch": (S.pitch, np.array([theta, q]), delta_M / P.pitch_inertia)}
-    for name, (loop, xm, u_trim) in loops.items():
-        Am, b, _ = loop.matrices()
-        norm = float(np.max(np.abs(xm)))
-        # Predictor at rest on the measurement: A_m x + b eta = 0 -> eta from the last row of b.
-        eta = float(-(Am @ xm)[-1] / b[-1, 0])
-        omega = gains[name]
-        for label, value, (lo, hi) in (("omega", omega, loop.bounds.omega),
-                                       ("sigma", eta - omega * u_trim, loop.bounds.sigma)):
+    kappa_filter_steady_state(kappa0)  # validates kappa0 in [0, 1]
+    c0 = np.asarray(init_function(ctrl)(x0, u0, kappa0, V0, gamma0)).ravel()
+    for name in ("velocity", "flight_path", "pitch"):
+        bounds = getattr(ctrl.settings, name).bounds
+        for label in ("omega", "sigma"):
+            value = float(c0[ctrl.layout[f"{name}.{label}"]][0])
+            lo, hi = getattr(bounds, label)
             if not lo <= value <= hi:
                 raise ValueError(f"initial {name} {label}_hat = {value:.4g} lies outside its projection "
                                  f"bounds [{lo:g}, {hi:g}]; widen EstimateBounds.{label}")
-        c0[sl[f"{name}.x_hat"]] = xm
-        c0[sl[f"{name}.omega"]] = omega
-        c0[sl[f"{name}.chi"]] = 0.0
-        c0[sl[f"{name}.sigma"]] = eta - omega * u_trim
-        c0[sl[f"{name}.norm"]] = norm
-        A_D, _, C_D = ctrl.loops[name].D_realization
-        c0[sl[f"{name}.z"]] = _filter_equilibrium(A_D, -loop.feedback_gain * C_D, u_trim)
     return c0

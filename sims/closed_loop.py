@@ -47,7 +47,7 @@ def plant_step_function(params, aero, dt: float, substeps: int = 1) -> ca.Functi
         k3 = model.dynamics(xk + h / 2 * k2, u, p)
         k4 = model.dynamics(xk + h * k3, u, p)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("hsv_plant_step", [x, u, p], [xk], ["x", "u", "p"], ["x_next"])
+    return ca.Function("hsv_plant_rk4", [x, u, p], [xk], ["x", "u", "p"], ["x_next"])
 
 
 @lru_cache(maxsize=16)
@@ -125,6 +125,7 @@ class RunResult:
     saturation_counts: dict
     steps: int
     wall_time_s: float
+    compute_time_s: float = 0.0  # of which inside the compiled/VM chunk calls
 
 
 # Physical envelope beyond which a run is declared diverged (the model and its fits mean nothing there).
@@ -177,6 +178,7 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
     maxima = {n: -math.inf for n in ("beta_c", "delta_e", "phi")}
     sat = {n: 0 for n in ("sat_throttle", "sat_elevator", "sat_nozzle")}
     t_start = time.perf_counter()
+    compute = 0.0
     done = 0
     while done < n_steps:
         m = min(chunk, n_steps - done)
@@ -185,7 +187,9 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
             W = np.hstack([W, np.repeat(W[:, -1:], chunk - m, axis=1)])
         X_in[:] = X
         W_buf[:] = W.T
+        t0 = time.perf_counter()
         evaluate()
+        compute += time.perf_counter() - t0
         Xs, OUT = X_buf.T[:, :m].copy(), OUT_buf.T[:, :m].copy()
         _check_finite(Xs, OUT, done, dt)
         t_out = (done + np.arange(m)) * dt  # outputs are at the start of each period
@@ -223,7 +227,7 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
         history[n] = Wh[i]
     history["V_error"] = history["V"] - history["V_r"]
     history["gamma_error"] = history["gamma"] - history["gamma_r"]
-    return RunResult(t_out, history, acc, minima, maxima, sat, n_steps, wall)
+    return RunResult(t_out, history, acc, minima, maxima, sat, n_steps, wall, compute)
 
 
 def _check_finite(Xs: np.ndarray, OUT: np.ndarray, done: int, dt: float) -> None:
