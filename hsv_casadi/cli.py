@@ -162,10 +162,12 @@ def cmd_simulate(args) -> int:
         scenario = dataclasses.replace(scenario, duration=args.duration)
     settings = ControllerSettings(dt=args.dt, norm=args.norm, velocity_reference=args.velocity_reference)
     options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings, substeps=args.substeps,
-                                params=params, backend=args.backend)
+                                params=params, backend=args.backend, allocator=args.allocator,
+                                controller_kind=args.controller, uncertainty_corner=args.corner)
     out = Path(args.out or f"results/{scenario.name}")
     print(f"hsv simulate: {scenario.name} ({scenario.description}), "
-          f"{'nominal' if args.nominal else f'seed {args.seed}'}, dt = {args.dt:g} s, backend: {args.backend} "
+          f"{'nominal' if args.nominal else (f'corner {args.corner}' if args.corner is not None else f'seed {args.seed}')}"
+          f", dt = {args.dt:g} s, controller {args.controller}, allocator {args.allocator}, backend: {args.backend} "
           f"({BACKEND_TEXT[args.backend]})", file=sys.stderr)
     result = simulate_scenario(scenario, options, progress=not args.quiet)
     paths = save_results(result, out)
@@ -263,6 +265,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="paper-case1: kappa = 0, 0.3, 0.6, 1; paper-case2: mode transitions (default)")
     p.add_argument("--seed", type=int, default=1, help="seed of the Table 1 uncertainty realization (default 1)")
     p.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1")
+    p.add_argument("--corner", type=int, metavar="K", help="constant Table 1 corner K in [0, 31] instead of the "
+                   "random process (order of itertools.product over the bounds, first multiplier slowest)")
+    p.add_argument("--allocator", choices=("closed-form", "qp"), default="closed-form",
+                   help="closed-form: eq. (35), clipped (default); qp: constrained QP allocator")
+    p.add_argument("--controller", choices=("l1", "baseline"), default="l1",
+                   help="l1: the paper's adaptive loops (default); baseline: fixed-gain PI, no adaptation")
     p.add_argument("--duration", type=float, help="simulated time, s (default: the scenario's 800 s)")
     p.add_argument("--dt", type=float, default=1e-3, help="controller period and integration step, s (default 1e-3)")
     p.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per controller period")

@@ -245,6 +245,10 @@ class Controller:
         and diagnostics named by :data:`AUX_NAMES`.
     layout : dict
         Name -> slice of the controller state vector.
+    init : casadi.Function
+        ``(x0[7], u0[3], kappa0, V0, gamma0) -> c0``: the state at rest on a trim.
+    kind : str
+        ``"l1"`` (the paper's loops) or ``"baseline"`` (fixed-gain PI, :mod:`hsv_casadi.baseline`).
     """
 
     settings: ControllerSettings
@@ -253,20 +257,31 @@ class Controller:
     step: ca.Function
     layout: dict
     loops: dict
+    init: Optional[ca.Function] = None
+    kind: str = "l1"
 
     @property
     def n_state(self) -> int:
         return self.step.size1_in(0)
 
     def initial_state(self, x0, u0, kappa0: float, V0: float, gamma0: float) -> np.ndarray:
-        """Controller state in equilibrium with a trim (plant state ``x0``, input ``u0``, commands V0, gamma0, kappa0).
+        """Controller state at rest on a trim (plant state ``x0``, input ``u0``, commands V0, gamma0, kappa0).
 
-        Predictors start on the measurement (eqs. (14), (23), (30)); omega_hat starts at the
-        nominal input gain of each loop, chi_hat at 0, and sigma_hat so that the predictor is at
-        rest; the D(s) states reproduce the trim commands.  See docs/FIDELITY.md.
+        For the L1 loops: predictors start on the measurement (eqs. (14), (23), (30)); omega_hat
+        starts at the nominal input gain of each loop, chi_hat at 0, and sigma_hat so that the
+        predictor is at rest; the D(s) states reproduce the trim commands.  See docs/FIDELITY.md.
         """
-        return _initial_state(self, np.asarray(x0, dtype=float), np.asarray(u0, dtype=float), float(kappa0),
-                              float(V0), float(gamma0))
+        kappa_filter_steady_state(kappa0)  # validates kappa0 in [0, 1]
+        c0 = np.asarray(self.init(np.asarray(x0, float), np.asarray(u0, float), float(kappa0), float(V0),
+                                  float(gamma0))).ravel()
+        for name, ls in self.loops.items():
+            for label in ("omega", "sigma"):
+                value = float(c0[self.layout[f"{name}.{label}"]][0])
+                lo, hi = getattr(ls.design.bounds, label)
+                if not lo <= value <= hi:
+                    raise ValueError(f"initial {name} {label}_hat = {value:.4g} lies outside its projection "
+                                     f"bounds [{lo:g}, {hi:g}]; widen EstimateBounds.{label}")
+        return c0
 
 
 def build_controller(settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
@@ -283,56 +298,96 @@ def build_controller(settings: ControllerSettings = ControllerSettings(), params
     return _build_controller(settings, params, aero)
 
 
-@lru_cache(maxsize=16)
-def _build_controller(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients) -> Controller:
-    dt = settings.dt
-    loops = {lp.name: loop_step(lp, dt, settings.norm) for lp in (settings.velocity, settings.flight_path, settings.pitch)}
-    parts = [("ref", 6), ("kappa", 3)] + [(name, ls.step.size1_in(0)) for name, ls in loops.items()]
-    layout = _Layout(parts)
+@dataclass(frozen=True, eq=False)
+class FrontEnd:
+    """Symbols and signals every controller shares: inputs, reference (38)-(41) and kappa (36)-(37) filters."""
 
+    c: ca.SX
+    x: ca.SX
+    V_c: ca.SX
+    gamma_c: ca.SX
+    kappa_c: ca.SX
+    parts: dict  # named slices of c
+    nxt: dict  # next values of the filter slices
+    V_r: ca.SX
+    V_r_dot: ca.SX
+    gamma_r: ca.SX
+    gamma_r_dot: ca.SX
+    kappa_f: ca.SX
+
+
+def front_end(dt: float, loop_parts: list) -> tuple:
+    """Controller inputs and the shared filters; ``loop_parts`` are the (name, size) of the loop states."""
+    layout = _Layout([("ref", 6), ("kappa", 3)] + loop_parts)
     c = ca.SX.sym("c", layout.size)
     x = ca.SX.sym("x", 7)
     V_c, gamma_c, kappa_c = ca.SX.sym("V_c"), ca.SX.sym("gamma_c"), ca.SX.sym("kappa_c")
     s = layout.split(c)
-    nxt = {}
-
     zV_n, zg_n, V_r, V_r_dot, gamma_r, gamma_r_dot = reference_step_function(dt)(s["ref"][:3], s["ref"][3:], V_c,
                                                                                   gamma_c)  # (38)-(41)
-    nxt["ref"] = ca.vertcat(zV_n, zg_n)
-    nxt["kappa"], kappa_f = kappa_filter_step_function(dt)(s["kappa"], kappa_c)  # (36)-(37)
+    kappa_n, kappa_f = kappa_filter_step_function(dt)(s["kappa"], kappa_c)  # (36)-(37)
+    fe = FrontEnd(c, x, V_c, gamma_c, kappa_c, s, {"ref": ca.vertcat(zV_n, zg_n), "kappa": kappa_n},
+                  V_r, V_r_dot, gamma_r, gamma_r_dot, kappa_f)
+    return fe, layout
 
-    V, h, alpha, gamma, q = x[0], x[1], x[2], x[3], x[4]
-    v_ref = 0.0 if settings.velocity_reference == "error" else V_r  # eq. (32), see docs/FIDELITY.md
-    nxt["velocity"], beta_c_raw, _ = loops["velocity"].step(s["velocity"], V - V_r, v_ref)
-    nxt["flight_path"], theta_c, _ = loops["flight_path"].step(s["flight_path"], gamma, gamma_r)
-    nxt["pitch"], delta_M_c, _ = loops["pitch"].step(s["pitch"], ca.vertcat(alpha + gamma, q), theta_c)
 
+def back_end(fe: FrontEnd, layout: "_Layout", nxt: dict, beta_c_raw, theta_c, delta_M_c, estimates: list,
+             params: VehicleParams, aero: AeroCoefficients, name: str) -> ca.Function:
+    """Throttle clipping and the allocation (34)-(35), then the step Function with the common signature."""
+    V, h = fe.x[0], fe.x[1]
     beta_c = ca.fmin(ca.fmax(beta_c_raw, params.throttle_min), params.throttle_max)
     sat_throttle = ca.if_else(beta_c != beta_c_raw, 1.0, 0.0)
     qbar_model = 0.5 * air_density(h, params) * V**2
     thrust_model = qbar_model * params.reference_area * thrust_coefficient(beta_c, aero)
     de, phi, de_raw, sphi_raw, sat_e, sat_n = closed_form_allocation_function(params)(
-        params.pitch_inertia * delta_M_c, kappa_f, qbar_model, thrust_model)  # (34), (35)
+        params.pitch_inertia * delta_M_c, fe.kappa_f, qbar_model, thrust_model)  # (34), (35)
+    aux = ca.vertcat(fe.V_r, fe.V_r_dot, fe.gamma_r, fe.gamma_r_dot, theta_c, delta_M_c, fe.kappa_f, beta_c_raw,
+                     de_raw, sphi_raw, sat_throttle, sat_e, sat_n, *estimates, qbar_model, thrust_model)
+    return ca.Function(name, [fe.c, fe.x, fe.V_c, fe.gamma_c, fe.kappa_c],
+                       [layout.join({**fe.nxt, **nxt}), ca.vertcat(beta_c, de, phi), aux],
+                       ["c", "x", "V_c", "gamma_c", "kappa_c"], ["c_next", "u", "aux"])
+
+
+@lru_cache(maxsize=16)
+def _build_controller(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients) -> Controller:
+    dt = settings.dt
+    loops = {lp.name: loop_step(lp, dt, settings.norm) for lp in (settings.velocity, settings.flight_path, settings.pitch)}
+    fe, layout = front_end(dt, [(name, ls.step.size1_in(0)) for name, ls in loops.items()])
+    s, x = fe.parts, fe.x
+    V, alpha, gamma, q = x[0], x[2], x[3], x[4]
+    nxt = {}
+    v_ref = 0.0 if settings.velocity_reference == "error" else fe.V_r  # eq. (32), see docs/FIDELITY.md
+    nxt["velocity"], beta_c_raw, _ = loops["velocity"].step(s["velocity"], V - fe.V_r, v_ref)
+    nxt["flight_path"], theta_c, _ = loops["flight_path"].step(s["flight_path"], gamma, fe.gamma_r)
+    nxt["pitch"], delta_M_c, _ = loops["pitch"].step(s["pitch"], ca.vertcat(alpha + gamma, q), theta_c)
     estimates = []
     for name in ("pitch", "flight_path", "velocity"):
         sl = loops[name].layout
         estimates += [nxt[name][sl[k]] for k in ("omega", "chi", "sigma")]
-    aux = ca.vertcat(V_r, V_r_dot, gamma_r, gamma_r_dot, theta_c, delta_M_c, kappa_f, beta_c_raw, de_raw, sphi_raw,
-                     sat_throttle, sat_e, sat_n, *estimates, qbar_model, thrust_model)
-    step = ca.Function("l1_controller_step", [c, x, V_c, gamma_c, kappa_c],
-                       [layout.join(nxt), ca.vertcat(beta_c, de, phi), aux],
-                       ["c", "x", "V_c", "gamma_c", "kappa_c"], ["c_next", "u", "aux"])
+    step = back_end(fe, layout, nxt, beta_c_raw, theta_c, delta_M_c, estimates, params, aero, "l1_controller_step")
     flat = dict(layout.slices)
     for name, ls in loops.items():  # also expose "pitch.omega" etc. as absolute slices
         base = layout.slices[name].start
         for k, sl in ls.layout.items():
             flat[f"{name}.{k}"] = slice(base + sl.start, base + sl.stop)
-    return Controller(settings, params, aero, step, flat, loops)
+    ctrl = Controller(settings, params, aero, step, flat, loops)
+    object.__setattr__(ctrl, "init", _l1_init_function(ctrl))
+    return ctrl
 
 
-@lru_cache(maxsize=16)
 def init_function(ctrl: Controller) -> ca.Function:
-    """``(x0[7], u0[3], kappa0, V0, gamma0) -> c0``: the controller state at rest on a trim, as a CasADi Function.
+    """The controller's ``init`` Function (``(x0, u0, kappa0, V0, gamma0) -> c0``).
+
+    Parameters
+    ----------
+    ctrl : Controller
+        From :func:`build_controller` or :func:`hsv_casadi.baseline.build_baseline`.
+    """
+    return ctrl.init
+
+
+def _l1_init_function(ctrl: Controller) -> ca.Function:
+    """``(x0[7], u0[3], kappa0, V0, gamma0) -> c0``: the L1 controller state at rest on a trim, as a CasADi Function.
 
     Symbolic so that it exports to C with the step (``hsv_controller_init`` takes any trim).
     Predictors start on the measurement (eqs. (14), (23), (30)); omega_hat at each loop's nominal
@@ -379,18 +434,3 @@ def _integrator_direction(A: np.ndarray) -> np.ndarray:
     if sv[-1] > 1e-9 * max(1.0, sv[0]):
         raise ValueError("D(s) has no integrator: no rest state with nonzero output")
     return vt[-1]
-
-
-def _initial_state(ctrl: Controller, x0: np.ndarray, u0: np.ndarray, kappa0: float, V0: float,
-                   gamma0: float) -> np.ndarray:
-    kappa_filter_steady_state(kappa0)  # validates kappa0 in [0, 1]
-    c0 = np.asarray(init_function(ctrl)(x0, u0, kappa0, V0, gamma0)).ravel()
-    for name in ("velocity", "flight_path", "pitch"):
-        bounds = getattr(ctrl.settings, name).bounds
-        for label in ("omega", "sigma"):
-            value = float(c0[ctrl.layout[f"{name}.{label}"]][0])
-            lo, hi = getattr(bounds, label)
-            if not lo <= value <= hi:
-                raise ValueError(f"initial {name} {label}_hat = {value:.4g} lies outside its projection "
-                                 f"bounds [{lo:g}, {hi:g}]; widen EstimateBounds.{label}")
-    return c0

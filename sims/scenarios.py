@@ -16,6 +16,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
@@ -26,7 +27,7 @@ from trim import trim
 
 from .closed_loop import RunResult, run_closed_loop, text_progress
 from .references import ReferenceScenario, command_steps
-from .uncertainty import UncertaintySettings, sample_uncertainty
+from .uncertainty import UncertaintySettings, corners, sample_uncertainty
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,20 @@ class SimulationOptions:
     log_interval: float = 0.05  # s between recorded samples (statistics use every step)
     chunk: int = 5000
     backend: str = "compiled"  # generated C; "vm" runs the same Functions in CasADi's virtual machine
+    allocator: str = "closed-form"  # "closed-form" (eq. (35), clipped) or "qp" (constrained, allocation/qp.py)
+    controller_kind: str = "l1"  # "l1" (the paper's) or "baseline" (fixed-gain PI, no adaptation)
+    uncertainty_corner: Optional[int] = None  # 0..31: constant Table 1 corner instead of the random process
+
+    def __post_init__(self) -> None:
+        if self.backend not in ("compiled", "vm"):
+            raise InputRangeError(f"backend must be 'compiled' or 'vm', got {self.backend!r}")
+        if self.allocator not in ("closed-form", "qp"):
+            raise InputRangeError(f"allocator must be 'closed-form' or 'qp', got {self.allocator!r}")
+        if self.controller_kind not in ("l1", "baseline"):
+            raise InputRangeError(f"controller_kind must be 'l1' or 'baseline', got {self.controller_kind!r}")
+        if self.uncertainty_corner is not None and not (isinstance(self.uncertainty_corner, int)
+                                                        and 0 <= self.uncertainty_corner < 32):
+            raise InputRangeError(f"uncertainty_corner must be an integer in [0, 31], got {self.uncertainty_corner!r}")
     uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
     uncertainty_interval: float = 0.1  # s; the realization is sampled on this grid and interpolated,
     # so it is the same continuous process whatever the controller step
@@ -114,12 +129,29 @@ class ScenarioResult:
     def to_json(self) -> dict:
         return {"scenario": self.scenario.name, "description": self.scenario.description,
                 "backend": self.options.backend, "seed": None if self.options.nominal else self.options.seed,
-                "nominal": self.options.nominal, "duration_s": self.scenario.duration,
+                "nominal": self.options.nominal, "uncertainty_corner": self.options.uncertainty_corner,
+                "allocator": self.options.allocator, "controller": self.options.controller_kind, "duration_s": self.scenario.duration,
                 "controller_dt_s": self.options.controller.dt, "substeps": self.options.substeps,
                 "norm": self.options.controller.norm,
                 "velocity_reference": self.options.controller.velocity_reference,
                 "uncertainty_correlation_time_s": self.options.uncertainty.correlation_time,
                 "runs": self.metrics}
+
+
+def controller_for(point, options: SimulationOptions):
+    """The controller a run uses: the L1 loops, or the fixed-gain baseline designed at the run's trim.
+
+    Parameters
+    ----------
+    point : trim.TrimPoint
+        The run's initial trim.
+    options : SimulationOptions
+        ``controller_kind``, controller settings and vehicle.
+    """
+    if options.controller_kind == "baseline":
+        from hsv_casadi.baseline import build_baseline
+        return build_baseline(point.x, point.u, options.controller, params=options.params, aero=options.aero)
+    return build_controller(options.controller, options.params, options.aero)
 
 
 def uncertainty_realization(duration: float, options: SimulationOptions):
@@ -128,6 +160,8 @@ def uncertainty_realization(duration: float, options: SimulationOptions):
                                    options.seed, options.uncertainty)
     if options.nominal:
         values = np.ones_like(values)
+    elif options.uncertainty_corner is not None:
+        values = np.tile(corners(options.uncertainty)[options.uncertainty_corner], (len(t), 1))
     return t, values
 
 
@@ -144,7 +178,8 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
     progress : bool
         Show a progress bar on stderr.
     """
-    ctrl = build_controller(options.controller, options.params, options.aero)
+    if options.allocator != "closed-form":
+        raise NotImplementedError("the QP allocator is not wired in yet")
     dt = options.controller.dt
     n_steps = int(round(scenario.duration / dt))
     t_u, p_u = uncertainty_realization(scenario.duration, options)
@@ -152,6 +187,7 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
     runs, metrics = [], []
     for i, schedule in enumerate(scenario.runs):
         point = trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, params=options.params, aero=options.aero)
+        ctrl = controller_for(point, options)
         X0 = np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)])
 
         def exogenous(start, stop, schedule=schedule):

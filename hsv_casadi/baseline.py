@@ -1,0 +1,144 @@
+"""A non-adaptive baseline on the same loop structure: fixed-gain PI loops from the trim linearization.
+
+Same cascade as the L1 design (velocity loop -> beta_c; flight-path loop -> theta_c; pitch loop
+-> Delta M_c -> allocation (34)-(35)), same reference and kappa filters, same allocation, but each
+loop is a fixed-gain PI(D) law whose gains place the poles of the loop's linearization at the trim:
+
+* pitch: Delta M_c = Delta M_c0 - k_theta (theta - theta_c) - k_q q - k_i int(theta - theta_c), with
+  q_dot = M_alpha d_alpha + M_q q + Delta M' (M_alpha, M_q from the Jacobian); closed-loop
+  polynomial (s^2 + 1.8 s + 1.3)(s + 0.5): the L1 pitch reference model A_m,theta (13) plus an
+  integrator pole;
+* flight path: theta_c = gamma_r + alpha_0 + gamma_r_dot / Z_alpha + k_p e + k_i int e, e = gamma_r - gamma,
+  with gamma_dot = Z_alpha (theta - gamma - alpha_0) (Z_alpha = d gamma_dot / d alpha) and theta = theta_c:
+  s^2 + 2 zeta w s + w^2, w = 0.4 rad/s, zeta = 0.8 (a third of the pitch loop's 1.14 rad/s);
+* velocity: beta_c = beta_0 + V_r_dot / X_beta + k_p e + k_i int e, e = V_r - V, with
+  V_dot = X_V dV + X_beta d beta (engine lag neglected): w = 0.3 rad/s, zeta = 0.8.
+
+The throttle integrator stops while the command is saturated in the direction of the error
+(anti-windup).  Gains are computed once, at the nominal trim of the run, and never scheduled:
+this is what a fixed-gain design gives when the vehicle climbs away from its design point.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from .controller import Controller, ControllerSettings, back_end, front_end
+from .linearize import jacobian_function
+from .model import air_density, thrust_coefficient, vehicle_model
+from .params import AeroCoefficients, VehicleParams
+
+
+def _f(value, unit: str, source: str):
+    return field(default=value, metadata={"unit": unit, "source": source})
+
+
+@dataclass(frozen=True)
+class BaselineSettings:
+    """Closed-loop targets of the three PI loops (design choices, see the module docstring)."""
+
+    pitch_integrator_pole: float = _f(0.5, "1/s", "design choice: integrator pole beside the L1 pitch reference model (13)")
+    flight_path_bandwidth: float = _f(0.4, "rad/s", "design choice: a third of the pitch loop's natural frequency")
+    flight_path_damping: float = _f(0.8, "-", "design choice")
+    velocity_bandwidth: float = _f(0.3, "rad/s", "design choice")
+    velocity_damping: float = _f(0.8, "-", "design choice")
+
+
+@dataclass(frozen=True)
+class BaselineGains:
+    """Gains and trim offsets of the baseline (SI)."""
+
+    k_theta: float
+    k_q: float
+    k_i_theta: float
+    k_p_gamma: float
+    k_i_gamma: float
+    k_p_V: float
+    k_i_V: float
+    Z_alpha: float
+    X_beta: float
+    alpha_0: float
+    beta_0: float
+    delta_M_c0: float
+
+
+def baseline_gains(x0, u0, settings: BaselineSettings = BaselineSettings(), params: VehicleParams = VehicleParams(),
+                   aero: AeroCoefficients = AeroCoefficients()) -> BaselineGains:
+    """Pole-placement gains from the nominal linearization at the trim (x0, u0).
+
+    Parameters
+    ----------
+    x0, u0 : sequence of float
+        Trim state and input.
+    settings : BaselineSettings
+        Closed-loop targets.
+    params, aero :
+        Nominal vehicle.
+    """
+    x0, u0 = np.asarray(x0, float), np.asarray(u0, float)
+    A, B, _, _ = (np.array(M) for M in jacobian_function(vehicle_model(params, aero))(x0, u0, np.ones(5)))
+    M_alpha, M_q = A[4, 2], A[4, 4]
+    Z_alpha, X_V, X_beta = A[3, 2], A[0, 0], A[0, 5]
+    a2, a1, a0 = np.poly(np.r_[np.roots([1.0, 1.8, 1.3]), -settings.pitch_integrator_pole])[1:]
+    wg, zg = settings.flight_path_bandwidth, settings.flight_path_damping
+    wv, zv = settings.velocity_bandwidth, settings.velocity_damping
+    h, V = x0[1], x0[0]
+    qbar = 0.5 * params.sea_level_density * np.exp(-h / params.density_scale_height) * V**2
+    thrust = float(qbar * params.reference_area * thrust_coefficient(u0[0], aero))
+    delta_M = (qbar * params.reference_area * params.mean_chord * params.elevator_coefficient * u0[1]
+               + thrust * params.nozzle_arm * np.sin(u0[2]))
+    return BaselineGains(k_theta=float(a1 + M_alpha), k_q=float(a2 + M_q), k_i_theta=float(a0),
+                         k_p_gamma=float(2 * zg * wg / Z_alpha - 1), k_i_gamma=float(wg**2 / Z_alpha),
+                         k_p_V=float((2 * zv * wv + X_V) / X_beta), k_i_V=float(wv**2 / X_beta),
+                         Z_alpha=float(Z_alpha), X_beta=float(X_beta), alpha_0=float(x0[2]), beta_0=float(u0[0]),
+                         delta_M_c0=float(delta_M / params.pitch_inertia))
+
+
+def build_baseline(x0, u0, controller: ControllerSettings = ControllerSettings(),
+                   settings: BaselineSettings = BaselineSettings(), params: VehicleParams = VehicleParams(),
+                   aero: AeroCoefficients = AeroCoefficients()) -> Controller:
+    """The baseline controller (same step signature as the L1 controller), built once per trim.
+
+    Parameters
+    ----------
+    x0, u0 : sequence of float
+        Trim the gains are designed at.
+    controller : ControllerSettings
+        Supplies the period ``dt`` (the L1-specific fields are unused).
+    settings : BaselineSettings
+        Closed-loop targets.
+    params, aero :
+        Nominal vehicle.
+    """
+    return _build_baseline(tuple(np.asarray(x0, float).tolist()), tuple(np.asarray(u0, float).tolist()),
+                           controller, settings, params, aero)
+
+
+@lru_cache(maxsize=32)
+def _build_baseline(x0: tuple, u0: tuple, controller: ControllerSettings, settings: BaselineSettings,
+                    params: VehicleParams, aero: AeroCoefficients) -> Controller:
+    g = baseline_gains(x0, u0, settings, params, aero)
+    dt = controller.dt
+    fe, layout = front_end(dt, [("baseline", 3)])
+    x, integ = fe.x, fe.parts["baseline"]
+    V, alpha, gamma, q = x[0], x[2], x[3], x[4]
+    theta = alpha + gamma
+    e_V, e_gamma = fe.V_r - V, fe.gamma_r - gamma
+    beta_c_raw = g.beta_0 + fe.V_r_dot / g.X_beta + g.k_p_V * e_V + g.k_i_V * integ[0]
+    theta_c = fe.gamma_r + g.alpha_0 + fe.gamma_r_dot / g.Z_alpha + g.k_p_gamma * e_gamma + g.k_i_gamma * integ[1]
+    e_theta = theta - theta_c
+    delta_M_c = g.delta_M_c0 - g.k_theta * e_theta - g.k_q * q - g.k_i_theta * integ[2]
+    winding = ca.logic_or(ca.logic_and(beta_c_raw >= params.throttle_max, e_V > 0),
+                          ca.logic_and(beta_c_raw <= params.throttle_min, e_V < 0))
+    nxt = {"baseline": ca.vertcat(integ[0] + dt * ca.if_else(winding, 0.0, e_V), integ[1] + dt * e_gamma,
+                                  integ[2] + dt * e_theta)}
+    step = back_end(fe, layout, nxt, beta_c_raw, theta_c, delta_M_c, [0.0] * 9, params, aero, "baseline_controller_step")
+    x0s, u0s = ca.SX.sym("x0", 7), ca.SX.sym("u0", 3)
+    k0, V0, gam0 = ca.SX.sym("kappa0"), ca.SX.sym("V0"), ca.SX.sym("gamma0")
+    init = ca.Function("baseline_controller_init", [x0s, u0s, k0, V0, gam0],
+                       [ca.vertcat(V0, V0, 0, gam0, gam0, 0, k0, k0, 0, 0, 0, 0)],  # integrators start empty
+                       ["x0", "u0", "kappa0", "V0", "gamma0"], ["c0"])
+    return Controller(controller, params, aero, step, dict(layout.slices), {}, init, "baseline")

@@ -1,0 +1,44 @@
+"""The fixed-gain baseline: designed poles, rest at trim, tracking on the paper's scenario."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hsv_casadi.baseline import BaselineSettings, baseline_gains, build_baseline
+from sims import SCENARIOS, SimulationOptions, simulate_scenario
+from trim import trim
+
+
+@pytest.fixture(scope="module")
+def point():
+    return trim(4590.28, 33528.0, 0.0, 0.2)
+
+
+def test_gains_place_the_design_poles(point):
+    g = baseline_gains(point.x, point.u)
+    from hsv_casadi.linearize import linearize_trim
+    A = linearize_trim(point).A
+    M_alpha, M_q = A[4, 2], A[4, 4]
+    pitch = np.roots([1, g.k_q - M_q, g.k_theta - M_alpha, g.k_i_theta])
+    np.testing.assert_allclose(np.sort_complex(pitch), np.sort_complex(np.r_[np.roots([1, 1.8, 1.3]), -0.5]), atol=1e-9)
+    s = BaselineSettings()
+    gamma = np.roots([1, g.Z_alpha * (1 + g.k_p_gamma), g.Z_alpha * g.k_i_gamma])
+    np.testing.assert_allclose(np.abs(gamma), s.flight_path_bandwidth, rtol=1e-9)
+    np.testing.assert_allclose(-gamma.real / np.abs(gamma), s.flight_path_damping, rtol=1e-9)
+    V = np.roots([1, g.X_beta * g.k_p_V - A[0, 0], g.X_beta * g.k_i_V])
+    np.testing.assert_allclose(np.abs(V), s.velocity_bandwidth, rtol=1e-9)
+
+
+def test_baseline_rests_at_trim(point):
+    ctrl = build_baseline(point.x, point.u)
+    assert ctrl.kind == "baseline" and ctrl is build_baseline(point.x, point.u)
+    c0 = ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)
+    c1, u, _ = (np.asarray(v).ravel() for v in ctrl.step(c0, point.x, point.V, 0.0, 0.2))
+    np.testing.assert_allclose(u, point.u, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(c1, c0, atol=1e-15)
+
+
+def test_baseline_tracks_the_nominal_scenario():
+    sc = dataclasses.replace(SCENARIOS["paper-case2"], duration=400.0)
+    m = simulate_scenario(sc, SimulationOptions(nominal=True, controller_kind="baseline"), progress=False).metrics[0]
+    assert m["max_abs_gamma_error_deg"] < 0.05 and m["max_abs_V_error_mps"] < 2.0
