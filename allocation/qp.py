@@ -48,11 +48,12 @@ variable on a bound and the other free, the moment falls short by
     effector's authority at its limit, x - x* its deviation from the preferred value),
 
 i.e. a relative shortfall of about (w_p / w_M) (M_ref / A)^2 times the share moved onto it.
-Default w_M / w_p = 1e6: at cruise this is <= ~1e-6 (nozzle compensating a 1 deg elevator) to
-~1e-5 (nozzle compensating a saturated 20 deg elevator) of Delta M -- far below the +-7.5 %
-uncertainty of c_e.  Larger ratios make the Hessian (condition ~ w_M / w_p) too ill-conditioned
-for OSQP: at 1e7 it began to stop with a wrong active set on a few of 10^4 random problems,
-at 1e6 none did (eps 1e-9).
+Default w_M / w_p = 1e6: at cruise this is up to ~1.5e-6 of Delta M (nozzle compensating a 1 deg
+elevator) or ~1e-5 (nozzle compensating a saturated 20 deg elevator) -- far below the +-7.5 %
+uncertainty of c_e; a ratio of 1e4 would give 1e-4..1e-3.  Larger ratios make the Hessian
+(condition ~ w_M / w_p) too ill-conditioned for OSQP: during development, at 1e7 OSQP began to
+stop with a wrong active set (errors up to 1e-3 rad) on a few of 10^4 random problems, at 1e6
+none did (eps 1e-9).  The exact solvers have no such limit.
 
 Zero authority (E or B at or below the :class:`~allocation.closed_form.AllocationGuards`
 thresholds, e.g. q_bar = 0 or engine off): that effector gives no moment in the model and its
@@ -70,10 +71,18 @@ Solvers
 -------
 * :class:`QPAllocator`: OSQP, one problem set up once (A = I_2, P upper-triangular dense
   2 x 2), each call only ``update`` + warm-started ``solve``.  A non-"solved" status gives the
-  safe command (clipped eq. (35), then clipped to the rate box) and counts a fallback.
+  safe command (clipped eq. (35), then clipped to the rate box) and counts a fallback.  OSQP's
+  polishing makes the solution exact once a bound is active; with no active bound OSQP skips it,
+  so the allocator does the empty-active-set polish itself (solves P v = -q and keeps it if
+  inside the box).  The result is clipped into the box: OSQP meets bounds only to eps.  On
+  3 x 10^4 random problems (flight values and zero authorities, 1/5/20 deg elevator limits,
+  previous deflections up to twice the limits) OSQP reached ``max_iter`` on 2 (fallback) and
+  agreed with the exact solution to <= 1e-9 rad on all others.
 * :func:`exact_allocation` (NumPy, vectorized) and :func:`exact_allocation_function` (CasADi
-  SX, code-generatable): the same QP solved exactly by enumerating active sets.  The compiled
-  Function is what a closed loop embeds (an OSQP solve from Python costs tens of microseconds).
+  SX, code-generatable): the same QP solved exactly by enumerating active sets (unconstrained
+  minimizer if inside; else the 4 edge minimizers, corners included, selected by the KKT sign
+  condition).  The compiled Function is what a closed loop embeds (an OSQP solve from Python
+  costs tens of microseconds).
 
 All three share the problem data code below (box, preferred split, scaling), written once for
 NumPy, CasADi and plain floats.
@@ -82,7 +91,7 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from functools import lru_cache
 from types import SimpleNamespace
 from typing import NamedTuple, Optional
@@ -114,8 +123,8 @@ class QPAllocatorSettings:
     thermally reduced elevator limit); raise the vehicle limit to widen them.
     """
 
-    elevator_rate_limit: float = _f(60.0 * DEG, "rad/s", "assumption: 60 deg/s, typical of large electro-hydraulic surface actuators; not in the paper. math.inf disables")
-    nozzle_rate_limit: float = _f(40.0 * DEG, "rad/s", "assumption: 40 deg/s, typical of thrust-vector actuators; not in the paper. math.inf disables")
+    elevator_rate_limit: float = _f(60.0 * DEG, "rad/s", "assumption: 60 deg/s, no value in the paper or [WS2000]; set the real actuator's rate. math.inf disables")
+    nozzle_rate_limit: float = _f(40.0 * DEG, "rad/s", "assumption: 40 deg/s, no value in the paper; set the real actuator's rate. math.inf disables")
     elevator_limit: Optional[float] = _f(None, "rad", "None -> VehicleParams.elevator_limit; a smaller value models e.g. a thermally reduced limit")
     nozzle_limit: Optional[float] = _f(None, "rad", "None -> VehicleParams.nozzle_limit")
     moment_weight: float = _f(1e6, "-", "design choice: w_M / w_p = 1e6 keeps the moment shortfall ~1e-6..1e-5 of Delta M and the Hessian solvable by OSQP (module docstring)")
@@ -124,6 +133,7 @@ class QPAllocatorSettings:
     eps_rel: float = _f(1e-9, "-", "OSQP relative tolerance")
     max_iter: int = _f(10_000, "-", "OSQP iteration limit; reaching it gives the fallback command")
     polish: bool = _f(True, "-", "OSQP solution polishing: exact solution once the active set is known")
+    scaled_termination: bool = _f(True, "-", "OSQP checks eps on the equilibrated problem: with unscaled checks the residual of the stiff (moment) direction sets the tolerance of the other variable, which stopped OSQP 1e-4 rad off with a 1 deg elevator limit and T = 0")
     suppress_solver_output: bool = _f(True, "-", "swallow what OSQP prints during solve ('Polishing not needed' even with verbose=False, osqp issue 785)")
     guards: AllocationGuards = _f(AllocationGuards(), "-", "zero-authority thresholds shared with allocation.closed_form")
 
@@ -142,7 +152,7 @@ class QPAllocatorSettings:
                 raise ValueError(f"QP allocator setting {name} must be a finite number > 0, got {v!r}")
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
             raise ValueError(f"QP allocator setting max_iter must be an integer >= 1, got {self.max_iter!r}")
-        for name in ("polish", "suppress_solver_output"):
+        for name in ("polish", "scaled_termination", "suppress_solver_output"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"QP allocator setting {name} must be True or False, got {getattr(self, name)!r}")
         if not isinstance(self.guards, AllocationGuards):
@@ -249,11 +259,6 @@ def _problem(ops, C: _Constants, delta_M, kappa, dynamic_pressure, thrust, delta
                     de_lo, de_hi, phi_lo, phi_hi, ops.sin(phi_lo), ops.sin(phi_hi))
 
 
-def _objective(C: _Constants, p: _Problem, de, s):
-    r = p.c1 * de + p.c2 * s - p.m
-    return C.wm * r * r + C.w1 * (de - p.de_star) ** 2 + C.w2 * (s - p.s_star) ** 2
-
-
 def _line_minimizers(C: _Constants, p: _Problem, de, s):
     """Minimizer of J in delta_e with s fixed, and in s with delta_e fixed (unconstrained 1-D)."""
     de_free = (C.wm * p.c1 * (p.m - p.c2 * s) + C.w1 * p.de_star) / (C.wm * p.c1 * p.c1 + C.w1)
@@ -266,8 +271,12 @@ def _enumerate(ops, C: _Constants, p: _Problem):
 
     * no bound active: the unconstrained minimizer, taken whenever it is inside the box;
     * one or two active: on each of the 4 edges J is a convex parabola in the free variable, so its
-      minimum over the edge is the 1-D minimizer clipped to the edge -- which is a corner when the
-      1-D minimizer lies outside (this covers the 4 corners); the smallest J of the 4 wins.
+      minimum over the edge is the 1-D minimizer clipped to the edge -- a corner when the 1-D
+      minimizer lies outside (this covers the 4 corners).  Such a candidate is the optimum iff the
+      KKT sign condition holds for the fixed variable: the minimizer of J in that variable, the other
+      one held, lies on or beyond its bound.  The candidate violating it least (0 for the optimum)
+      is taken.  Comparing objective values instead fails in floating point when the moment term
+      (w_M r^2, up to ~1e18 for a demand far beyond the authority) swamps the preference terms.
     """
     # Unconstrained minimizer, v* + W^-1 c w_M (m - c'v*) / (1 + w_M c'W^-1 c) (Sherman-Morrison);
     # equal to v* up to rounding whenever both authorities are nonzero.
@@ -277,24 +286,23 @@ def _enumerate(ops, C: _Constants, p: _Problem):
     s_u = p.s_star + gain * p.c2 / C.w2
     inside = ops.and_(ops.and_(de_u >= p.de_lo, de_u <= p.de_hi), ops.and_(s_u >= p.s_lo, s_u <= p.s_hi))
 
-    best_de, best_s, best_J = None, None, None
-    for de_fixed in (p.de_lo, p.de_hi):
+    candidates = []  # (delta_e, s, KKT violation as a fraction of the position limit)
+    for de_fixed, side in ((p.de_lo, 1.0), (p.de_hi, -1.0)):
         _, s_free = _line_minimizers(C, p, de_fixed, 0.0)
-        cand = (de_fixed, ops.fmin(ops.fmax(s_free, p.s_lo), p.s_hi))
-        best_de, best_s, best_J = _keep_better(ops, C, p, cand, best_de, best_s, best_J)
-    for s_fixed in (p.s_lo, p.s_hi):
+        s_c = ops.fmin(ops.fmax(s_free, p.s_lo), p.s_hi)
+        de_free, _ = _line_minimizers(C, p, 0.0, s_c)
+        candidates.append((de_fixed, s_c, ops.fmax(side * (de_free - de_fixed), 0.0) / C.de_max))
+    for s_fixed, side in ((p.s_lo, 1.0), (p.s_hi, -1.0)):
         de_free, _ = _line_minimizers(C, p, 0.0, s_fixed)
-        cand = (ops.fmin(ops.fmax(de_free, p.de_lo), p.de_hi), s_fixed)
-        best_de, best_s, best_J = _keep_better(ops, C, p, cand, best_de, best_s, best_J)
+        de_c = ops.fmin(ops.fmax(de_free, p.de_lo), p.de_hi)
+        _, s_free = _line_minimizers(C, p, de_c, 0.0)
+        candidates.append((de_c, s_fixed, ops.fmax(side * (s_free - s_fixed), 0.0) / C.s_max))
+    best_de, best_s, best_v = candidates[0]
+    for de_c, s_c, v in candidates[1:]:
+        better = v < best_v
+        best_de, best_s = ops.where(better, de_c, best_de), ops.where(better, s_c, best_s)
+        best_v = ops.where(better, v, best_v)
     return ops.where(inside, de_u, best_de), ops.where(inside, s_u, best_s)
-
-
-def _keep_better(ops, C, p, cand, best_de, best_s, best_J):
-    J = _objective(C, p, *cand)
-    if best_J is None:
-        return cand[0], cand[1], J
-    better = J < best_J
-    return ops.where(better, cand[0], best_de), ops.where(better, cand[1], best_s), ops.where(better, J, best_J)
 
 
 def _saturation_flags(ops, C: _Constants, p: _Problem, de, s):
@@ -515,7 +523,7 @@ class _NullWriter:
 
 _NULL = _NullWriter()
 _OSQP_SOLVED = osqp.SolverStatus.OSQP_SOLVED
-_POLISH_NO_ACTIVE_SET = 2  # OSQP_POLISH_NO_ACTIVE_SET_FOUND in osqp 1.x
+_POLISH_SUCCESS = 1  # OSQP_POLISH_SUCCESS in osqp 1.x (2: no active set found, -1: failed, 0: not performed)
 
 
 def _scalar(name: str, value, lo: float, hi: float, unit: str, lo_open: bool = False) -> float:
@@ -555,6 +563,11 @@ class QPAllocator:
     Not thread-safe: one OSQP workspace, and ``sys.stdout`` is swapped during each solve when
     ``settings.suppress_solver_output`` (OSQP 1.x prints "Polishing not needed ..." through
     Python's stdout even with ``verbose=False``, osqp issue 785).
+
+    Authorities many orders of magnitude apart (e.g. T l ~ 1e-6 N m, just above the zero-authority
+    guard, next to E de_max ~ 1e7 N m) make s* = kappa Delta M / (T l) huge and the QP too badly
+    scaled for OSQP; it then typically reaches ``max_iter`` and the fallback is returned.  Flight
+    values (T >= 1e3 N, q_bar >= 1e2 Pa) and exact zeros are fine; the exact solvers handle all.
     """
 
     def __init__(self, params: VehicleParams = VehicleParams(),
@@ -573,7 +586,8 @@ class QPAllocator:
         self.solver = osqp.OSQP()
         self.solver.setup(P=P, q=np.zeros(2), A=A, l=-np.ones(2), u=np.ones(2), verbose=False,
                           eps_abs=settings.eps_abs, eps_rel=settings.eps_rel, max_iter=settings.max_iter,
-                          polishing=settings.polish, warm_starting=True)  # osqp 1.x name of 'polish'
+                          polishing=settings.polish, scaled_termination=settings.scaled_termination,
+                          warm_starting=True)  # polishing: osqp 1.x name of 'polish'
 
     def allocate(self, delta_M, kappa, dynamic_pressure, thrust, delta_e_prev, phi_prev, dt) -> QPAllocationResult:
         """Solve one allocation QP (OSQP ``update`` + warm-started ``solve``).
@@ -639,10 +653,10 @@ class QPAllocator:
         ok = info.status_val == _OSQP_SOLVED and x is not None and math.isfinite(x[0]) and math.isfinite(x[1])
         if ok:
             de, s = float(x[0]), float(x[1])
-            if info.status_polish == _POLISH_NO_ACTIVE_SET:
-                # OSQP skips polishing when no bound is active, leaving ADMM's ~eps * cond(P) error in the
-                # weak direction.  Polishing with the empty active set is solving P v = -q; keep it if it
-                # is inside the box (it is whenever OSQP's active-set guess was right).
+            if info.status_polish != _POLISH_SUCCESS:
+                # OSQP skips polishing when it finds no active bound (and polishing may fail), leaving ADMM's
+                # ~eps * cond(P) error in the weak direction.  Polishing with the empty active set is solving
+                # P v = -q; when that point is inside the box it is the exact minimizer (J strictly convex).
                 det = P00 * P11 - P01 * P01
                 de_u, s_u = (-q0 * P11 + q1 * P01) / det, (-q1 * P00 + q0 * P01) / det
                 if p.de_lo <= de_u <= p.de_hi and p.s_lo <= s_u <= p.s_hi:

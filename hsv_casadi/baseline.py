@@ -122,7 +122,7 @@ def _build_baseline(x0: tuple, u0: tuple, controller: ControllerSettings, settin
                     params: VehicleParams, aero: AeroCoefficients) -> Controller:
     g = baseline_gains(x0, u0, settings, params, aero)
     dt = controller.dt
-    fe, layout = front_end(dt, [("baseline", 3)])
+    fe, layout = front_end(dt, [("baseline", 3)], controller.allocator)
     x, integ = fe.x, fe.parts["baseline"]
     V, alpha, gamma, q = x[0], x[2], x[3], x[4]
     theta = alpha + gamma
@@ -135,10 +135,13 @@ def _build_baseline(x0: tuple, u0: tuple, controller: ControllerSettings, settin
                           ca.logic_and(beta_c_raw <= params.throttle_min, e_V < 0))
     nxt = {"baseline": ca.vertcat(integ[0] + dt * ca.if_else(winding, 0.0, e_V), integ[1] + dt * e_gamma,
                                   integ[2] + dt * e_theta)}
-    step = back_end(fe, layout, nxt, beta_c_raw, theta_c, delta_M_c, [0.0] * 9, params, aero, "baseline_controller_step")
+    step = back_end(fe, layout, nxt, beta_c_raw, theta_c, delta_M_c, [0.0] * 9, controller, params, aero,
+                    "baseline_controller_step")
     x0s, u0s = ca.SX.sym("x0", 7), ca.SX.sym("u0", 3)
     k0, V0, gam0 = ca.SX.sym("kappa0"), ca.SX.sym("V0"), ca.SX.sym("gamma0")
-    init = ca.Function("baseline_controller_init", [x0s, u0s, k0, V0, gam0],
-                       [ca.vertcat(V0, V0, 0, gam0, gam0, 0, k0, k0, 0, 0, 0, 0)],  # integrators start empty
+    c0 = [V0, V0, 0, gam0, gam0, 0, k0, k0, 0, 0, 0, 0]  # integrators start empty
+    if controller.allocator == "qp":
+        c0 += [u0s[1], u0s[2]]  # previous deflections for the rate limits
+    init = ca.Function("baseline_controller_init", [x0s, u0s, k0, V0, gam0], [ca.vertcat(*c0)],
                        ["x0", "u0", "kappa0", "V0", "gamma0"], ["c0"])
     return Controller(controller, params, aero, step, dict(layout.slices), {}, init, "baseline")

@@ -44,8 +44,9 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
 
     scenario = SCENARIOS["paper-case2"]
     rows = []
-    for backend in backends:
-        options = SimulationOptions(backend=backend)
+    configs = [(b, "closed-form") for b in backends] + [(b, "qp") for b in backends]
+    for backend, allocator in configs:
+        options = SimulationOptions(backend=backend, allocator=allocator)
         simulate_scenario(scenario, options, progress=False)  # warm-up: code generation and compilation
         best = None
         for _ in range(max(1, repeats)):
@@ -55,7 +56,7 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
             if best is None or wall < best[0]:
                 best = (wall, res.runs[0].compute_time_s, res.runs[0].steps)
         wall, compute, steps = best
-        rows.append({"scenario": scenario.name, "backend": backend, "allocator": "closed-form",
+        rows.append({"scenario": scenario.name, "backend": backend, "allocator": allocator,
                      "simulated_s": scenario.duration, "steps": steps, "wall_time_s": wall,
                      "chunk_call_time_s": compute, "python_overhead_s": wall - compute,
                      "steps_per_s": steps / wall, "real_time_factor": scenario.duration / wall,

@@ -186,6 +186,9 @@ def cmd_simulate(args) -> int:
         print(f"  {m['label']:<36} {m['max_abs_V_error_mps']:>14.4g} {m['max_abs_gamma_error_deg']:>14.4g} "
               f"{m['gamma_error_pct_of_step']:>9.3g} {m['rms_V_error_mps']:>8.3g} {m['rms_gamma_error_deg']:>10.3g} "
               f"{sat:>19} {m['wall_time_s']:>7.2f}")
+    for m in result.metrics:
+        if m["status"] != "ok":
+            print(f"  DIVERGED ({m['label']}): {m['diverged']}")
     for p in paths.values():
         print(f"wrote {p}")
     return 0
@@ -227,6 +230,39 @@ def cmd_bench(args) -> int:
     report = run_benchmark(repeats=args.repeats, process=not args.no_process)
     print_report(report)
     print(f"wrote {save_report(report, args.out)}")
+    return 0
+
+
+def cmd_compare_allocation(args) -> int:
+    from allocation.compare import run_comparison
+    if not 0 < args.elevator_limit_deg <= 20:
+        raise CliError(f"--elevator-limit-deg must be in (0, 20] deg, got {args.elevator_limit_deg:g}")
+    res = run_comparison(args.out, args.elevator_limit_deg, args.seed, args.duration, progress=not args.quiet)
+    doc = res["document"]
+    if args.json:
+        print(json.dumps(doc))
+        return 0
+    print(f"Closed loop: {doc['description']}, seed {doc['seed']}")
+    print(f"  {'allocator':<12} {'status':<9} {'max|V-Vr|':>10} {'rms V':>8} {'max|g-gr|':>10} {'rms g':>8} "
+          f"{'max|dM err|':>12} {'rms dM err':>11} {'elev sat s':>10} {'noz sat s':>9} {'fallbacks':>9}")
+    for m in doc["runs"]:
+        print(f"  {m['allocator']:<12} {m['status']:<9} {m['max_abs_V_error_mps']:>10.4g} {m['rms_V_error_mps']:>8.3g} "
+              f"{m['max_abs_gamma_error_deg']:>10.4g} {m['rms_gamma_error_deg']:>8.3g} "
+              f"{m['max_abs_moment_error_Nm']:>12.4g} {m['rms_moment_error_Nm']:>11.4g} "
+              f"{m['saturated_elevator_time_s']:>10.1f} {m['saturated_nozzle_time_s']:>9.1f} "
+              f"{m['allocator_fallbacks']:>9d}")
+        if m["status"] != "ok":
+            print(f"    {m['diverged']}")
+    chk = doc["runs"][1]["osqp_cross_check"]
+    print(f"  OSQP on the QP run's {chk['problems']} recorded problems: max |d delta_e| = "
+          f"{chk['max_abs_delta_e_difference_rad']:.2e} rad, max |d phi| = {chk['max_abs_phi_difference_rad']:.2e} rad, "
+          f"{chk['osqp_fallbacks']} fallbacks")
+    print("Open loop (kappa = 0.3): share of the reachable demand each allocator meets")
+    for c in doc["open_loop_summary"]:
+        print(f"  h = {c['altitude_m'] / 1e3:4.0f} km, q_bar = {c['dynamic_pressure_Pa'] / 1e3:6.1f} kPa: closed form "
+              f"{100 * c['reachable_fraction_closed_form']:5.1f} %, QP {100 * c['reachable_fraction_qp']:5.1f} %")
+    for p in res["paths"].values():
+        print(f"wrote {p}")
     return 0
 
 
@@ -297,6 +333,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-process", action="store_true", help="skip the whole-process timing of hsv simulate")
     p.add_argument("--out", default="results/bench.json", metavar="FILE", help="JSON report")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("compare-allocation", help="closed-form kappa split vs constrained QP, open and closed loop")
+    p.add_argument("--out", default="results/compare-allocation", metavar="DIR", help="output folder")
+    p.add_argument("--elevator-limit-deg", type=float, default=0.5,
+                   help="thermally reduced elevator limit, deg (default 0.5)")
+    p.add_argument("--seed", type=int, default=1, help="uncertainty seed of both closed-loop runs (default 1)")
+    p.add_argument("--duration", type=float, default=800.0, help="closed-loop simulated time, s (default 800)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--json", action="store_true", help="print comparison.json to stdout")
+    p.set_defaults(func=cmd_compare_allocation)
 
     p = sub.add_parser("l1-check", help="check the L1-norm condition (18) of the pitch loop")
     p.add_argument("--L-chi", type=float, help="L_chi to check (default: the chi_hat projection bound)")

@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 
 from allocation.closed_form import closed_form_allocation_function, kappa_filter_step_function, kappa_filter_steady_state
+from allocation.qp import QPAllocatorSettings, exact_allocation_function
 from sims.references import reference_step_function
 
 from . import l1
@@ -127,6 +128,9 @@ class ControllerSettings:
     dt: float = _f(1e-3, "s", "assumption: 1 kHz; the pitch predictor/adaptation pair rings at ~270 rad/s (Gamma = 1.5e5)")
     norm: str = _f("truncated", "-", "||x_t||_Loo of (14): 'truncated' = sup over [0, t] (the book's definition) or 'instantaneous'")
     velocity_reference: str = _f("error", "-", "eq. (32): 'error' uses r = 0 for the error state V_e; 'literal' uses k_g V_r as printed")
+    allocator: str = _f("closed-form", "-", "'closed-form': eq. (35) clipped; 'qp': position- and rate-limited QP "
+                        "(allocation/qp.py), solved exactly in the step")
+    qp: QPAllocatorSettings = field(default_factory=QPAllocatorSettings)
     pitch: LoopDesign = field(default_factory=pitch_loop)
     flight_path: LoopDesign = field(default_factory=flight_path_loop)
     velocity: LoopDesign = field(default_factory=velocity_loop)
@@ -138,6 +142,8 @@ class ControllerSettings:
             raise ValueError(f"norm must be 'truncated' or 'instantaneous', got {self.norm!r}")
         if self.velocity_reference not in ("error", "literal"):
             raise ValueError(f"velocity_reference must be 'error' or 'literal', got {self.velocity_reference!r}")
+        if self.allocator not in ("closed-form", "qp"):
+            raise ValueError(f"allocator must be 'closed-form' or 'qp', got {self.allocator!r}")
 
 
 class _Layout:
@@ -228,6 +234,7 @@ AUX_NAMES: tuple[str, ...] = (
     "delta_e_unclipped", "sin_phi_unclipped", "sat_throttle", "sat_elevator", "sat_nozzle",
     "pitch.omega", "pitch.chi", "pitch.sigma", "flight_path.omega", "flight_path.chi", "flight_path.sigma",
     "velocity.omega", "velocity.chi", "velocity.sigma", "model_dynamic_pressure", "model_thrust",
+    "allocated_moment", "delta_e_prev", "phi_prev",
 )
 
 
@@ -316,9 +323,12 @@ class FrontEnd:
     kappa_f: ca.SX
 
 
-def front_end(dt: float, loop_parts: list) -> tuple:
-    """Controller inputs and the shared filters; ``loop_parts`` are the (name, size) of the loop states."""
-    layout = _Layout([("ref", 6), ("kappa", 3)] + loop_parts)
+def front_end(dt: float, loop_parts: list, allocator: str = "closed-form") -> tuple:
+    """Controller inputs and the shared filters; ``loop_parts`` are the (name, size) of the loop states.
+
+    The QP allocator adds the previous deflections [delta_e, phi] (its rate limits) as state ``alloc_prev``.
+    """
+    layout = _Layout([("ref", 6), ("kappa", 3)] + loop_parts + ([("alloc_prev", 2)] if allocator == "qp" else []))
     c = ca.SX.sym("c", layout.size)
     x = ca.SX.sym("x", 7)
     V_c, gamma_c, kappa_c = ca.SX.sym("V_c"), ca.SX.sym("gamma_c"), ca.SX.sym("kappa_c")
@@ -332,17 +342,28 @@ def front_end(dt: float, loop_parts: list) -> tuple:
 
 
 def back_end(fe: FrontEnd, layout: "_Layout", nxt: dict, beta_c_raw, theta_c, delta_M_c, estimates: list,
-             params: VehicleParams, aero: AeroCoefficients, name: str) -> ca.Function:
-    """Throttle clipping and the allocation (34)-(35), then the step Function with the common signature."""
+             settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients, name: str) -> ca.Function:
+    """Throttle clipping and the allocation (34)-(35) or QP, then the step Function with the common signature."""
     V, h = fe.x[0], fe.x[1]
     beta_c = ca.fmin(ca.fmax(beta_c_raw, params.throttle_min), params.throttle_max)
     sat_throttle = ca.if_else(beta_c != beta_c_raw, 1.0, 0.0)
     qbar_model = 0.5 * air_density(h, params) * V**2
     thrust_model = qbar_model * params.reference_area * thrust_coefficient(beta_c, aero)
+    delta_M = params.pitch_inertia * delta_M_c  # (34)
     de, phi, de_raw, sphi_raw, sat_e, sat_n = closed_form_allocation_function(params)(
-        params.pitch_inertia * delta_M_c, fe.kappa_f, qbar_model, thrust_model)  # (34), (35)
+        delta_M, fe.kappa_f, qbar_model, thrust_model)  # (35)
+    if settings.allocator == "qp":
+        prev = fe.parts["alloc_prev"]
+        de, phi, _, sat_e, sat_n = exact_allocation_function(params, settings.qp)(
+            delta_M, fe.kappa_f, qbar_model, thrust_model, prev[0], prev[1], settings.dt)
+        nxt = {**nxt, "alloc_prev": ca.vertcat(de, phi)}
+    else:
+        prev = ca.vertcat(de, phi)  # the closed form keeps no rate state: log the command itself
+    allocated = (qbar_model * params.reference_area * params.mean_chord * params.elevator_coefficient * de
+                 + thrust_model * params.nozzle_arm * ca.sin(phi))  # the allocator's model of eq. (2)
     aux = ca.vertcat(fe.V_r, fe.V_r_dot, fe.gamma_r, fe.gamma_r_dot, theta_c, delta_M_c, fe.kappa_f, beta_c_raw,
-                     de_raw, sphi_raw, sat_throttle, sat_e, sat_n, *estimates, qbar_model, thrust_model)
+                     de_raw, sphi_raw, sat_throttle, sat_e, sat_n, *estimates, qbar_model, thrust_model, allocated,
+                     prev[0], prev[1])
     return ca.Function(name, [fe.c, fe.x, fe.V_c, fe.gamma_c, fe.kappa_c],
                        [layout.join({**fe.nxt, **nxt}), ca.vertcat(beta_c, de, phi), aux],
                        ["c", "x", "V_c", "gamma_c", "kappa_c"], ["c_next", "u", "aux"])
@@ -352,7 +373,7 @@ def back_end(fe: FrontEnd, layout: "_Layout", nxt: dict, beta_c_raw, theta_c, de
 def _build_controller(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients) -> Controller:
     dt = settings.dt
     loops = {lp.name: loop_step(lp, dt, settings.norm) for lp in (settings.velocity, settings.flight_path, settings.pitch)}
-    fe, layout = front_end(dt, [(name, ls.step.size1_in(0)) for name, ls in loops.items()])
+    fe, layout = front_end(dt, [(name, ls.step.size1_in(0)) for name, ls in loops.items()], settings.allocator)
     s, x = fe.parts, fe.x
     V, alpha, gamma, q = x[0], x[2], x[3], x[4]
     nxt = {}
@@ -364,7 +385,8 @@ def _build_controller(settings: ControllerSettings, params: VehicleParams, aero:
     for name in ("pitch", "flight_path", "velocity"):
         sl = loops[name].layout
         estimates += [nxt[name][sl[k]] for k in ("omega", "chi", "sigma")]
-    step = back_end(fe, layout, nxt, beta_c_raw, theta_c, delta_M_c, estimates, params, aero, "l1_controller_step")
+    step = back_end(fe, layout, nxt, beta_c_raw, theta_c, delta_M_c, estimates, settings, params, aero,
+                    "l1_controller_step")
     flat = dict(layout.slices)
     for name, ls in loops.items():  # also expose "pitch.omega" etc. as absolute slices
         base = layout.slices[name].start
@@ -423,7 +445,8 @@ def _l1_init_function(ctrl: Controller) -> ca.Function:
         vals = {"x_hat": xm, "omega": omega, "chi": 0.0, "sigma": eta - omega * u_trim, "z": z,
                 "norm": ca.mmax(ca.fabs(xm))}
         parts[name] = ca.vertcat(*[vals[k] for k in ls])
-    c0 = ca.vertcat(*[parts[k] for k in ("ref", "kappa", "velocity", "flight_path", "pitch")])
+    parts["alloc_prev"] = u0[1:3]
+    c0 = ca.vertcat(*[parts[k] for k in ctrl.layout if "." not in k])
     return ca.Function("l1_controller_init", [x0, u0, kappa0, V0, gamma0], [c0],
                        ["x0", "u0", "kappa0", "V0", "gamma0"], ["c0"])
 

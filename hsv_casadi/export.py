@@ -62,6 +62,7 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
         Vehicle constants.
     """
     from allocation.closed_form import closed_form_allocation_function
+    from allocation.qp import exact_allocation_function
     from sims.closed_loop import plant_step_function
     from sims.scenarios import SCENARIOS
     from trim import trim
@@ -73,7 +74,7 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
     plant_step = plant_step_function(params, aero, settings.dt, 1)
     _generate("hsv_plant", [model.dynamics, plant_step], out)
     _generate("hsv_controller", [ctrl.step, init_function(ctrl)], out)
-    _generate("hsv_allocation", [closed_form_allocation_function(params)], out)
+    _generate("hsv_allocation", [closed_form_allocation_function(params), exact_allocation_function(params)], out)
 
     scenario = SCENARIOS["paper-case2"]
     sched = scenario.runs[0]
@@ -147,6 +148,12 @@ int hsv_plant_step(const double x[HSV_NX], const double u[HSV_NU], const double 
    out = {{delta_e, phi, delta_e_unclipped, sin_phi_unclipped, saturated_elevator, saturated_nozzle}}. */
 int hsv_allocate(double delta_M, double kappa, double dynamic_pressure, double thrust, double out[6]);
 
+/* Constrained allocation (the QP of allocation/qp.py, solved exactly by active-set enumeration):
+   position limits +-20 deg / +-15 deg and rate limits 60 deg/s / 40 deg/s from the previous
+   deflections over dt (s).  out = {{delta_e, phi, achieved_moment, saturated_elevator, saturated_nozzle}}. */
+int hsv_allocate_qp(double delta_M, double kappa, double dynamic_pressure, double thrust, double delta_e_prev,
+                    double phi_prev, double dt, double out[5]);
+
 #endif
 """
 
@@ -202,6 +209,14 @@ int hsv_allocate(double delta_M, double kappa, double dynamic_pressure, double t
              (arg_[0] = &delta_M, arg_[1] = &kappa, arg_[2] = &dynamic_pressure, arg_[3] = &thrust),
              (res_[0] = out, res_[1] = out + 1, res_[2] = out + 2, res_[3] = out + 3, res_[4] = out + 4,
               res_[5] = out + 5));
+}}
+
+int hsv_allocate_qp(double delta_M, double kappa, double dynamic_pressure, double thrust, double delta_e_prev,
+                    double phi_prev, double dt, double out[5]) {{
+    HSV_CALL(qp_allocation_exact,
+             (arg_[0] = &delta_M, arg_[1] = &kappa, arg_[2] = &dynamic_pressure, arg_[3] = &thrust,
+              arg_[4] = &delta_e_prev, arg_[5] = &phi_prev, arg_[6] = &dt),
+             (res_[0] = out, res_[1] = out + 1, res_[2] = out + 2, res_[3] = out + 3, res_[4] = out + 4));
 }}
 """.replace("{{", "{").replace("}}", "}")
 
@@ -307,6 +322,7 @@ SI units and radians everywhere. Sample period `HSV_DT` = {dt} s ({rate} Hz).
 | `hsv_plant_dynamics(x, u, p, xdot)` | x[7], u[3], p[5] Table 1 multipliers (1 = nominal); out xdot[7] | eqs. (1)-(5) |
 | `hsv_plant_step(x, u, p, x_next)` | as above; out x after `HSV_DT` | classical RK4 with u, p held |
 | `hsv_allocate(delta_M, kappa, dynamic_pressure, thrust, out)` | N m, -, Pa, N; out[6] = (delta_e, phi, delta_e_unclipped, sin_phi_unclipped, saturated_elevator, saturated_nozzle) | eq. (35), clipped to +-20 deg / +-15 deg |
+| `hsv_allocate_qp(delta_M, kappa, dynamic_pressure, thrust, delta_e_prev, phi_prev, dt, out)` | as above, plus the previous deflections (rad) and the step (s); out[5] = (delta_e, phi, achieved_moment, saturated_elevator, saturated_nozzle) | position- and rate-limited QP, exact |
 
 The controller state has `HSV_NC` = {nc} doubles: the reference filters (38)-(41) and kappa filter
 (36)-(37), then the velocity, flight-path and pitch loops (predictor, estimates omega, chi, sigma,

@@ -98,6 +98,9 @@ class _Accumulator:
     t_max_gamma_err: float = 0.0
     sum_V_err2: float = 0.0
     sum_gamma_err2: float = 0.0
+    max_moment_err: float = 0.0  # |allocated - demanded| control moment, N m (allocator's model)
+    sum_moment_err2: float = 0.0
+    max_moment_demand: float = 0.0
 
     def update(self, t, V_err, gamma_err):
         i, j = int(np.argmax(np.abs(V_err))), int(np.argmax(np.abs(gamma_err)))
@@ -108,6 +111,13 @@ class _Accumulator:
         self.sum_V_err2 += float(V_err @ V_err)
         self.sum_gamma_err2 += float(gamma_err @ gamma_err)
         self.n += len(t)
+
+    def update_moment(self, demanded, allocated):
+        err = allocated - demanded
+        if err.size:
+            self.max_moment_err = max(self.max_moment_err, float(np.max(np.abs(err))))
+            self.max_moment_demand = max(self.max_moment_demand, float(np.max(np.abs(demanded))))
+        self.sum_moment_err2 += float(err @ err)
 
 
 @dataclass
@@ -126,6 +136,7 @@ class RunResult:
     steps: int
     wall_time_s: float
     compute_time_s: float = 0.0  # of which inside the compiled/VM chunk calls
+    diverged: Optional[str] = None  # why and when the run stopped early, if it did
 
 
 # Physical envelope beyond which a run is declared diverged (the model and its fits mean nothing there).
@@ -134,7 +145,8 @@ DIVERGENCE_LIMITS = {"V": (500.0, 12000.0), "h": (0.0, 100000.0), "alpha": (-0.6
 
 def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[[int, int], np.ndarray],
                     n_steps: int, *, chunk: int = 5000, log_every: int = 50, substeps: int = 1,
-                    backend: str = "compiled", progress: Optional[Callable[[int, int], None]] = None) -> RunResult:
+                    backend: str = "compiled", on_divergence: str = "raise",
+                    progress: Optional[Callable[[int, int], None]] = None) -> RunResult:
     """Run ``n_steps`` closed-loop steps from ``X0``.
 
     Parameters
@@ -155,6 +167,9 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
         RK4 steps per controller period.
     backend : str
         ``"compiled"`` (generated C, default) or ``"vm"`` (CasADi virtual machine, for debugging).
+    on_divergence : str
+        ``"raise"``: raise :class:`SimulationDiverged`; ``"stop"``: return the history up to the
+        last good step with :attr:`RunResult.diverged` saying when and where.
     progress : callable(done, total), optional
         Called after each chunk.
     """
@@ -178,6 +193,7 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
     maxima = {n: -math.inf for n in ("beta_c", "delta_e", "phi")}
     sat = {n: 0 for n in ("sat_throttle", "sat_elevator", "sat_nozzle")}
     t_start = time.perf_counter()
+    diverged = None
     compute = 0.0
     done = 0
     while done < n_steps:
@@ -191,9 +207,19 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
         evaluate()
         compute += time.perf_counter() - t0
         Xs, OUT = X_buf.T[:, :m].copy(), OUT_buf.T[:, :m].copy()
-        _check_finite(Xs, OUT, done, dt)
+        failure = _first_failure(Xs, OUT, done, dt)
+        if failure is not None:
+            if on_divergence == "raise":
+                raise SimulationDiverged(failure[1])
+            diverged = failure[1]
+            m = failure[0]  # keep the good steps before the failure
+            Xs, OUT, W = Xs[:, :m], OUT[:, :m], W[:, :m]
+            n_steps = done + m
+            if m == 0:
+                break
         t_out = (done + np.arange(m)) * dt  # outputs are at the start of each period
         acc.update(t_out, np.r_[X[0], Xs[0, :-1]] - OUT[idx["V_r"]], np.r_[X[3], Xs[3, :-1]] - OUT[idx["gamma_r"]])
+        acc.update_moment(controller.params.pitch_inertia * OUT[idx["delta_M_c"]], OUT[idx["allocated_moment"]])
         for n in minima:
             minima[n] = min(minima[n], float(OUT[idx[n]].min()))
             maxima[n] = max(maxima[n], float(OUT[idx[n]].max()))
@@ -227,24 +253,27 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
         history[n] = Wh[i]
     history["V_error"] = history["V"] - history["V_r"]
     history["gamma_error"] = history["gamma"] - history["gamma_r"]
-    return RunResult(t_out, history, acc, minima, maxima, sat, n_steps, wall, compute)
+    return RunResult(t_out, history, acc, minima, maxima, sat, n_steps, wall, compute, diverged)
 
 
-def _check_finite(Xs: np.ndarray, OUT: np.ndarray, done: int, dt: float) -> None:
+def _first_failure(Xs: np.ndarray, OUT: np.ndarray, done: int, dt: float):
+    """(index, message) of the first step whose result is NaN/inf or outside the envelope, else None."""
     bad = ~np.isfinite(Xs[:NX])
     for i, name in enumerate(STATE_NAMES):
         lo, hi = DIVERGENCE_LIMITS.get(name, (-math.inf, math.inf))
-        bad[i] |= (Xs[i] < lo) | (Xs[i] > hi)
-    if bad.any():
-        k = int(np.argmax(bad.any(axis=0)))
+        with np.errstate(invalid="ignore"):
+            bad[i] |= (Xs[i] < lo) | (Xs[i] > hi)
+    bad_state = bad.any(axis=0)
+    bad_ctrl = ~(np.isfinite(Xs[NX:]).all(axis=0) & np.isfinite(OUT).all(axis=0))
+    if not (bad_state.any() or bad_ctrl.any()):
+        return None
+    k = int(np.argmax(bad_state | bad_ctrl))
+    where = f"simulation stopped at t = {(done + k + 1) * dt:.4f} s (step {done + k + 1}): "
+    if bad_state[k]:
         names = [STATE_NAMES[i] for i in np.flatnonzero(bad[:, k])]
         values = ", ".join(f"{n} = {Xs[STATE_NAMES.index(n), k]:.6g}" for n in names)
-        raise SimulationDiverged(f"simulation stopped at t = {(done + k + 1) * dt:.4f} s (step {done + k + 1}): "
-                                 f"{values} is NaN/inf or outside the model's envelope {DIVERGENCE_LIMITS}")
-    if not np.isfinite(Xs[NX:]).all() or not np.isfinite(OUT).all():
-        k = int(np.argmax(~(np.isfinite(Xs[NX:]).all(axis=0) & np.isfinite(OUT).all(axis=0))))
-        raise SimulationDiverged(f"simulation stopped at t = {(done + k + 1) * dt:.4f} s (step {done + k + 1}): "
-                                 "the controller state or output became NaN/inf")
+        return k, where + f"{values} is NaN/inf or outside the model's envelope {DIVERGENCE_LIMITS}"
+    return k, where + "the controller state or output became NaN/inf"
 
 
 def text_progress(label: str) -> Callable[[int, int], None]:

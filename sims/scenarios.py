@@ -12,6 +12,7 @@ scenario), or with all multipliers at 1 (``nominal``).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -148,10 +149,11 @@ def controller_for(point, options: SimulationOptions):
     options : SimulationOptions
         ``controller_kind``, controller settings and vehicle.
     """
+    settings = dataclasses.replace(options.controller, allocator=options.allocator)
     if options.controller_kind == "baseline":
         from hsv_casadi.baseline import build_baseline
-        return build_baseline(point.x, point.u, options.controller, params=options.params, aero=options.aero)
-    return build_controller(options.controller, options.params, options.aero)
+        return build_baseline(point.x, point.u, settings, params=options.params, aero=options.aero)
+    return build_controller(settings, options.params, options.aero)
 
 
 def uncertainty_realization(duration: float, options: SimulationOptions):
@@ -178,8 +180,6 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
     progress : bool
         Show a progress bar on stderr.
     """
-    if options.allocator != "closed-form":
-        raise NotImplementedError("the QP allocator is not wired in yet")
     dt = options.controller.dt
     n_steps = int(round(scenario.duration / dt))
     t_u, p_u = uncertainty_realization(scenario.duration, options)
@@ -199,7 +199,7 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         label = f"{scenario.name} run {i + 1}/{len(scenario.runs)} ({schedule.label})"
         result = run_closed_loop(ctrl, X0, exogenous, n_steps, chunk=options.chunk,
                                  log_every=max(1, int(round(options.log_interval / dt))),
-                                 substeps=options.substeps, backend=options.backend,
+                                 substeps=options.substeps, backend=options.backend, on_divergence="stop",
                                  progress=text_progress(label) if progress else None)
         runs.append(result)
         metrics.append(run_metrics(result, schedule, scenario, options))
@@ -207,7 +207,19 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
 
 
 def run_metrics(run: RunResult, schedule: KappaSchedule, scenario: Scenario, options: SimulationOptions) -> dict:
-    """The numbers quoted for one run (SI, except the ``_deg`` keys)."""
+    """The numbers quoted for one run (SI, except the ``_deg`` keys).
+
+    Parameters
+    ----------
+    run : RunResult
+        The closed-loop run (possibly stopped early: ``status`` is then ``"diverged"``).
+    schedule : KappaSchedule
+        Its allocation schedule.
+    scenario : Scenario
+        Supplies the step sizes the percentages refer to.
+    options : SimulationOptions
+        Supplies the controller period.
+    """
     s = run.stats
     ref = scenario.reference
     largest_gamma_step = max(abs(x) for x in ref.gamma_step_sizes)
@@ -218,17 +230,26 @@ def run_metrics(run: RunResult, schedule: KappaSchedule, scenario: Scenario, opt
             "initial": schedule.initial, "step_times_s": list(schedule.step_times),
             "step_sizes": list(schedule.step_sizes)},
         "label": schedule.label,
+        "status": "diverged" if run.diverged else "ok",
+        "diverged": run.diverged,
         "max_abs_V_error_mps": s.max_V_err, "t_max_abs_V_error_s": s.t_max_V_err,
         "max_abs_gamma_error_deg": deg(s.max_gamma_err), "t_max_abs_gamma_error_s": s.t_max_gamma_err,
         "gamma_error_pct_of_step": 100.0 * s.max_gamma_err / largest_gamma_step,
         "V_error_pct_of_step": 100.0 * s.max_V_err / largest_V_step,
-        "rms_V_error_mps": math.sqrt(s.sum_V_err2 / s.n), "rms_gamma_error_deg": deg(math.sqrt(s.sum_gamma_err2 / s.n)),
+        "rms_V_error_mps": math.sqrt(s.sum_V_err2 / max(s.n, 1)),
+        "rms_gamma_error_deg": deg(math.sqrt(s.sum_gamma_err2 / max(s.n, 1))),
         "beta_c_min": run.minima["beta_c"], "beta_c_max": run.maxima["beta_c"],
         "delta_e_min_deg": deg(run.minima["delta_e"]), "delta_e_max_deg": deg(run.maxima["delta_e"]),
         "phi_min_deg": deg(run.minima["phi"]), "phi_max_deg": deg(run.maxima["phi"]),
+        "max_abs_moment_error_Nm": s.max_moment_err,
+        "rms_moment_error_Nm": math.sqrt(s.sum_moment_err2 / max(s.n, 1)),
+        "max_abs_moment_demand_Nm": s.max_moment_demand,
         "saturated_throttle_samples": run.saturation_counts["sat_throttle"],
         "saturated_elevator_samples": run.saturation_counts["sat_elevator"],
         "saturated_nozzle_samples": run.saturation_counts["sat_nozzle"],
+        "saturated_elevator_time_s": run.saturation_counts["sat_elevator"] * options.controller.dt,
+        "saturated_nozzle_time_s": run.saturation_counts["sat_nozzle"] * options.controller.dt,
+        "allocator": options.allocator, "allocator_fallbacks": 0,  # the embedded exact QP cannot fail
         "samples": run.steps, "wall_time_s": run.wall_time_s,
     }
 

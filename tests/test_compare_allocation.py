@@ -1,0 +1,58 @@
+"""QP allocator in the closed loop, and hsv compare-allocation."""
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from allocation.compare import open_loop_sweep
+from allocation.qp import QPAllocatorSettings
+from hsv_casadi.cli import main
+from hsv_casadi.controller import ControllerSettings
+from hsv_casadi.params import VehicleParams
+from sims import SCENARIOS, SimulationOptions, simulate_scenario
+
+
+@pytest.mark.parametrize("wide", [False, True])
+def test_unbinding_qp_gives_the_closed_form_closed_loop(wide):
+    sc = dataclasses.replace(SCENARIOS["paper-case2"], duration=300.0)
+    kw = {}
+    if wide:  # limits so wide that nothing can bind
+        kw = dict(params=VehicleParams(elevator_limit=1.5, nozzle_limit=1.5),
+                  controller=ControllerSettings(qp=QPAllocatorSettings(elevator_rate_limit=float("inf"),
+                                                                       nozzle_rate_limit=float("inf"))))
+    cf = simulate_scenario(sc, SimulationOptions(seed=4, allocator="closed-form", **kw), progress=False).runs[0].history
+    qp = simulate_scenario(sc, SimulationOptions(seed=4, allocator="qp", **kw), progress=False).runs[0].history
+    for k in ("V_error", "gamma_error"):
+        assert np.max(np.abs(cf[k] - qp[k])) <= 1e-6 * np.max(np.abs(cf[k]))
+    assert qp["sat_elevator"].sum() == qp["sat_nozzle"].sum() == 0
+
+
+def test_open_loop_sweep_qp_meets_every_reachable_demand():
+    res = open_loop_sweep(0.5 * np.pi / 180, n=61)
+    qbar = [c["dynamic_pressure_Pa"] for c in res["conditions"]]
+    assert qbar == sorted(qbar, reverse=True)  # from high to low dynamic pressure
+    for c in res["conditions"]:
+        assert c["reachable_fraction_qp"] == 1.0
+        assert c["reachable_fraction_closed_form"] < 0.5 and c["closed_form_falls_short_where_qp_meets"] > 0
+        d, m = np.array(c["demand_Nm"]), np.array(c["qp_moment_Nm"])
+        assert np.all(np.diff(m) >= -1e-9 * c["authority_Nm"])  # monotonic in the demand
+        assert np.all(np.abs(c["qp_delta_e"]) <= 0.5 * np.pi / 180 + 1e-15)
+
+
+def test_compare_allocation_cli(capsys, tmp_path):
+    code = main(["compare-allocation", "--out", str(tmp_path), "--duration", "200", "--quiet", "--json"])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    runs = {r["allocator"]: r for r in doc["runs"]}
+    assert runs["closed-form"]["status"] == "diverged"  # the clipped split loses the pitch axis
+    assert runs["qp"]["status"] == "ok" and runs["qp"]["max_abs_gamma_error_deg"] < 0.2
+    assert runs["qp"]["saturated_elevator_time_s"] > 20  # 41 s of 200 s on the reduced limit; the nozzle takes over
+    assert runs["qp"]["max_abs_moment_error_Nm"] < 1e-5 * runs["qp"]["max_abs_moment_demand_Nm"]
+    chk = runs["qp"]["osqp_cross_check"]
+    assert chk["max_abs_delta_e_difference_rad"] <= 1e-6 and chk["max_abs_phi_difference_rad"] <= 1e-6
+    metrics_keys = set(simulate_scenario(dataclasses.replace(SCENARIOS["paper-case2"], duration=1.0),
+                                         SimulationOptions(nominal=True), progress=False).metrics[0])
+    assert metrics_keys <= set(runs["qp"]) and metrics_keys <= set(runs["closed-form"])
+    for f in ("comparison.json", "open_loop.json", "open_loop.png", "closed_loop.png"):
+        assert (tmp_path / f).stat().st_size > 0
