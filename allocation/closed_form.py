@@ -30,7 +30,7 @@ whole input history at once (a log-depth prefix scan; no Python loop per time st
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
@@ -39,10 +39,9 @@ from scipy.linalg import expm
 
 from hsv_casadi.errors import InputRangeError
 from hsv_casadi.params import VehicleParams
+from hsv_casadi.params import sourced as _f
 
 
-def _f(value: float, unit: str, source: str):
-    return field(default=value, metadata={"unit": unit, "source": source})
 
 
 # --------------------------------------------------------------------------------------

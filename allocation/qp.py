@@ -91,7 +91,7 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from types import SimpleNamespace
 from typing import NamedTuple, Optional
@@ -105,13 +105,12 @@ from hsv_casadi.errors import InputRangeError
 from hsv_casadi.params import DEG, VehicleParams
 
 from .closed_form import AllocationGuards, _check_array, closed_form_allocation_function
+from hsv_casadi.params import sourced as _f
 
 __all__ = ["QPAllocationResult", "QPAllocator", "QPAllocatorSettings", "ExactAllocationResult", "exact_allocation",
            "exact_allocation_function"]
 
 
-def _f(value, unit: str, source: str):
-    return field(default=value, metadata={"unit": unit, "source": source})
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ this is what a fixed-gain design gives when the vehicle climbs away from its des
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
@@ -28,12 +28,11 @@ import numpy as np
 
 from .controller import Controller, ControllerSettings, back_end, front_end
 from .linearize import jacobian_function
-from .model import air_density, thrust_coefficient, vehicle_model
+from .model import thrust_coefficient, vehicle_model
 from .params import AeroCoefficients, VehicleParams
+from .params import sourced as _f
 
 
-def _f(value, unit: str, source: str):
-    return field(default=value, metadata={"unit": unit, "source": source})
 
 
 @dataclass(frozen=True)

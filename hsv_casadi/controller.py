@@ -42,10 +42,9 @@ from sims.references import reference_step_function
 from . import l1
 from .model import air_density, thrust_coefficient
 from .params import AeroCoefficients, VehicleParams
+from .params import sourced as _f
 
 
-def _f(value, unit: str, source: str):
-    return field(default=value, metadata={"unit": unit, "source": source})
 
 
 @dataclass(frozen=True)

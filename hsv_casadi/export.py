@@ -15,7 +15,6 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
 
 from .controller import AUX_NAMES, ControllerSettings, build_controller, init_function
 from .model import INPUT_NAMES, STATE_NAMES, vehicle_model

@@ -28,8 +28,12 @@ SLUG = 14.593902937206364  # kg  (= lbf s^2/ft = 0.45359237 * 9.80665 / 0.3048)
 DEG = math.pi / 180.0  # rad
 
 
-def _f(value: float, unit: str, source: str):
+def sourced(value, unit: str, source: str):
+    """A dataclass field with a default and its ``unit`` and ``source`` metadata (see :func:`describe`)."""
     return field(default=value, metadata={"unit": unit, "source": source})
+
+
+_f = sourced
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,8 @@ from __future__ import annotations
 import argparse
 import base64
 import dataclasses
+import functools
+import hashlib
 import io
 import json
 import math
@@ -278,6 +280,27 @@ def _jsonable(x):
     return x
 
 
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """Hash of the simulation code this process runs: the project's Python sources and the CasADi version.
+
+    Stored with each run (outside the deterministic record) so that a resume can warn when
+    the saved runs were made by different code.
+    """
+    import hsv_casadi
+    import allocation
+    import trim
+    h = hashlib.sha256()
+    for pkg in (hsv_casadi, allocation, trim, sys.modules[__package__]):
+        root = Path(pkg.__file__).parent
+        for f in sorted(root.glob("*.py")):
+            h.update(f"{pkg.__name__}/{f.name}\0".encode())
+            h.update(f.read_bytes())
+    import casadi
+    h.update(casadi.__version__.encode())
+    return h.hexdigest()[:16]
+
+
 def error_envelopes(history: dict, n_windows: int) -> dict:
     """|V − V_r| (m/s) and |γ − γ_r| (deg) of one history, decimated to 1 Hz by 1-s maxima, float32.
 
@@ -306,10 +329,12 @@ def run_one(spec: CampaignSpec, run_id: str) -> dict:
 
     Keys: ``id``, ``kind`` ("seed" or "corner"), ``seed`` / ``corner`` (the other is None),
     ``corner_multipliers`` (corners only), ``status`` ("ok" or "diverged"), ``message`` and
-    ``diverged_at_s`` (divergence only), ``metrics`` (one dict per kappa run of the scenario,
-    the names of ``metrics.json`` without ``wall_time_s``; empty if diverged), ``reproduce``
-    (an ``hsv simulate`` command), then, outside the deterministic record, ``envelopes``
-    (:func:`error_envelopes`; NaN if diverged; the worst over kappa runs) and ``timing``.
+    ``diverged_at_s`` (divergence only: when and where, from :class:`SimulationDiverged` or
+    from the metrics of a run stopped early), ``metrics`` (one dict per kappa run of the
+    scenario, the names of ``metrics.json`` without ``wall_time_s``; empty if the simulation
+    raised), ``reproduce`` (an ``hsv simulate`` command), then, outside the deterministic
+    record, ``envelopes`` (:func:`error_envelopes`, the worst over kappa runs; NaN where
+    nothing was simulated) and ``timing``.
 
     Parameters
     ----------
@@ -334,22 +359,29 @@ def run_one(spec: CampaignSpec, run_id: str) -> dict:
         except SimulationDiverged as err:
             result, message = None, str(err)
     elapsed = time.perf_counter() - t0
-    if result is None:
-        m = _DIVERGED_AT.search(message)
-        record.update(status="diverged", message=message, diverged_at_s=float(m.group(1)) if m else None, metrics=[])
+    if result is None:  # simulate_scenario raised: no metrics, no history
+        record.update(status="diverged", message=message, metrics=[])
         wall = []
     else:
         metrics = [_jsonable({k: v for k, v in mt.items() if k != "wall_time_s"}) for mt in result.metrics]
-        record.update(status="ok", message=None, diverged_at_s=None, metrics=metrics)
+        # A run stopped early reports it in its metrics ("status"/"diverged", kept up to the divergence).
+        stopped = [(mt.get("label", ""), mt.get("diverged") or "diverged") for mt in metrics
+                   if mt.get("status", "ok") != "ok" or mt.get("diverged")]
+        message = None
+        if stopped:
+            message = stopped[0][1] if len(metrics) == 1 else "; ".join(f"{lb}: {msg}" for lb, msg in stopped)
+        record.update(status="diverged" if stopped else "ok", message=message, metrics=metrics)
         wall = [float(mt.get("wall_time_s", math.nan)) for mt in result.metrics]
         for run in result.runs:
-            env = error_envelopes(run.history, n)
+            env = error_envelopes(run.history, n)  # NaN in the windows after a divergence
             for k in ENVELOPE_NAMES:
                 envelopes[k] = np.fmax(envelopes[k], env[k])
+    at = _DIVERGED_AT.search(message) if message else None
+    record["diverged_at_s"] = float(at.group(1)) if at else None
     record["reproduce"] = spec.reproduce_command(run_id)
     record["envelopes"] = envelopes
     record["timing"] = {"elapsed_s": elapsed, "simulation_wall_time_s": wall,
-                        "worker": f"{socket.gethostname()}:{os.getpid()}"}
+                        "worker": f"{socket.gethostname()}:{os.getpid()}", "code": code_fingerprint()}
     return record
 
 
@@ -740,11 +772,16 @@ def campaign_figures(campaign: Campaign) -> dict:
             ax.plot(te, med, drawstyle="steps-post", color=color, lw=1.2, label=f"{label}: median")
         ax.set_ylabel(ylabel)
         ax.set_title(tag, loc="left", fontsize=10)
+        if ax.get_lines():
+            ax.set_yscale("log")  # the errors span orders of magnitude between steps and across runs
+            top = float(np.nanmax(np.asarray(env, dtype=float)[campaign.is_ok]))
+            if np.isfinite(top) and top > 0:
+                ax.set_ylim(bottom=max(ax.get_ylim()[0], 1e-5 * top))  # converged corners reach 1e-10
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
     if axes[0].get_legend_handles_labels()[0]:
-        axes[0].legend(fontsize=8, loc="upper right")
-    fig.suptitle(f"{title}: tracking-error envelope (1-s maxima)")
+        axes[0].legend(fontsize=7, loc="upper left", ncol=2)
+    fig.suptitle(f"{title}\ntracking-error envelope (maxima over 1-s windows)", fontsize=11)
     figs["envelope"] = fig
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
@@ -753,7 +790,12 @@ def campaign_figures(campaign: Campaign) -> dict:
         values = campaign.scalar(name)
         finite = values[np.isfinite(values)]
         if finite.size:
-            edges = np.histogram_bin_edges(finite, bins=min(30, max(5, int(math.sqrt(finite.size)) * 2)))
+            bins = min(30, max(5, int(math.sqrt(finite.size)) * 2))
+            wide = finite.min() > 0 and finite.max() > 30 * finite.min()  # e.g. corners far out: log bins
+            edges = (np.geomspace(finite.min(), finite.max(), bins + 1) if wide
+                     else np.histogram_bin_edges(finite, bins=bins))
+            if wide:
+                ax.set_xscale("log")
             for (label, mask, n_all), color in zip(_groups(campaign), colors):
                 if mask.any():
                     ax.hist(values[mask], bins=edges, color=color, alpha=0.6, label=f"{label} ({int(mask.sum())})")
@@ -764,7 +806,8 @@ def campaign_figures(campaign: Campaign) -> dict:
         ax.set_ylabel("runs [-]")
         ax.grid(alpha=0.3)
     n_div = campaign.aggregates["diverged"]["count"]
-    fig.suptitle(f"{title}: peak tracking errors" + (f" ({n_div} diverged runs not shown)" if n_div else ""))
+    fig.suptitle(f"{title}: peak tracking errors" + (f" ({n_div} diverged runs not shown)" if n_div else ""),
+                 fontsize=11)
     figs["error_histograms"] = fig
     return figs
 
@@ -962,6 +1005,11 @@ def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", worker
             saved[rid] = s
     pending = [rid for rid in ids if rid not in saved]
     skipped = [rid for rid in ids if rid in saved]
+    stale = [rid for rid in skipped if saved[rid]["timing"].get("code", code_fingerprint()) != code_fingerprint()]
+    if stale:
+        print(f"hsv montecarlo: warning: {len(stale)} saved runs (e.g. {stale[0]}) were made by different code "
+              f"than this one (fingerprint {code_fingerprint()}); delete {out / 'runs'} to recompute them",
+              file=sys.stderr)
     n_workers = 1 if executor == "local" and len(pending) <= 1 else min(workers or os.cpu_count() or 1, max(1, len(pending)))
     warm = 0.0
     computed = []
@@ -989,7 +1037,8 @@ def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", worker
     figures = plot_campaign(campaign, out) if plots else {}
     wall = time.perf_counter() - t_start
     timing = {"executor": executor, "scheduler": scheduler, "workers": n_workers if executor == "local" else None,
-              "runs": len(ids), "computed": len(computed), "skipped": len(skipped), "warm_up_s": warm,
+              "runs": len(ids), "computed": len(computed), "skipped": len(skipped), "stale_code": stale,
+              "code": code_fingerprint(), "warm_up_s": warm,
               "session_wall_time_s": wall,
               "runs_per_s": len(computed) / wall if computed and wall > 0 else None,
               "per_run": {rid: timings.get(rid, {}) for rid in ids}}
@@ -1002,13 +1051,15 @@ def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", worker
 # ---------------------------------------------------------------------------------------------- summary and CLI
 
 
-def format_summary(campaign: Campaign) -> str:
+def format_summary(campaign: Campaign, max_failing: int = 20) -> str:
     """A readable summary table of a campaign (percentiles, counts, failing runs).
 
     Parameters
     ----------
     campaign : Campaign
         From :func:`load_campaign`.
+    max_failing : int
+        List at most this many failing runs (the rest are counted).
     """
     a, s = campaign.aggregates, campaign.spec
     seeds = f"seeds {s.seed}..{s.seed + s.runs - 1}" if s.runs else "no random runs"
@@ -1040,10 +1091,12 @@ def format_summary(campaign: Campaign) -> str:
     if a["thresholds"]:
         lines.append("  thresholds: " + ", ".join(f"{k} <= {v:g}" for k, v in a["thresholds"].items()))
     lines.append(f"  failing runs: {len(a['failing_runs'])}")
-    for f in a["failing_runs"]:
+    for f in a["failing_runs"][:max_failing]:
         who = f"seed {f['seed']}" if f["kind"] == "seed" else f"corner {f['corner']}"
         lines.append(f"    {f['id']} ({who}): {'; '.join(f['reasons'])}")
         lines.append(f"      reproduce: {f['reproduce']}")
+    if len(a["failing_runs"]) > max_failing:
+        lines.append(f"    ... and {len(a['failing_runs']) - max_failing} more (all are in the aggregate JSON, --json)")
     return "\n".join(lines)
 
 

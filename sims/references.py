@@ -13,7 +13,7 @@ not a multiple of dt takes effect at the next sample.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
@@ -23,10 +23,9 @@ from allocation.closed_form import cascade_filter_state_space, check_dt, simulat
 from hsv_casadi.errors import InputRangeError
 from hsv_casadi.params import DEG
 from hsv_casadi.validation import FLIGHT_PATH_RANGE, SPEED_RANGE, check_scalar
+from hsv_casadi.params import sourced as _f
 
 
-def _f(value, unit: str, source: str):
-    return field(default=value, metadata={"unit": unit, "source": source})
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
@@ -33,12 +33,11 @@ from scipy.signal import lfilter
 from hsv_casadi.errors import InputRangeError
 from hsv_casadi.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
 from sims.references import time_grid
+from hsv_casadi.params import sourced as _f
 
 NP = len(UNCERTAINTY_NAMES)
 
 
-def _f(value, unit: str, source: str):
-    return field(default=value, metadata={"unit": unit, "source": source})
 
 
 @dataclass(frozen=True)

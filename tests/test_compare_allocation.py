@@ -35,7 +35,7 @@ def test_open_loop_sweep_qp_meets_every_reachable_demand():
     for c in res["conditions"]:
         assert c["reachable_fraction_qp"] == 1.0
         assert c["reachable_fraction_closed_form"] < 0.5 and c["closed_form_falls_short_where_qp_meets"] > 0
-        d, m = np.array(c["demand_Nm"]), np.array(c["qp_moment_Nm"])
+        m = np.array(c["qp_moment_Nm"])
         assert np.all(np.diff(m) >= -1e-9 * c["authority_Nm"])  # monotonic in the demand
         assert np.all(np.abs(c["qp_delta_e"]) <= 0.5 * np.pi / 180 + 1e-15)
 

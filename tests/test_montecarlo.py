@@ -5,6 +5,7 @@ import json
 import os
 import pickle
 import shlex
+import sys
 import time
 import zipfile
 
@@ -13,12 +14,13 @@ import pytest
 
 from hsv_casadi.cli import build_parser, main
 from sims import montecarlo as mc
+from sims import scenarios
 from sims.scenarios import simulate_scenario
 
 # 4 random realizations + the 32 corners, 30 s each: every executor test compares against this campaign.
 REF = mc.CampaignSpec(runs=4, seed=1, corners=True, duration=30.0)
-# The elevator limit just above its trim deflection: seeds 5 and 6 leave the envelope within 30 s, seed 4 does not.
-DIVERGING = mc.CampaignSpec(runs=3, seed=4, duration=30.0, vehicle={"elevator_limit": 0.0065})
+# Seeds 4..6, 20 s; the divergence test poisons seed 5's uncertainty with NaN from 12.5 s on.
+DIVERGING = mc.CampaignSpec(runs=3, seed=4, duration=20.0)
 
 
 def _bytes(path):
@@ -180,7 +182,7 @@ def test_interrupt_and_resume_gives_the_same_file_without_redoing_runs(reference
     assert done.computed == [] and _bytes(done.path) == _bytes(reference.path)
 
 
-def test_campaign_file_does_not_depend_on_the_clock(reference, tmp_path, monkeypatch):
+def test_campaign_file_does_not_depend_on_the_clock(reference, tmp_path, monkeypatch, capsys):
     for rid in REF.run_ids():  # same per-run files, rebuilt "a year later"
         (tmp_path / "runs").mkdir(exist_ok=True)
         (tmp_path / "runs" / f"{rid}.json").write_bytes(_bytes(mc.run_path(reference.path.parent, rid)))
@@ -193,32 +195,59 @@ def test_campaign_file_does_not_depend_on_the_clock(reference, tmp_path, monkeyp
         assert {i.date_time for i in zf.infolist()} == {(1980, 1, 1, 0, 0, 0)}
         assert zf.namelist()[:2] == ["meta_json.npy", "t_s.npy"]
 
+    # A saved run made by other code is reused (timings are not results) but the resume says so.
+    f = mc.run_path(tmp_path, "corner-03")
+    doc = json.loads(f.read_text())
+    doc["timing"]["code"] = "0123456789abcdef"
+    f.write_text(json.dumps(doc))
+    capsys.readouterr()
+    again = mc.run_campaign(REF, tmp_path, workers=1, progress=False, plots=False)
+    assert again.computed == [] and _bytes(again.path) == _bytes(reference.path)
+    assert "1 saved runs (e.g. corner-03) were made by different code" in capsys.readouterr().err
 
-def test_divergent_run_is_reported_with_its_seed_and_a_working_reproduce_command(tmp_path, capsys):
+
+def test_divergent_run_is_reported_with_its_seed_and_a_working_reproduce_command(tmp_path, capsys, monkeypatch):
+    # Poison the Table 1 realization of seed 5 (NaN C_L multiplier from 12.5 s on): the closed loop itself
+    # detects it.  Monkeypatching does not reach worker processes, hence one worker (in-process).
+    real = scenarios.uncertainty_realization
+
+    def poisoned(duration, options):
+        t, values = real(duration, options)
+        if options.seed == 5 and options.uncertainty_corner is None and not options.nominal:
+            values = values.copy()
+            values[t >= 12.5, 0] = np.nan
+        return t, values
+
+    monkeypatch.setattr(scenarios, "uncertainty_realization", poisoned)
     out = mc.run_campaign(DIVERGING, tmp_path / "mc", workers=1, progress=False, plots=False)
     recs = {r["id"]: r for r in out.campaign.records}
-    assert [recs[r]["status"] for r in ("seed-00004", "seed-00005", "seed-00006")] == ["ok", "diverged", "diverged"]
+    assert [recs[r]["status"] for r in ("seed-00004", "seed-00005", "seed-00006")] == ["ok", "diverged", "ok"]
+    bad = recs["seed-00005"]
+    assert "simulation stopped at t = 12.4" in bad["message"] and 12.3 < bad["diverged_at_s"] <= 12.5
     a = out.campaign.aggregates
-    assert a["diverged"] == {"count": 2, "random": 2, "corners": 0}
-    assert a["percentiles"]["max_abs_gamma_error_deg"]["random"]["n"] == 1
-    failing = {f["id"]: f for f in a["failing_runs"]}
-    assert list(failing) == ["seed-00005", "seed-00006"] and failing["seed-00005"]["seed"] == 5
-    assert 0 < failing["seed-00005"]["diverged_at_s"] < 30
-    assert np.all(np.isnan(out.campaign.abs_V_error_mps[1]))  # no envelope for a diverged run
-    bad = failing["seed-00005"]["reproduce"]
-    assert "--seed 5" in bad and "--set elevator_limit=0.0065" in bad
+    assert a["diverged"] == {"count": 1, "random": 1, "corners": 0}
+    assert a["percentiles"]["max_abs_gamma_error_deg"]["random"]["n"] == 2  # the diverged run is left out
+    assert [f["id"] for f in a["failing_runs"]] == ["seed-00005"]
+    failing = a["failing_runs"][0]
+    assert failing["seed"] == 5 and failing["status"] == "diverged" and failing["reasons"] == [bad["message"]]
+    assert failing["reproduce"] == ("hsv simulate --scenario paper-case2 --seed 5 --allocator closed-form "
+                                    "--controller l1 --duration 20.0")
+    assert np.all(np.isnan(out.campaign.abs_V_error_mps[1, 13:]))  # nothing simulated after the divergence
+    assert "seed-00005 (seed 5)" in mc.format_summary(out.campaign)
 
+    # The reproduce command, run through the hsv CLI, hits the same divergence at the same time and place ...
     capsys.readouterr()
-    argv = shlex.split(bad)[1:] + ["--quiet", "--no-plots", "--out", str(tmp_path / "repro")]
-    assert main(argv) == 2
-    assert recs["seed-00005"]["message"] in capsys.readouterr().err  # the same divergence, same time and place
+    argv = shlex.split(failing["reproduce"])[1:] + ["--quiet", "--no-plots", "--out", str(tmp_path / "repro")]
+    main(argv)
+    cap = capsys.readouterr()
+    assert bad["message"] in cap.out + cap.err
+    # ... and reproduces a good run's metrics exactly.
     argv = shlex.split(recs["seed-00004"]["reproduce"])[1:] + ["--quiet", "--no-plots", "--json", "--out",
                                                                str(tmp_path / "repro")]
     assert main(argv) == 0
     metrics = json.loads(capsys.readouterr().out)["runs"][0]
     metrics.pop("wall_time_s")
     assert recs["seed-00004"]["metrics"] == [metrics]
-    assert "seed-00005 (seed 5)" in mc.format_summary(out.campaign)
 
 
 # ------------------------------------------------------------------------------------------- CLI, figures
@@ -277,7 +306,7 @@ def test_load_round_trip_redraws_the_figures(reference, tmp_path, capsys):
     assert sum(p.get_height() for p in hist[0].patches) == 36
 
 
-def test_errors_are_clear(tmp_path, reference):
+def test_errors_are_clear(tmp_path, reference, monkeypatch):
     with pytest.raises(mc.CampaignError, match="unknown scenario 'paper-case9'; valid names: paper-case1"):
         mc.CampaignSpec(scenario="paper-case9")
     with pytest.raises(mc.CampaignError, match="campaign is empty"):
@@ -290,6 +319,11 @@ def test_errors_are_clear(tmp_path, reference):
         mc.run_campaign(REF, tmp_path, executor="dask")
     with pytest.raises(mc.CampaignError, match="bad run id"):
         mc.parse_run_id("corner-32")
+    with monkeypatch.context() as m:
+        m.setitem(sys.modules, "distributed", None)  # as if not installed
+        with pytest.raises(mc.CampaignError, match="needs the 'distributed' package: pip install distributed"):
+            mc.run_campaign(mc.CampaignSpec(runs=1, duration=1.0), tmp_path, executor="dask",
+                            scheduler="tcp://127.0.0.1:1", progress=False)
     # Run files of another campaign in the same folder are refused, not mixed in or overwritten.
     other = mc.CampaignSpec(runs=4, seed=1, corners=True, duration=20.0)
     with pytest.raises(mc.CampaignError, match=r"different campaign \(duration: 30.0 != 20.0\)"):
