@@ -26,7 +26,7 @@ def machine() -> dict:
             "platform": platform.platform()}
 
 
-def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool = True) -> dict:
+def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool = True, campaign_runs: int = 0) -> dict:
     """Time ``paper-case2`` (800 s of flight) per backend; best of ``repeats`` after a warm-up run.
 
     Parameters
@@ -37,6 +37,9 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
         ``"compiled"`` and/or ``"vm"``.
     process : bool
         Also time the whole process of ``hsv simulate --no-plots``.
+    campaign_runs : int
+        If > 0, also time a ``paper-case2`` Monte Carlo campaign of this many runs on a local pool
+        of all cores and extrapolate to 1000 runs (target: <= 15 min on 2 cores).
     """
     from sims.closed_loop import closed_loop_function, plant_step_function
     from sims.scenarios import SCENARIOS, SimulationOptions, simulate_scenario
@@ -67,6 +70,16 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
            "controller_step_instructions": ctrl.step.n_instructions(),
            "plant_rk4_instructions": plant_step_function(ctrl.params, ctrl.aero, ctrl.settings.dt, 1).n_instructions()}
     out = {"machine": machine(), "runs": rows, "operation_counts": ops}
+    if campaign_runs > 0:
+        import tempfile
+        from sims.montecarlo import CampaignSpec, run_campaign
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            run_campaign(CampaignSpec(runs=campaign_runs, seed=1), tmp, workers=os.cpu_count(), progress=False,
+                         plots=False)
+            wall = time.perf_counter() - t0
+        out["campaign"] = {"runs": campaign_runs, "workers": os.cpu_count(), "wall_time_s": wall,
+                           "extrapolated_1000_runs_s": wall / campaign_runs * 1000}
     if process:
         cmd = [sys.executable, "-m", "hsv_casadi.cli", "simulate", "--no-plots", "--quiet", "--out",
                str(Path(os.environ.get("TMPDIR", "/tmp")) / "hsv-bench-simulate")]
@@ -92,6 +105,10 @@ def print_report(report: dict) -> None:
     ops = report["operation_counts"]
     print(f"  operations per step: closed loop {ops['closed_loop_step_instructions']}, controller "
           f"{ops['controller_step_instructions']}, plant RK4 {ops['plant_rk4_instructions']}")
+    if "campaign" in report:
+        c = report["campaign"]
+        print(f"  campaign: {c['runs']} runs on {c['workers']} workers in {c['wall_time_s']:.1f} s "
+              f"-> 1000 runs ~ {c['extrapolated_1000_runs_s'] / 60:.1f} min")
     if "process" in report:
         print(f"  whole process, {report['process']['command']}: {report['process']['wall_time_s']:.2f} s")
 

@@ -227,7 +227,7 @@ def cmd_export_c(args) -> int:
 
 def cmd_bench(args) -> int:
     from .bench import print_report, run_benchmark, save_report
-    report = run_benchmark(repeats=args.repeats, process=not args.no_process)
+    report = run_benchmark(repeats=args.repeats, process=not args.no_process, campaign_runs=args.campaign_runs)
     print_report(report)
     print(f"wrote {save_report(report, args.out)}")
     return 0
@@ -331,6 +331,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="time the paper-case2 closed loop on each backend")
     p.add_argument("--repeats", type=int, default=3, help="timed runs per configuration (default 3)")
     p.add_argument("--no-process", action="store_true", help="skip the whole-process timing of hsv simulate")
+    p.add_argument("--campaign-runs", type=int, default=0, metavar="N",
+                   help="also time an N-run Monte Carlo campaign and extrapolate to 1000 runs (default: skip)")
     p.add_argument("--out", default="results/bench.json", metavar="FILE", help="JSON report")
     p.set_defaults(func=cmd_bench)
 
@@ -348,6 +350,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--L-chi", type=float, help="L_chi to check (default: the chi_hat projection bound)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)
+
+    from sims.montecarlo import add_montecarlo_parser, cmd_montecarlo
+    add_montecarlo_parser(sub).set_defaults(func=cmd_montecarlo)
     return parser
 
 

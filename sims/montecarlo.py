@@ -61,9 +61,8 @@ import numpy as np
 from hsv_casadi.errors import HsvError
 from hsv_casadi.params import UNCERTAINTY_NAMES, VehicleParams, field_names
 
-from .closed_loop import SimulationDiverged
-from .scenarios import SCENARIOS, SimulationOptions, simulate_scenario
-from .uncertainty import corners as table1_corners
+# The simulation modules (CasADi graphs, SciPy) are imported where used, so that registering the
+# ``hsv montecarlo`` parser costs nothing for the other subcommands.
 
 #: Format tag of the per-run files and of the aggregated file.
 RUN_FORMAT = "hsv-montecarlo-run/1"
@@ -128,6 +127,7 @@ class CampaignSpec:
     vehicle: tuple = ()
 
     def __post_init__(self) -> None:
+        from .scenarios import SCENARIOS
         if self.scenario not in SCENARIOS:
             raise CampaignError(f"unknown scenario {self.scenario!r}; valid names: {', '.join(SCENARIOS)}")
         for name in ("runs", "seed"):
@@ -166,6 +166,7 @@ class CampaignSpec:
 
     def scenario_object(self):
         """The :class:`sims.scenarios.Scenario`, with the duration override applied."""
+        from .scenarios import SCENARIOS
         sc = SCENARIOS[self.scenario]
         return sc if self.duration is None else dataclasses.replace(sc, duration=self.duration)
 
@@ -179,8 +180,9 @@ class CampaignSpec:
         """Number of 1-s envelope windows."""
         return max(1, int(math.ceil(self.effective_duration / ENVELOPE_WINDOW_S - 1e-9)))
 
-    def options(self, kind: str, number: int) -> SimulationOptions:
+    def options(self, kind: str, number: int):
         """The :class:`~sims.scenarios.SimulationOptions` of one run (``kind`` "seed" or "corner")."""
+        from .scenarios import SimulationOptions
         try:
             params = VehicleParams().replace(**dict(self.vehicle))
             common = dict(allocator=self.allocator, controller_kind=self.controller_kind, backend=self.backend,
@@ -343,6 +345,10 @@ def run_one(spec: CampaignSpec, run_id: str) -> dict:
     run_id : str
         ``seed-SSSSS`` or ``corner-KK`` (see :meth:`CampaignSpec.run_ids`).
     """
+    from .closed_loop import SimulationDiverged
+    from .scenarios import simulate_scenario
+    from .uncertainty import corners as table1_corners
+
     kind, number = parse_run_id(run_id)
     options = spec.options(kind, number)
     scenario = spec.scenario_object()
@@ -395,9 +401,12 @@ def warm_up(spec: CampaignSpec) -> float:
     spec : CampaignSpec
         The campaign (its vehicle, allocator, controller and backend select the compiled code).
     """
+    from .closed_loop import SimulationDiverged
+    from .scenarios import simulate_scenario
+
     t0 = time.perf_counter()
     options = dataclasses.replace(spec.options("seed", spec.seed), nominal=True)
-    short = dataclasses.replace(SCENARIOS[spec.scenario], duration=10 * options.controller.dt)
+    short = dataclasses.replace(spec.scenario_object(), duration=10 * options.controller.dt)
     with _RUN_LOCK:
         try:
             simulate_scenario(short, options, progress=False)
@@ -859,9 +868,7 @@ def _local_results(spec: CampaignSpec, ids: list, workers: int) -> Iterator[dict
 def _result(fut, rid):
     try:
         return fut.result()
-    except (SimulationDiverged, KeyboardInterrupt):  # pragma: no cover - run_one catches divergence
-        raise
-    except NotImplementedError:
+    except (KeyboardInterrupt, NotImplementedError):
         raise
     except Exception as err:
         raise CampaignError(f"run {rid} failed: {type(err).__name__}: {err}") from err
@@ -955,6 +962,17 @@ class CampaignOutcome:
     wall_time_s: float = 0.0
 
 
+def _check_executor(executor: str, workers: Optional[int], scheduler: Optional[str]) -> None:
+    if executor not in ("local", "dask"):
+        raise CampaignError(f"executor must be 'local' or 'dask', got {executor!r}")
+    if executor == "dask" and not scheduler:
+        raise CampaignError("executor 'dask' needs the scheduler address (--scheduler ADDRESS)")
+    if executor == "local" and scheduler:
+        raise CampaignError("--scheduler is only used with --executor dask")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise CampaignError(f"workers must be an integer >= 1, got {workers!r}")
+
+
 def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", workers: Optional[int] = None,
                  scheduler: Optional[str] = None, thresholds: Optional[dict] = None, progress: bool = True,
                  plots: bool = True, on_result: Optional[Callable[[dict], None]] = None) -> CampaignOutcome:
@@ -985,14 +1003,7 @@ def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", worker
     on_result : callable(dict), optional
         Called with each new :func:`run_one` result after its file is saved.
     """
-    if executor not in ("local", "dask"):
-        raise CampaignError(f"executor must be 'local' or 'dask', got {executor!r}")
-    if executor == "dask" and not scheduler:
-        raise CampaignError("executor 'dask' needs the scheduler address (--scheduler ADDRESS)")
-    if executor == "local" and scheduler:
-        raise CampaignError("--scheduler is only used with --executor dask")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise CampaignError(f"workers must be an integer >= 1, got {workers!r}")
+    _check_executor(executor, workers, scheduler)
     th = _check_thresholds(thresholds)
     t_start = time.perf_counter()
     out = Path(out_dir)
@@ -1126,7 +1137,8 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("montecarlo", help="Monte Carlo robustness campaign over the Table 1 uncertainty",
                               description="Run N seeded realizations of the Table 1 uncertainty (seeds S..S+N-1) and "
                               "optionally the 32 box corners; resume an interrupted campaign by rerunning the command.")
-    p.add_argument("--scenario", choices=tuple(SCENARIOS), default="paper-case2", help="scenario (default paper-case2)")
+    p.add_argument("--scenario", default="paper-case2",
+                   help="a name in sims.scenarios.SCENARIOS: paper-case1, paper-case2 (default)")
     p.add_argument("--runs", type=int, default=100, help="random realizations N (default 100)")
     p.add_argument("--seed", type=int, default=1, help="base seed S: realization i uses seed S+i (default 1)")
     p.add_argument("--corners", action="store_true", help="also run the 32 constant corners of the Table 1 box")
@@ -1170,6 +1182,7 @@ def cmd_montecarlo(args) -> int:
                             allocator=args.allocator, controller_kind=args.controller, duration=args.duration,
                             backend=args.backend, vehicle=_parse_vehicle(args.set))
         out = Path(args.out or f"results/montecarlo-{spec.scenario}")
+        _check_executor(args.executor, args.workers, args.scheduler)
         if not args.quiet:
             print(f"hsv montecarlo: {len(spec.run_ids())} runs of {spec.scenario} into {out} "
                   f"({args.executor}{'' if args.executor == 'local' else ' ' + str(args.scheduler)})", file=sys.stderr)

@@ -68,6 +68,16 @@ def test_trim_with_flight_path_angle_and_uncertainty():
     _assert_is_trim(t)
 
 
+@pytest.mark.parametrize("V, h, gamma_deg, kappa", [(4000.0, 30000.0, -1.5, 0.25), (5500.0, 40000.0, 2.0, 0.8),
+                                                    (3000.0, 25000.0, -3.0, 1.0)])
+def test_climbing_and_descending_trims_meet_the_kappa_split(V, h, gamma_deg, kappa):
+    t = trim(V, h, math.radians(gamma_deg), kappa)
+    assert t.residual <= RESIDUAL_TOLERANCE
+    nozzle = t.thrust * VehicleParams().nozzle_arm * math.sin(t.phi)
+    assert nozzle == pytest.approx(kappa * t.control_moment, rel=1e-12)
+    _assert_is_trim(t)
+
+
 @pytest.mark.parametrize("kwargs, reason", [
     (dict(V=2000.0, h=45000.0), "throttle"),
     (dict(params=VehicleParams(elevator_limit=math.radians(0.2))), "elevator_limit"),
@@ -83,7 +93,7 @@ def test_infeasible_requests_name_their_cause(kwargs, reason):
 
 
 @pytest.mark.parametrize("kwargs, name", [
-    (dict(h=-1.0), "h"), (dict(V=float("nan")), "V"), (dict(kappa=1.2), "kappa"), (dict(kappa=-0.1), "kappa"),
+    (dict(h=-1.0), "h"), (dict(V=float("nan")), "V"), (dict(V=0.0), "V"), (dict(V=-5.0), "V"), (dict(kappa=1.2), "kappa"), (dict(kappa=-0.1), "kappa"),
     (dict(fix_elevator=1.0), "fix_elevator"), (dict(gamma=2.0), "gamma"),
     (dict(uncertainty=[1, 1, float("nan"), 1, 1]), "uncertainty"),
 ])
