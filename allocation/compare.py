@@ -225,6 +225,8 @@ def run_comparison(out_dir, elevator_limit_deg: float = 0.5, seed: int = 1, dura
     for allocator, res in closed["results"].items():
         m = dict(res.metrics[0])
         m["allocator"] = allocator
+        # The embedded exact QP has no failure mode; OSQP's fallbacks are counted on the recorded problems.
+        m["allocator_fallbacks"] = check["osqp_fallbacks"] if allocator == "qp" else 0
         if allocator == "qp":
             m["osqp_cross_check"] = check
         entries.append(m)

@@ -26,7 +26,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .controller import Controller, ControllerSettings, back_end, front_end
+from .controller import Controller, ControllerSettings, actuate, assemble, front_end
 from .linearize import jacobian_function
 from .model import thrust_coefficient, vehicle_model
 from .params import AeroCoefficients, VehicleParams
@@ -134,8 +134,8 @@ def _build_baseline(x0: tuple, u0: tuple, controller: ControllerSettings, settin
                           ca.logic_and(beta_c_raw <= params.throttle_min, e_V < 0))
     nxt = {"baseline": ca.vertcat(integ[0] + dt * ca.if_else(winding, 0.0, e_V), integ[1] + dt * e_gamma,
                                   integ[2] + dt * e_theta)}
-    step = back_end(fe, layout, nxt, beta_c_raw, theta_c, delta_M_c, [0.0] * 9, controller, params, aero,
-                    "baseline_controller_step")
+    act = actuate(fe, beta_c_raw, delta_M_c, controller, params, aero)
+    step = assemble(fe, layout, nxt, act, beta_c_raw, theta_c, delta_M_c, [0.0] * 9, "baseline_controller_step")
     x0s, u0s = ca.SX.sym("x0", 7), ca.SX.sym("u0", 3)
     k0, V0, gam0 = ca.SX.sym("kappa0"), ca.SX.sym("V0"), ca.SX.sym("gamma0")
     c0 = [V0, V0, 0, gam0, gam0, 0, k0, k0, 0, 0, 0, 0]  # integrators start empty

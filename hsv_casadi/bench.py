@@ -45,6 +45,8 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     from sims.scenarios import SCENARIOS, SimulationOptions, simulate_scenario
     from hsv_casadi.controller import build_controller
 
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
     scenario = SCENARIOS["paper-case2"]
     rows = []
     configs = [(b, "closed-form") for b in backends] + [(b, "qp") for b in backends]

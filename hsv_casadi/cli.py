@@ -156,11 +156,14 @@ def cmd_simulate(args) -> int:
 
     params = _parse_set(args.set)
     scenario = SCENARIOS[args.scenario]
+    if not (1 <= args.substeps <= 100):
+        raise CliError(f"--substeps must be in [1, 100], got {args.substeps}")
     if args.duration is not None:
         if not 0 < args.duration <= 1e5:
             raise CliError(f"--duration must be in (0, 1e5] s, got {args.duration:g}")
         scenario = dataclasses.replace(scenario, duration=args.duration)
-    settings = ControllerSettings(dt=args.dt, norm=args.norm, velocity_reference=args.velocity_reference)
+    settings = ControllerSettings(dt=args.dt, norm=args.norm, velocity_reference=args.velocity_reference,
+                                  adaptation_input=args.adaptation_input)
     options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings, substeps=args.substeps,
                                 params=params, backend=args.backend, allocator=args.allocator,
                                 controller_kind=args.controller, uncertainty_corner=args.corner)
@@ -237,6 +240,8 @@ def cmd_compare_allocation(args) -> int:
     from allocation.compare import run_comparison
     if not 0 < args.elevator_limit_deg <= 20:
         raise CliError(f"--elevator-limit-deg must be in (0, 20] deg, got {args.elevator_limit_deg:g}")
+    if not 1.0 <= args.duration <= 1e5:
+        raise CliError(f"--duration must be in [1, 1e5] s, got {args.duration:g}")
     res = run_comparison(args.out, args.elevator_limit_deg, args.seed, args.duration, progress=not args.quiet)
     doc = res["document"]
     if args.json:
@@ -244,13 +249,12 @@ def cmd_compare_allocation(args) -> int:
         return 0
     print(f"Closed loop: {doc['description']}, seed {doc['seed']}")
     print(f"  {'allocator':<12} {'status':<9} {'max|V-Vr|':>10} {'rms V':>8} {'max|g-gr|':>10} {'rms g':>8} "
-          f"{'max|dM err|':>12} {'rms dM err':>11} {'elev sat s':>10} {'noz sat s':>9} {'fallbacks':>9}")
+          f"{'max|dM err|':>12} {'rms dM err':>11} {'elev sat s':>10} {'noz sat s':>9}")
     for m in doc["runs"]:
         print(f"  {m['allocator']:<12} {m['status']:<9} {m['max_abs_V_error_mps']:>10.4g} {m['rms_V_error_mps']:>8.3g} "
               f"{m['max_abs_gamma_error_deg']:>10.4g} {m['rms_gamma_error_deg']:>8.3g} "
               f"{m['max_abs_moment_error_Nm']:>12.4g} {m['rms_moment_error_Nm']:>11.4g} "
-              f"{m['saturated_elevator_time_s']:>10.1f} {m['saturated_nozzle_time_s']:>9.1f} "
-              f"{m['allocator_fallbacks']:>9d}")
+              f"{m['saturated_elevator_time_s']:>10.1f} {m['saturated_nozzle_time_s']:>9.1f}")
         if m["status"] != "ok":
             print(f"    {m['diverged']}")
     chk = doc["runs"][1]["osqp_cross_check"]
@@ -314,6 +318,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="||x_t||_Loo in the predictors: truncated (sup over [0, t], default) or instantaneous")
     p.add_argument("--velocity-reference", choices=("error", "literal"), default="error",
                    help="eq. (32): r = 0 for the error state (default) or k_g V_r as printed")
+    p.add_argument("--adaptation-input", choices=("applied", "commanded"), default="applied",
+                   help="what the L1 laws and predictors see: the clipped/delivered input (default) or the "
+                        "loops' unclipped outputs")
     p.add_argument("--backend", choices=("compiled", "vm"), default="compiled",
                    help="compiled: generated C at -O3 (default); vm: CasADi virtual machine, for debugging")
     p.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")

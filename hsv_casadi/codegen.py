@@ -15,11 +15,13 @@ from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import sys
 import tempfile
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Optional
 
@@ -71,8 +73,17 @@ def generate_source(fn: ca.Function) -> str:
         return (Path(tmp) / f"{fn.name()}.c").read_text()
 
 
+@lru_cache(maxsize=8)
+def _compiler_identity(compiler: str) -> str:
+    try:
+        out = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=30).stdout
+        return out.splitlines()[0] if out else compiler
+    except (OSError, subprocess.SubprocessError):
+        return compiler
+
+
 def source_hash(source: str, options: CodegenOptions) -> str:
-    """Content hash keying the cache: C source, compiler command and CasADi version.
+    """Content hash keying the cache: C source, compiler (name and version), flags, machine and CasADi version.
 
     Parameters
     ----------
@@ -82,7 +93,8 @@ def source_hash(source: str, options: CodegenOptions) -> str:
         Compiler and flags.
     """
     h = hashlib.sha256()
-    for part in (source, options.compiler, " ".join(options.flags), ca.__version__):
+    for part in (source, options.compiler, _compiler_identity(options.compiler), " ".join(options.flags),
+                 platform.machine(), platform.system(), ca.__version__):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()[:16]
@@ -107,7 +119,7 @@ def compiled(fn: ca.Function, options: CodegenOptions = CodegenOptions()) -> ca.
     lib = folder / f"{key}.so"
     if not lib.exists():
         folder.mkdir(parents=True, exist_ok=True)
-        src = folder / f"{fn.name()}.c"
+        src = folder / f"{fn.name()}.{os.getpid()}.c"  # per process: another one may be compiling too
         src.write_text(source)
         if shutil.which(options.compiler) is None:
             raise CompilationError(f"C compiler {options.compiler!r} not found; install gcc or set CC")
@@ -119,6 +131,7 @@ def compiled(fn: ca.Function, options: CodegenOptions = CodegenOptions()) -> ca.
         if res.returncode != 0:
             raise CompilationError(f"compiling {src} failed:\n{res.stderr.strip()[:2000]}")
         os.replace(tmp, lib)
+        os.replace(src, folder / f"{fn.name()}.c")
     loaded = ca.external(fn.name(), str(lib))
     _LOADED[key] = loaded
     return loaded

@@ -127,6 +127,8 @@ class ControllerSettings:
     dt: float = _f(1e-3, "s", "assumption: 1 kHz; the pitch predictor/adaptation pair rings at ~270 rad/s (Gamma = 1.5e5)")
     norm: str = _f("truncated", "-", "||x_t||_Loo of (14): 'truncated' = sup over [0, t] (the book's definition) or 'instantaneous'")
     velocity_reference: str = _f("error", "-", "eq. (32): 'error' uses r = 0 for the error state V_e; 'literal' uses k_g V_r as printed")
+    adaptation_input: str = _f("applied", "-", "paper silent: 'applied' feeds the laws and predictors the clipped "
+                               "throttle and the delivered moment; 'commanded' the loops' own outputs")
     allocator: str = _f("closed-form", "-", "'closed-form': eq. (35) clipped; 'qp': position- and rate-limited QP "
                         "(allocation/qp.py), solved exactly in the step")
     qp: QPAllocatorSettings = field(default_factory=QPAllocatorSettings)
@@ -141,6 +143,8 @@ class ControllerSettings:
             raise ValueError(f"norm must be 'truncated' or 'instantaneous', got {self.norm!r}")
         if self.velocity_reference not in ("error", "literal"):
             raise ValueError(f"velocity_reference must be 'error' or 'literal', got {self.velocity_reference!r}")
+        if self.adaptation_input not in ("applied", "commanded"):
+            raise ValueError(f"adaptation_input must be 'applied' or 'commanded', got {self.adaptation_input!r}")
         if self.allocator not in ("closed-form", "qp"):
             raise ValueError(f"allocator must be 'closed-form' or 'qp', got {self.allocator!r}")
 
@@ -165,16 +169,19 @@ class _Layout:
 
 @dataclass(frozen=True, eq=False)
 class LoopStep:
-    """One L1 loop discretized at ``dt``: ``step(s, x, r) -> (s_next, u, eta_hat)``.
+    """One L1 loop discretized at ``dt``.
 
-    ``s`` is the loop state (slices in ``layout``: predictor ``x_hat``, estimates ``omega``,
-    ``chi``, ``sigma``, filter state ``z`` of D(s), running norm ``norm``), ``x`` the measured
-    loop state and ``r`` its reference.
+    ``command(s) -> u`` is the loop's output (16)/(25)/(32) for its state ``s``;
+    ``step(s, x, r, u_applied) -> (s_next, eta_hat)`` advances the state given the measured loop
+    state ``x``, the reference ``r`` and the input the plant actually received (``u`` itself
+    when nothing clips it).  ``s`` holds (slices in ``layout``) the predictor ``x_hat``, the
+    estimates ``omega``, ``chi``, ``sigma``, the D(s) state ``z`` and the running norm ``norm``.
     """
 
     design: LoopDesign
     dt: float
     step: ca.Function
+    command: ca.Function
     layout: dict
     D_realization: tuple
     P: np.ndarray
@@ -210,22 +217,26 @@ def _loop_step(loop: LoopDesign, dt: float, norm: str) -> LoopStep:
     s_sym = ca.SX.sym("s", layout.size)
     xm = ca.SX.sym("x", loop.n)
     r = ca.SX.sym("r")
+    u_applied = ca.SX.sym("u_applied")
     s = layout.split(s_sym)
     u = -loop.feedback_gain * ca.mtimes(Cd_D, s["z"])  # (16)/(25)/(32); D strictly proper: no algebraic loop
+    command = ca.Function(f"l1_{loop.name}_command", [s_sym], [u], ["s"], ["u"])
     xnorm = ca.mmax(ca.fabs(xm))
     nrm = ca.fmax(s["norm"], xnorm) if norm == "truncated" else xnorm
     y = -ca.mtimes((s["x_hat"] - xm).T, Pb)  # -x_tilde^T P b of (15)/(24)/(31)
     B, G, eps = loop.bounds, loop.adaptation_gain, loop.bounds.epsilon
-    omega = l1.projected_update(s["omega"], y * u, G, dt, B.omega, eps)
+    # The laws and the predictor see the input the plant actually gets (u clipped by an actuator or
+    # allocation limit), so that a saturated command does not corrupt the estimates (docs/FIDELITY.md).
+    omega = l1.projected_update(s["omega"], y * u_applied, G, dt, B.omega, eps)
     chi = l1.projected_update(s["chi"], y * nrm, G, dt, B.chi, eps)
     sigma = l1.projected_update(s["sigma"], y, G, dt, B.sigma, eps)
-    eta = omega * u + chi * nrm + sigma  # with the updated estimates (semi-implicit Euler)
+    eta = omega * u_applied + chi * nrm + sigma  # with the updated estimates (semi-implicit Euler)
     nxt = {"x_hat": ca.mtimes(Ad_p, s["x_hat"]) + ca.mtimes(Bd_p, eta),  # predictor (14), exact ZOH
            "omega": omega, "chi": chi, "sigma": sigma,
            "z": ca.mtimes(Ad_D, s["z"]) + ca.mtimes(Bd_D, eta - k_g * r), "norm": nrm}
-    fn = ca.Function(f"l1_{loop.name}_step", [s_sym, xm, r], [layout.join(nxt), u, eta], ["s", "x", "r"],
-                     ["s_next", "u", "eta_hat"])
-    return LoopStep(loop, dt, fn, dict(layout.slices), (A_D, B_D, C_D), P, k_g)
+    fn = ca.Function(f"l1_{loop.name}_step", [s_sym, xm, r, u_applied], [layout.join(nxt), eta],
+                     ["s", "x", "r", "u_applied"], ["s_next", "eta_hat"])
+    return LoopStep(loop, dt, fn, command, dict(layout.slices), (A_D, B_D, C_D), P, k_g)
 
 
 AUX_NAMES: tuple[str, ...] = (
@@ -340,31 +351,45 @@ def front_end(dt: float, loop_parts: list, allocator: str = "closed-form") -> tu
     return fe, layout
 
 
-def back_end(fe: FrontEnd, layout: "_Layout", nxt: dict, beta_c_raw, theta_c, delta_M_c, estimates: list,
-             settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients, name: str) -> ca.Function:
-    """Throttle clipping and the allocation (34)-(35) or QP, then the step Function with the common signature."""
+def actuate(fe: FrontEnd, beta_c_raw, delta_M_c, settings: ControllerSettings, params: VehicleParams,
+            aero: AeroCoefficients) -> dict:
+    """Throttle clipping and the allocation (34)-(35) or QP: the commands the plant receives.
+
+    Returns a dict with ``beta_c``, ``delta_e``, ``phi``, the closed form's unclipped values, the
+    saturation flags, the allocator's model of q_bar, T and of the moment it delivers
+    (``allocated``, N m), the previous deflections ``prev`` and the allocator's next state ``nxt``.
+    """
     V, h = fe.x[0], fe.x[1]
     beta_c = ca.fmin(ca.fmax(beta_c_raw, params.throttle_min), params.throttle_max)
-    sat_throttle = ca.if_else(beta_c != beta_c_raw, 1.0, 0.0)
-    qbar_model = 0.5 * air_density(h, params) * V**2
-    thrust_model = qbar_model * params.reference_area * thrust_coefficient(beta_c, aero)
+    qbar = 0.5 * air_density(h, params) * V**2
+    thrust = qbar * params.reference_area * thrust_coefficient(beta_c, aero)
     delta_M = params.pitch_inertia * delta_M_c  # (34)
-    de, phi, de_raw, sphi_raw, sat_e, sat_n = closed_form_allocation_function(params)(
-        delta_M, fe.kappa_f, qbar_model, thrust_model)  # (35)
+    de, phi, de_raw, sphi_raw, sat_e, sat_n = closed_form_allocation_function(params)(delta_M, fe.kappa_f, qbar,
+                                                                                       thrust)  # (35)
+    nxt = {}
     if settings.allocator == "qp":
         prev = fe.parts["alloc_prev"]
         de, phi, _, sat_e, sat_n = exact_allocation_function(params, settings.qp)(
-            delta_M, fe.kappa_f, qbar_model, thrust_model, prev[0], prev[1], settings.dt)
-        nxt = {**nxt, "alloc_prev": ca.vertcat(de, phi)}
+            delta_M, fe.kappa_f, qbar, thrust, prev[0], prev[1], settings.dt)
+        nxt["alloc_prev"] = ca.vertcat(de, phi)
     else:
         prev = ca.vertcat(de, phi)  # the closed form keeps no rate state: log the command itself
-    allocated = (qbar_model * params.reference_area * params.mean_chord * params.elevator_coefficient * de
-                 + thrust_model * params.nozzle_arm * ca.sin(phi))  # the allocator's model of eq. (2)
+    allocated = (qbar * params.reference_area * params.mean_chord * params.elevator_coefficient * de
+                 + thrust * params.nozzle_arm * ca.sin(phi))  # the allocator's model of eq. (2)
+    return dict(beta_c=beta_c, delta_e=de, phi=phi, de_raw=de_raw, sphi_raw=sphi_raw,
+                sat_throttle=ca.if_else(beta_c != beta_c_raw, 1.0, 0.0), sat_e=sat_e, sat_n=sat_n, qbar=qbar,
+                thrust=thrust, allocated=allocated, prev=prev, nxt=nxt)
+
+
+def assemble(fe: FrontEnd, layout: "_Layout", nxt: dict, act: dict, beta_c_raw, theta_c, delta_M_c, estimates: list,
+             name: str) -> ca.Function:
+    """The step Function with the common signature ``(c, x, V_c, gamma_c, kappa_c) -> (c_next, u, aux)``."""
     aux = ca.vertcat(fe.V_r, fe.V_r_dot, fe.gamma_r, fe.gamma_r_dot, theta_c, delta_M_c, fe.kappa_f, beta_c_raw,
-                     de_raw, sphi_raw, sat_throttle, sat_e, sat_n, *estimates, qbar_model, thrust_model, allocated,
-                     prev[0], prev[1])
+                     act["de_raw"], act["sphi_raw"], act["sat_throttle"], act["sat_e"], act["sat_n"], *estimates,
+                     act["qbar"], act["thrust"], act["allocated"], act["prev"][0], act["prev"][1])
     return ca.Function(name, [fe.c, fe.x, fe.V_c, fe.gamma_c, fe.kappa_c],
-                       [layout.join({**fe.nxt, **nxt}), ca.vertcat(beta_c, de, phi), aux],
+                       [layout.join({**fe.nxt, **act["nxt"], **nxt}),
+                        ca.vertcat(act["beta_c"], act["delta_e"], act["phi"]), aux],
                        ["c", "x", "V_c", "gamma_c", "kappa_c"], ["c_next", "u", "aux"])
 
 
@@ -375,17 +400,23 @@ def _build_controller(settings: ControllerSettings, params: VehicleParams, aero:
     fe, layout = front_end(dt, [(name, ls.step.size1_in(0)) for name, ls in loops.items()], settings.allocator)
     s, x = fe.parts, fe.x
     V, alpha, gamma, q = x[0], x[2], x[3], x[4]
-    nxt = {}
+    beta_c_raw = loops["velocity"].command(s["velocity"])
+    theta_c = loops["flight_path"].command(s["flight_path"])
+    delta_M_c = loops["pitch"].command(s["pitch"])
+    act = actuate(fe, beta_c_raw, delta_M_c, settings, params, aero)
     v_ref = 0.0 if settings.velocity_reference == "error" else fe.V_r  # eq. (32), see docs/FIDELITY.md
-    nxt["velocity"], beta_c_raw, _ = loops["velocity"].step(s["velocity"], V - fe.V_r, v_ref)
-    nxt["flight_path"], theta_c, _ = loops["flight_path"].step(s["flight_path"], gamma, fe.gamma_r)
-    nxt["pitch"], delta_M_c, _ = loops["pitch"].step(s["pitch"], ca.vertcat(alpha + gamma, q), theta_c)
+    applied = settings.adaptation_input == "applied"
+    nxt = {}
+    nxt["velocity"], _ = loops["velocity"].step(s["velocity"], V - fe.V_r, v_ref,
+                                                act["beta_c"] if applied else beta_c_raw)
+    nxt["flight_path"], _ = loops["flight_path"].step(s["flight_path"], gamma, fe.gamma_r, theta_c)
+    nxt["pitch"], _ = loops["pitch"].step(s["pitch"], ca.vertcat(alpha + gamma, q), theta_c,
+                                          act["allocated"] / params.pitch_inertia if applied else delta_M_c)
     estimates = []
     for name in ("pitch", "flight_path", "velocity"):
         sl = loops[name].layout
         estimates += [nxt[name][sl[k]] for k in ("omega", "chi", "sigma")]
-    step = back_end(fe, layout, nxt, beta_c_raw, theta_c, delta_M_c, estimates, settings, params, aero,
-                    "l1_controller_step")
+    step = assemble(fe, layout, nxt, act, beta_c_raw, theta_c, delta_M_c, estimates, "l1_controller_step")
     flat = dict(layout.slices)
     for name, ls in loops.items():  # also expose "pitch.omega" etc. as absolute slices
         base = layout.slices[name].start

@@ -37,6 +37,8 @@ class SimulationDiverged(HsvError, RuntimeError):
 @lru_cache(maxsize=16)
 def plant_step_function(params, aero, dt: float, substeps: int = 1) -> ca.Function:
     """``(x, u, p) -> x_next``: RK4 over ``dt`` (``substeps`` steps) with ``u`` and ``p`` held."""
+    if not (isinstance(substeps, int) and substeps >= 1):
+        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
     model = vehicle_model(params, aero)
     x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", 3), ca.SX.sym("p", NP)
     h = dt / substeps

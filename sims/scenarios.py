@@ -106,6 +106,10 @@ class SimulationOptions:
             raise InputRangeError(f"allocator must be 'closed-form' or 'qp', got {self.allocator!r}")
         if self.controller_kind not in ("l1", "baseline"):
             raise InputRangeError(f"controller_kind must be 'l1' or 'baseline', got {self.controller_kind!r}")
+        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 100):
+            raise InputRangeError(f"substeps must be an integer in [1, 100], got {self.substeps!r}")
+        if not (isinstance(self.chunk, int) and self.chunk >= 1):
+            raise InputRangeError(f"chunk must be an integer >= 1, got {self.chunk!r}")
         if self.uncertainty_corner is not None and not (isinstance(self.uncertainty_corner, int)
                                                         and 0 <= self.uncertainty_corner < 32):
             raise InputRangeError(f"uncertainty_corner must be an integer in [0, 31], got {self.uncertainty_corner!r}")
@@ -182,6 +186,9 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
     """
     dt = options.controller.dt
     n_steps = int(round(scenario.duration / dt))
+    if n_steps < 1:
+        raise InputRangeError(f"duration = {scenario.duration:g} s is shorter than one controller period "
+                              f"({dt:g} s); valid range [{dt:g}, 1e5] s")
     t_u, p_u = uncertainty_realization(scenario.duration, options)
     ref = scenario.reference
     runs, metrics = [], []
@@ -249,7 +256,7 @@ def run_metrics(run: RunResult, schedule: KappaSchedule, scenario: Scenario, opt
         "saturated_nozzle_samples": run.saturation_counts["sat_nozzle"],
         "saturated_elevator_time_s": run.saturation_counts["sat_elevator"] * options.controller.dt,
         "saturated_nozzle_time_s": run.saturation_counts["sat_nozzle"] * options.controller.dt,
-        "allocator": options.allocator, "allocator_fallbacks": 0,  # the embedded exact QP cannot fail
+        "allocator": options.allocator,
         "samples": run.steps, "wall_time_s": run.wall_time_s,
     }
 

@@ -44,8 +44,9 @@ def test_exported_example_matches_the_python_run(exported):
         c, p = csv[name], py[name]
         scale = np.maximum(np.abs(p), 1e-9 * max(np.abs(p).max(), 1e-300))
         worst = max(worst, float(np.max(np.abs(c - p) / scale)))
-    assert worst <= 1e-6
-    print(f"largest relative difference C vs Python: {worst:.3g}")
+    # Both run the same CasADi-generated expressions, so the result is bit for bit the same here; the
+    # issue allows 1e-6 but asks any difference above 1e-12 to be explained, so fail above that.
+    assert worst <= 1e-12, f"largest relative difference C vs Python: {worst:.3g}"
 
 
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="needs cmake")

@@ -27,6 +27,10 @@ def test_nominal_case2_meets_the_acceptance_bounds(nominal_case2):
     assert m["samples"] == 800_000  # the whole 800 s at 1 kHz
     assert m["max_abs_gamma_error_deg"] < 0.1
     assert m["max_abs_V_error_mps"] < 5.0
+    # Golden values (README, docs/FIDELITY.md); the run is deterministic, so a drift here is a change
+    # in the model, controller or integration, not noise.
+    assert m["max_abs_V_error_mps"] == pytest.approx(0.379536, rel=1e-4)
+    assert m["max_abs_gamma_error_deg"] == pytest.approx(0.056584, rel=1e-4)
     h = nominal_case2.runs[0].history
     assert abs(h["V_r"][-1] - 5090.28) < 0.5 and abs(math.degrees(h["gamma_r"][-1])) < 0.01  # last step settled
     assert abs(h["V_error"][-1]) < 0.05 and abs(math.degrees(h["gamma_error"][-1])) < 0.005
