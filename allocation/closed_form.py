@@ -48,6 +48,27 @@ from hsv_casadi.params import sourced as _f
 # Allocation, eq. (35)
 # --------------------------------------------------------------------------------------
 
+def delivered_moment(dynamic_pressure, thrust, delta_e, phi, params: VehicleParams):
+    """Control moment q_bar S c_bar c_e delta_e + T l sin(phi) of eq. (2) with the nominal c_e, N m.
+
+    Works on floats, NumPy arrays and CasADi expressions (the allocator's model of what it delivers).
+
+    Parameters
+    ----------
+    dynamic_pressure : float, array or casadi expression
+        q_bar, Pa.
+    thrust : float, array or casadi expression
+        T, N.
+    delta_e, phi : float, array or casadi expression
+        Elevator and nozzle deflections, rad.
+    params : VehicleParams
+        S, c_bar, c_e and l.
+    """
+    sin = ca.sin if isinstance(phi, (ca.SX, ca.MX, ca.DM)) else np.sin
+    return (dynamic_pressure * params.reference_area * params.mean_chord * params.elevator_coefficient * delta_e
+            + thrust * params.nozzle_arm * sin(phi))
+
+
 @dataclass(frozen=True)
 class AllocationGuards:
     """Numerical thresholds below which an effector is treated as having no authority.
@@ -238,8 +259,7 @@ def allocate(delta_M, kappa, dynamic_pressure, thrust, params: VehicleParams = V
     # An explicit map is ~10x faster than CasADi's implicit column-by-column evaluation of 1 x n rows.
     rows = [a.reshape(1, -1) for a in (dM, k, qbar, T)]
     de, phi, de_raw, s_raw, sat_e, sat_n = (np.asarray(o).reshape(shape) for o in f.map(dM.size)(*rows))
-    achieved = (qbar * params.reference_area * params.mean_chord * params.elevator_coefficient * de
-                + T * params.nozzle_arm * np.sin(phi))
+    achieved = delivered_moment(qbar, T, de, phi, params)
     return AllocationResult(de, phi, de_raw, s_raw, sat_e > 0.5, sat_n > 0.5, np.abs(s_raw) > 1.0,
                             np.asarray(achieved, dtype=float))
 

@@ -26,6 +26,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from allocation.closed_form import delivered_moment
+
 from .controller import Controller, ControllerSettings, actuate, assemble, front_end
 from .linearize import jacobian_function
 from .model import thrust_coefficient, vehicle_model
@@ -87,8 +89,7 @@ def baseline_gains(x0, u0, settings: BaselineSettings = BaselineSettings(), para
     h, V = x0[1], x0[0]
     qbar = 0.5 * params.sea_level_density * np.exp(-h / params.density_scale_height) * V**2
     thrust = float(qbar * params.reference_area * thrust_coefficient(u0[0], aero))
-    delta_M = (qbar * params.reference_area * params.mean_chord * params.elevator_coefficient * u0[1]
-               + thrust * params.nozzle_arm * np.sin(u0[2]))
+    delta_M = delivered_moment(qbar, thrust, u0[1], u0[2], params)
     return BaselineGains(k_theta=float(a1 + M_alpha), k_q=float(a2 + M_q), k_i_theta=float(a0),
                          k_p_gamma=float(2 * zg * wg / Z_alpha - 1), k_i_gamma=float(wg**2 / Z_alpha),
                          k_p_V=float((2 * zv * wv + X_V) / X_beta), k_i_V=float(wv**2 / X_beta),

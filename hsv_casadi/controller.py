@@ -35,7 +35,8 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
-from allocation.closed_form import closed_form_allocation_function, kappa_filter_step_function, kappa_filter_steady_state
+from allocation.closed_form import (closed_form_allocation_function, delivered_moment, kappa_filter_step_function,
+                                    kappa_filter_steady_state)
 from allocation.qp import QPAllocatorSettings, exact_allocation_function
 from sims.references import reference_step_function
 
@@ -374,8 +375,7 @@ def actuate(fe: FrontEnd, beta_c_raw, delta_M_c, settings: ControllerSettings, p
         nxt["alloc_prev"] = ca.vertcat(de, phi)
     else:
         prev = ca.vertcat(de, phi)  # the closed form keeps no rate state: log the command itself
-    allocated = (qbar * params.reference_area * params.mean_chord * params.elevator_coefficient * de
-                 + thrust * params.nozzle_arm * ca.sin(phi))  # the allocator's model of eq. (2)
+    allocated = delivered_moment(qbar, thrust, de, phi, params)  # the allocator's model of eq. (2)
     return dict(beta_c=beta_c, delta_e=de, phi=phi, de_raw=de_raw, sphi_raw=sphi_raw,
                 sat_throttle=ca.if_else(beta_c != beta_c_raw, 1.0, 0.0), sat_e=sat_e, sat_n=sat_n, qbar=qbar,
                 thrust=thrust, allocated=allocated, prev=prev, nxt=nxt)
@@ -459,7 +459,7 @@ def _l1_init_function(ctrl: Controller) -> ca.Function:
     # The trim moment as the allocation's own model computes it (eq. (2) with nominal c_e, T(beta_c)).
     qbar = 0.5 * air_density(h, P) * V**2
     thrust = qbar * P.reference_area * thrust_coefficient(beta_c, A)
-    delta_M = qbar * P.reference_area * P.mean_chord * P.elevator_coefficient * delta_e + thrust * P.nozzle_arm * ca.sin(phi)
+    delta_M = delivered_moment(qbar, thrust, delta_e, phi, P)
     J = ca.jacobian(vehicle_model(P, A).dynamics(x0, u0, ca.DM.ones(5)), x0)
     parts = {"ref": ca.vertcat(V0, V0, 0, gamma0, gamma0, 0), "kappa": ca.vertcat(kappa0, kappa0, 0)}
     loops = {"velocity": (S.velocity, V - V0, beta_c, J[0, 5] / S.velocity.b[0]),

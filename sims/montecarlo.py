@@ -1112,16 +1112,12 @@ def format_summary(campaign: Campaign, max_failing: int = 20) -> str:
 
 
 def _parse_vehicle(pairs) -> tuple:
-    out = []
-    for pair in pairs or ():
-        name, sep, value = pair.partition("=")
-        if not sep:
-            raise CampaignError(f"--set expects NAME=VALUE, got {pair!r}")
-        try:
-            out.append((name, float(value)))
-        except ValueError:
-            raise CampaignError(f"--set {name}: value {value!r} is not a number") from None
-    return tuple(out)
+    """``--set`` pairs as sorted (name, value) overrides, checked like ``hsv simulate --set``."""
+    from hsv_casadi.cli import _parse_set  # one parser for every command (validates names and values)
+    params = _parse_set(pairs)
+    from hsv_casadi.params import VehicleParams
+    default = VehicleParams()
+    return tuple(sorted((f, getattr(params, f)) for f in vars(params) if getattr(params, f) != getattr(default, f)))
 
 
 def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
