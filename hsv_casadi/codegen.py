@@ -5,7 +5,8 @@ C compiler at ``-O3`` into a shared object, loads it with ``casadi.external`` an
 loaded Function, a drop-in replacement for ``fn``.
 
 The cache lives in one folder per Function, ``<cache_dir>/<name>-<hash>/``, where the hash
-covers the generated C source, the compiler command and the CasADi version.  A changed
+covers the generated C source, the compiler (name and ``--version``), the flags, the machine
+architecture and OS, and the CasADi version.  A changed
 Function therefore gets a new file name: loading a rebuilt ``.so`` from the *same* path in
 one process would silently return the old code (casadi issue 1361).  Compilation happens only
 when that folder has no ``.so`` yet, and says what it compiles on stderr.  Code generation is
