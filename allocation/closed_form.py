@@ -35,9 +35,9 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import expm
 
 from hsv_casadi.errors import InputRangeError
+from hsv_casadi.l1 import discretize
 from hsv_casadi.params import VehicleParams
 from hsv_casadi.params import sourced as _f
 
@@ -47,6 +47,11 @@ from hsv_casadi.params import sourced as _f
 # --------------------------------------------------------------------------------------
 # Allocation, eq. (35)
 # --------------------------------------------------------------------------------------
+
+@lru_cache(maxsize=16)
+def _mapped_allocation(params: VehicleParams, guards: "AllocationGuards", n: int) -> ca.Function:
+    return closed_form_allocation_function(params, guards).map(n)
+
 
 def delivered_moment(dynamic_pressure, thrust, delta_e, phi, params: VehicleParams):
     """Control moment q_bar S c_bar c_e delta_e + T l sin(phi) of eq. (2) with the nominal c_e, N m.
@@ -255,10 +260,10 @@ def allocate(delta_M, kappa, dynamic_pressure, thrust, params: VehicleParams = V
         no = np.zeros(shape, dtype=bool)
         return AllocationResult(empty, empty, empty, empty, no, no, no, empty)
 
-    f = closed_form_allocation_function(params, guards)
     # An explicit map is ~10x faster than CasADi's implicit column-by-column evaluation of 1 x n rows.
     rows = [a.reshape(1, -1) for a in (dM, k, qbar, T)]
-    de, phi, de_raw, s_raw, sat_e, sat_n = (np.asarray(o).reshape(shape) for o in f.map(dM.size)(*rows))
+    f = _mapped_allocation(params, guards, dM.size)
+    de, phi, de_raw, s_raw, sat_e, sat_n = (np.asarray(o).reshape(shape) for o in f(*rows))
     achieved = delivered_moment(qbar, T, de, phi, params)
     return AllocationResult(de, phi, de_raw, s_raw, sat_e > 0.5, sat_n > 0.5, np.abs(s_raw) > 1.0,
                             np.asarray(achieved, dtype=float))
@@ -313,20 +318,12 @@ def check_dt(dt) -> float:
 
 
 def zoh_discretize(A: np.ndarray, B: np.ndarray, dt: float):
-    """Exact zero-order-hold discretization: Ad = e^(A dt), Bd = int_0^dt e^(A s) ds B.
-
-    Both come from one matrix exponential of the augmented matrix [[A, B], [0, 0]] dt, so
-    the discrete states equal the continuous ones at the sample instants for inputs held
-    constant over each sample period.
-    """
+    """Exact zero-order-hold discretization (Ad, Bd) of x_dot = A x + B u: :func:`hsv_casadi.l1.discretize`."""
     dt = check_dt(dt)
     A = np.atleast_2d(np.asarray(A, dtype=float))
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A * dt, B * dt
-    E = expm(M)
-    return E[:n, :n], E[:n, n:]
+    Ad, Bd, _, _ = discretize(A, B, np.zeros((1, A.shape[0])), np.zeros((1, B.shape[1])), dt)
+    return Ad, Bd
 
 
 def simulate_zoh(Ad: np.ndarray, Bd: np.ndarray, u, z0) -> np.ndarray:

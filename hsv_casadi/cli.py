@@ -126,7 +126,8 @@ def cmd_linearize(args) -> int:
 
 
 def cmd_trim_map(args) -> int:
-    from trim.trim_map import plot_trim_map, text_progress, trim_map
+    from trim.trim_map import plot_trim_map, trim_map
+    from .progress import text_progress
     params = _parse_set(args.set)
     for name in ("nV", "nh"):
         if getattr(args, name) < 2:
@@ -134,7 +135,7 @@ def cmd_trim_map(args) -> int:
     V = np.linspace(args.V_min, args.V_max, args.nV)
     h = np.linspace(args.h_min, args.h_max, args.nh)
     tmap = trim_map(V, h, math.radians(args.gamma_deg), args.kappa, params=params,
-                    progress=None if args.quiet else text_progress)
+                    progress=None if args.quiet else text_progress("trim map"))
     paths = tmap.save(args.out)
     paths["png"] = plot_trim_map(tmap, args.out)
     summary = {**tmap.summary(), "files": {k: str(v) for k, v in paths.items()}}

@@ -24,9 +24,10 @@ import numpy as np
 from hsv_casadi.controller import ControllerSettings, build_controller
 from hsv_casadi.errors import InputRangeError
 from hsv_casadi.params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+from hsv_casadi.progress import text_progress
 from trim import trim
 
-from .closed_loop import RunResult, run_closed_loop, text_progress
+from .closed_loop import RunResult, run_closed_loop
 from .references import ReferenceScenario, command_steps
 from .uncertainty import UncertaintySettings, corners, sample_uncertainty
 

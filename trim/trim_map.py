@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Optional, Sequence
@@ -111,7 +110,7 @@ def trim_map(V: Sequence[float], h: Sequence[float], gamma: float = 0.0, kappa: 
     params, aero : optional
         Vehicle constants (defaults of :mod:`hsv_casadi.params`).
     progress : callable(done, total), optional
-        Called after every point (e.g. :func:`text_progress`).
+        Called after every point (e.g. ``hsv_casadi.progress.text_progress(label)``).
     """
     V = np.asarray(V, dtype=float)
     h = np.asarray(h, dtype=float)
@@ -193,13 +192,3 @@ def plot_trim_map(tmap: TrimMap, out_dir) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
-
-
-def text_progress(done: int, total: int, stream=sys.stderr) -> None:
-    """A one-line progress bar on stderr."""
-    width = 30
-    filled = int(width * done / total)
-    stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} trim points")
-    if done == total:
-        stream.write("\n")
-    stream.flush()
