@@ -101,11 +101,11 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from hsv_casadi.errors import InputRangeError
-from hsv_casadi.params import DEG, VehicleParams
+from hsv_casadi.core.errors import InputRangeError
+from hsv_casadi.core.params import DEG, VehicleParams
 
 from .closed_form import AllocationGuards, _check_array, closed_form_allocation_function
-from hsv_casadi.params import sourced as _f
+from hsv_casadi.core.params import sourced as _f
 
 __all__ = ["QPAllocationResult", "QPAllocator", "QPAllocatorSettings", "ExactAllocationResult", "exact_allocation",
            "exact_allocation_function"]
@@ -118,7 +118,7 @@ class QPAllocatorSettings:
     """Limits, weights and OSQP settings of the QP allocation (see the module docstring).
 
     ``elevator_limit`` / ``nozzle_limit`` default to ``None``: the limits of
-    :class:`~hsv_casadi.params.VehicleParams`.  A value may only tighten those limits (e.g. a
+    :class:`~hsv_casadi.core.params.VehicleParams`.  A value may only tighten those limits (e.g. a
     thermally reduced elevator limit); raise the vehicle limit to widen them.
     """
 

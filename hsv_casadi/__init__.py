@@ -8,10 +8,10 @@ Public API (SI units, radians):
 
 Trim lives in the sibling package :mod:`trim`.
 """
-from .errors import HsvError, InputRangeError, TrimInfeasibleError
-from .linearize import LinearModel, Mode, linearize, linearize_trim, modal_analysis
-from .model import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
-from .params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+from .core.errors import HsvError, InputRangeError, TrimInfeasibleError
+from .core.linearize import LinearModel, Mode, linearize, linearize_trim, modal_analysis
+from .core.model import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
+from .core.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
 
 __version__ = "0.1.0"
 __all__ = ["AeroCoefficients", "HsvError", "INPUT_NAMES", "InputRangeError", "LinearModel", "Mode", "OUTPUT_NAMES",

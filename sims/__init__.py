@@ -1,23 +1,10 @@
-"""Simulation studies of the paper's Section 4: references, uncertainty, the sampled-data closed loop.
+"""Simulation studies of the paper's Section 4: scenarios, the sampled-data closed loop, the Table 1
+uncertainty, the closed-form-vs-QP allocation study, campaigns and figures."""
+from .closed_loop import SimulationDiverged, run_closed_loop
+from .montecarlo import CampaignSpec, aggregate, load_campaign, percentiles, plot_campaign, run_campaign, run_one
+from .plots import plot_scenario, scenario_figures
+from .scenarios import SCENARIOS, KappaSchedule, Scenario, SimulationOptions, save_results, simulate_scenario
 
-Exports are resolved lazily: the controller imports :mod:`sims.references` (the reference
-filters (38)-(41) run inside the controller step), and an eager import of the closed loop here
-would make that circular.
-"""
-import importlib
-
-_EXPORTS = {
-    "SCENARIOS": "scenarios", "KappaSchedule": "scenarios", "Scenario": "scenarios", "SimulationOptions": "scenarios",
-    "save_results": "scenarios", "simulate_scenario": "scenarios", "SimulationDiverged": "closed_loop",
-    "run_closed_loop": "closed_loop", "plot_scenario": "plots", "scenario_figures": "plots",
-    "CampaignSpec": "montecarlo", "run_campaign": "montecarlo", "run_one": "montecarlo",
-    "load_campaign": "montecarlo", "plot_campaign": "montecarlo", "aggregate": "montecarlo",
-    "percentiles": "montecarlo",
-}
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__all__ = ["CampaignSpec", "KappaSchedule", "SCENARIOS", "Scenario", "SimulationDiverged", "SimulationOptions",
+           "aggregate", "load_campaign", "percentiles", "plot_campaign", "run_campaign", "run_closed_loop", "run_one",
+           "save_results", "scenario_figures", "simulate_scenario"]

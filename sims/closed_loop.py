@@ -18,9 +18,10 @@ from typing import Callable, Optional
 import casadi as ca
 import numpy as np
 
-from hsv_casadi.controller import AUX_NAMES, Controller
-from hsv_casadi.errors import HsvError
-from hsv_casadi.model import NP, NX, STATE_NAMES, vehicle_model
+from hsv_casadi.control.controller import AUX_NAMES, Controller
+from hsv_casadi.core.codegen import compiled
+from hsv_casadi.core.errors import HsvError
+from hsv_casadi.core.model import NP, NX, STATE_NAMES, vehicle_model
 
 #: Names of the per-step outputs of the closed-loop step, in order.
 OUTPUT_NAMES: tuple[str, ...] = ("beta_c", "delta_e", "phi") + AUX_NAMES + (
@@ -77,14 +78,13 @@ def chunk_function(controller: Controller, chunk: int, substeps: int = 1, backen
     """``chunk`` closed-loop steps in one call (``mapaccum``): ``(X0, W[n_w x chunk]) -> (X[:, 1..chunk], OUT)``.
 
     ``backend="compiled"`` returns the same Function as generated C, compiled and cached
-    (:func:`hsv_casadi.codegen.compiled`); ``"vm"`` evaluates it in CasADi's virtual machine.
+    (:func:`hsv_casadi.core.codegen.compiled`); ``"vm"`` evaluates it in CasADi's virtual machine.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     fn = closed_loop_function(controller, substeps).mapaccum("hsv_closed_loop_chunk", chunk)
     if backend == "vm":
         return fn
-    from hsv_casadi.codegen import compiled
     return compiled(fn)
 
 
@@ -153,7 +153,7 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
     Parameters
     ----------
     controller : Controller
-        From :func:`hsv_casadi.controller.build_controller`.
+        From :func:`hsv_casadi.control.controller.build_controller`.
     X0 : ndarray
         Initial [plant state; controller state].
     exogenous : callable(start, stop) -> ndarray (n_w, stop - start)

@@ -58,8 +58,10 @@ from typing import Callable, Iterator, Optional
 
 import numpy as np
 
-from hsv_casadi.errors import HsvError
-from hsv_casadi.params import UNCERTAINTY_NAMES, VehicleParams, field_names
+from hsv_casadi.core.errors import HsvError
+from hsv_casadi.core.options import ALLOCATORS, BACKENDS, CONTROLLERS, EXECUTORS
+from hsv_casadi.control.controller import ControllerSettings
+from hsv_casadi.core.params import UNCERTAINTY_NAMES, VehicleParams, field_names, parse_assignments
 
 # The simulation modules (CasADi graphs, SciPy) are imported where used, so that registering the
 # ``hsv montecarlo`` parser costs nothing for the other subcommands.
@@ -112,7 +114,7 @@ class CampaignSpec:
     duration : float, optional
         Simulated time override, s (None: the scenario's).
     vehicle : tuple of (name, value)
-        :class:`~hsv_casadi.params.VehicleParams` overrides, as ``hsv simulate --set NAME=VALUE``
+        :class:`~hsv_casadi.core.params.VehicleParams` overrides, as ``hsv simulate --set NAME=VALUE``
         (a dict is accepted and sorted by name).
     """
 
@@ -185,8 +187,8 @@ class CampaignSpec:
         from .scenarios import SimulationOptions
         try:
             params = VehicleParams().replace(**dict(self.vehicle))
-            common = dict(allocator=self.allocator, controller_kind=self.controller_kind, backend=self.backend,
-                          params=params)
+            common = dict(controller=ControllerSettings(allocator=self.allocator), controller_kind=self.controller_kind,
+                          backend=self.backend, params=params)
             if kind == "corner":
                 # seed 1 is hsv simulate's default; a corner replaces the random realization altogether.
                 return SimulationOptions(seed=1, uncertainty_corner=int(number), **common)
@@ -1113,9 +1115,7 @@ def format_summary(campaign: Campaign, max_failing: int = 20) -> str:
 
 def _parse_vehicle(pairs) -> tuple:
     """``--set`` pairs as sorted (name, value) overrides, checked like ``hsv simulate --set``."""
-    from hsv_casadi.cli import _parse_set  # one parser for every command (validates names and values)
-    params = _parse_set(pairs)
-    from hsv_casadi.params import VehicleParams
+    params = parse_assignments(pairs)  # one parser for every command (validates names and values)
     default = VehicleParams()
     return tuple(sorted((f, getattr(params, f)) for f in vars(params) if getattr(params, f) != getattr(default, f)))
 
@@ -1138,14 +1138,14 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, default=100, help="random realizations N (default 100)")
     p.add_argument("--seed", type=int, default=1, help="base seed S: realization i uses seed S+i (default 1)")
     p.add_argument("--corners", action="store_true", help="also run the 32 constant corners of the Table 1 box")
-    p.add_argument("--allocator", choices=("closed-form", "qp"), default="closed-form", help="allocator (default closed-form)")
-    p.add_argument("--controller", choices=("l1", "baseline"), default="l1", help="controller (default l1)")
+    p.add_argument("--allocator", choices=ALLOCATORS, default=ALLOCATORS[0], help="allocator (default closed-form)")
+    p.add_argument("--controller", choices=CONTROLLERS, default=CONTROLLERS[0], help="controller (default l1)")
     p.add_argument("--workers", type=int, help="local worker processes (default: CPU count; 1 = in-process)")
-    p.add_argument("--executor", choices=("local", "dask"), default="local",
+    p.add_argument("--executor", choices=EXECUTORS, default=EXECUTORS[0],
                    help="local process pool (default) or an existing dask.distributed cluster")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address, e.g. tcp://host:8786 (--executor dask)")
     p.add_argument("--duration", type=float, help="simulated time per run, s (default: the scenario's)")
-    p.add_argument("--backend", choices=("compiled", "vm"), default="compiled", help="closed-loop backend (default compiled)")
+    p.add_argument("--backend", choices=BACKENDS, default=BACKENDS[0], help="closed-loop backend (default compiled)")
     p.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
                    help="override a vehicle parameter (SI) in every run, as in hsv simulate")
     p.add_argument("--max-gamma-error-deg", type=float, metavar="X", help="mark runs with max |γ−γ_r| > X deg as failing")

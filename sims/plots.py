@@ -5,17 +5,15 @@ import math
 from pathlib import Path
 
 
-from hsv_casadi.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
+from hsv_casadi.core.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
+from hsv_casadi.core.figures import pyplot as _plt
+from hsv_casadi.core.figures import save_figure
+from hsv_casadi.core.units import to_deg
 
 
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
-DEG = 180.0 / math.pi
+DEG_PER_RAD = float(to_deg(1.0))  # plotting scale factor
 
 
 def _panels(plt, result, spec, title):
@@ -57,8 +55,8 @@ def scenario_figures(result) -> dict:
     axes[0].plot(h["t"], h["V_c"], "k--", lw=0.8, label="command")
     axes[0].plot(h["t"], h["V_r"], lw=1.4, label="reference V_r (38)")
     axes[0].set_ylabel("V [m/s]")
-    axes[1].plot(h["t"], h["gamma_c"] * DEG, "k--", lw=0.8, label="command")
-    axes[1].plot(h["t"], h["gamma_r"] * DEG, lw=1.4, label="reference γ_r (39)")
+    axes[1].plot(h["t"], h["gamma_c"] * DEG_PER_RAD, "k--", lw=0.8, label="command")
+    axes[1].plot(h["t"], h["gamma_r"] * DEG_PER_RAD, lw=1.4, label="reference γ_r (39)")
     axes[1].set_ylabel("γ [deg]")
     axes[1].set_xlabel("time [s]")
     for ax, t in zip(axes, ("(a) V_r", "(b) γ_r")):
@@ -70,14 +68,14 @@ def scenario_figures(result) -> dict:
 
     figs["tracking_errors"] = _panels(plt, result, [
         ("V_error", 1.0, "V − V_r [m/s]", "(a) velocity tracking error"),
-        ("gamma_error", DEG, "γ − γ_r [deg]", "(b) flight-path tracking error")],
+        ("gamma_error", DEG_PER_RAD, "γ − γ_r [deg]", "(b) flight-path tracking error")],
         f"{name}: tracking errors, {tag} (cf. Figures 4 and 6)")
     figs["controls"] = _panels(plt, result, [
-        ("beta_c", 1.0, "β_c [-]", "(a) throttle command"), ("delta_e", DEG, "δ_e [deg]", "(b) elevator"),
-        ("phi", DEG, "φ [deg]", "(c) nozzle"), ("kappa_f", 1.0, "κ filtered [-]", "(d) allocation share (36)")],
+        ("beta_c", 1.0, "β_c [-]", "(a) throttle command"), ("delta_e", DEG_PER_RAD, "δ_e [deg]", "(b) elevator"),
+        ("phi", DEG_PER_RAD, "φ [deg]", "(c) nozzle"), ("kappa_f", 1.0, "κ filtered [-]", "(d) allocation share (36)")],
         f"{name}: control inputs, {tag} (cf. Figures 5 and 7a-b)")
     figs["states"] = _panels(plt, result, [
-        ("q", DEG, "q [deg/s]", "(c) pitch rate"), ("alpha", DEG, "α [deg]", "(d) angle of attack"),
+        ("q", DEG_PER_RAD, "q [deg/s]", "(c) pitch rate"), ("alpha", DEG_PER_RAD, "α [deg]", "(d) angle of attack"),
         ("dynamic_pressure", 1e-3, "q̄ [kPa]", "(e) dynamic pressure"), ("h", 1e-3, "h [km]", "(f) altitude")],
         f"{name}: vehicle states, {tag} (cf. Figure 7c-f)")
 
@@ -105,12 +103,8 @@ def plot_scenario(result, out_dir) -> dict:
     out_dir : path
         Output folder.
     """
-    plt = _plt()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     paths = {}
     for name, fig in scenario_figures(result).items():
-        paths[f"{name}_png"] = out / f"{name}.png"
-        fig.savefig(paths[f"{name}_png"], dpi=110)
-        plt.close(fig)
+        paths[f"{name}_png"] = save_figure(fig, out / f"{name}.png")
     return paths

@@ -21,14 +21,16 @@ from typing import Optional
 
 import numpy as np
 
-from hsv_casadi.controller import ControllerSettings, build_controller
-from hsv_casadi.errors import InputRangeError
-from hsv_casadi.params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
-from hsv_casadi.progress import text_progress
+from hsv_casadi.control.baseline import build_baseline
+from hsv_casadi.control.controller import ControllerSettings, build_controller
+from hsv_casadi.control.references import ReferenceScenario, command_steps
+from hsv_casadi.core.options import BACKENDS, CONTROLLERS, BackendKind, ControllerKind, check_choice
+from hsv_casadi.core.errors import InputRangeError
+from hsv_casadi.core.params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+from hsv_casadi.core.progress import text_progress
 from trim import trim
 
 from .closed_loop import RunResult, run_closed_loop
-from .references import ReferenceScenario, command_steps
 from .uncertainty import UncertaintySettings, corners, sample_uncertainty
 
 
@@ -95,18 +97,13 @@ class SimulationOptions:
     substeps: int = 1
     log_interval: float = 0.05  # s between recorded samples (statistics use every step)
     chunk: int = 5000
-    backend: str = "compiled"  # generated C; "vm" runs the same Functions in CasADi's virtual machine
-    allocator: str = "closed-form"  # "closed-form" (eq. (35), clipped) or "qp" (constrained, allocation/qp.py)
-    controller_kind: str = "l1"  # "l1" (the paper's) or "baseline" (fixed-gain PI, no adaptation)
+    backend: BackendKind = "compiled"  # generated C; "vm" runs the same Functions in CasADi's virtual machine
+    controller_kind: ControllerKind = "l1"  # "l1" (the paper's) or "baseline" (fixed-gain PI, no adaptation)
     uncertainty_corner: Optional[int] = None  # 0..31: constant Table 1 corner instead of the random process
 
     def __post_init__(self) -> None:
-        if self.backend not in ("compiled", "vm"):
-            raise InputRangeError(f"backend must be 'compiled' or 'vm', got {self.backend!r}")
-        if self.allocator not in ("closed-form", "qp"):
-            raise InputRangeError(f"allocator must be 'closed-form' or 'qp', got {self.allocator!r}")
-        if self.controller_kind not in ("l1", "baseline"):
-            raise InputRangeError(f"controller_kind must be 'l1' or 'baseline', got {self.controller_kind!r}")
+        check_choice("backend", self.backend, BACKENDS)
+        check_choice("controller_kind", self.controller_kind, CONTROLLERS)
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 100):
             raise InputRangeError(f"substeps must be an integer in [1, 100], got {self.substeps!r}")
         if not (isinstance(self.chunk, int) and self.chunk >= 1):
@@ -119,6 +116,11 @@ class SimulationOptions:
     # so it is the same continuous process whatever the controller step
     params: VehicleParams = field(default_factory=VehicleParams)
     aero: AeroCoefficients = field(default_factory=AeroCoefficients)
+
+    @property
+    def allocator(self) -> str:
+        """The allocator in use; it is a controller setting (``controller.allocator``), held there only."""
+        return self.controller.allocator
 
 
 @dataclass
@@ -154,11 +156,9 @@ def controller_for(point, options: SimulationOptions):
     options : SimulationOptions
         ``controller_kind``, controller settings and vehicle.
     """
-    settings = dataclasses.replace(options.controller, allocator=options.allocator)
     if options.controller_kind == "baseline":
-        from hsv_casadi.baseline import build_baseline
-        return build_baseline(point.x, point.u, settings, params=options.params, aero=options.aero)
-    return build_controller(settings, options.params, options.aero)
+        return build_baseline(point.x, point.u, options.controller, params=options.params, aero=options.aero)
+    return build_controller(options.controller, options.params, options.aero)
 
 
 def uncertainty_realization(duration: float, options: SimulationOptions):

@@ -30,10 +30,10 @@ import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
 from scipy.signal import lfilter
 
-from hsv_casadi.errors import InputRangeError
-from hsv_casadi.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
-from sims.references import time_grid
-from hsv_casadi.params import sourced as _f
+from hsv_casadi.core.errors import InputRangeError
+from hsv_casadi.core.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
+from hsv_casadi.control.references import time_grid
+from hsv_casadi.core.params import sourced as _f
 
 NP = len(UNCERTAINTY_NAMES)
 

@@ -5,21 +5,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from allocation.closed_form import (
-    AllocationGuards,
-    KappaFilterSettings,
-    allocate,
-    cascade_filter_state_space,
-    closed_form_allocation_function,
-    filter_kappa,
-    kappa_filter_state_space,
-    kappa_filter_steady_state,
-    kappa_filter_step_function,
-    simulate_zoh,
-    zoh_discretize,
-)
-from hsv_casadi.errors import InputRangeError
-from hsv_casadi.params import VehicleParams
+from allocation.closed_form import AllocationGuards, allocate, closed_form_allocation_function
+from hsv_casadi.control.kappa_filter import (KappaFilterSettings, filter_kappa, kappa_filter_state_space,
+                                             kappa_filter_steady_state, kappa_filter_step_function)
+from hsv_casadi.core.lti import cascade_filter_state_space, simulate_zoh, zoh_discretize
+from hsv_casadi.core.errors import InputRangeError
+from hsv_casadi.core.params import VehicleParams
 
 # Round-number geometry: q_bar S c_bar c_e = 0.1 q_bar N m/rad, T l = 4 T N m.
 SIMPLE = VehicleParams().replace(reference_area=2.0, mean_chord=0.5, elevator_coefficient=0.1, nozzle_arm=4.0)

@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from allocation import qp
 from allocation.closed_form import allocate
 from allocation.qp import (QPAllocator, QPAllocatorSettings, exact_allocation, exact_allocation_function)
-from hsv_casadi.errors import InputRangeError
-from hsv_casadi.params import DEG, VehicleParams
+from hsv_casadi.core.errors import InputRangeError
+from hsv_casadi.core.params import DEG, VehicleParams
 
 P = VehicleParams()
 SC = P.reference_area * P.mean_chord * P.elevator_coefficient  # E = q_bar * SC
@@ -464,7 +464,7 @@ def test_function_cached_and_code_generatable(tmp_path):
     assert f.name_out() == ["delta_e", "phi", "achieved_moment", "saturated_elevator", "saturated_nozzle"]
     if shutil.which("gcc") is None:
         pytest.skip("no C compiler")
-    from hsv_casadi.codegen import CodegenOptions, compiled
+    from hsv_casadi.core.codegen import CodegenOptions, compiled
     fc = compiled(f, CodegenOptions(cache_dir=str(tmp_path), verbose=False))
     rng = np.random.default_rng(1)
     n = 200

@@ -4,7 +4,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hsv_casadi.baseline import BaselineSettings, baseline_gains, build_baseline
+from hsv_casadi.control.baseline import BaselineSettings, baseline_gains, build_baseline
 from sims import SCENARIOS, SimulationOptions, simulate_scenario
 from trim import trim
 
@@ -16,7 +16,7 @@ def point():
 
 def test_gains_place_the_design_poles(point):
     g = baseline_gains(point.x, point.u)
-    from hsv_casadi.linearize import linearize_trim
+    from hsv_casadi.core.linearize import linearize_trim
     A = linearize_trim(point).A
     M_alpha, M_q = A[4, 2], A[4, 4]
     pitch = np.roots([1, g.k_q - M_q, g.k_theta - M_alpha, g.k_i_theta])

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hsv_casadi.codegen import CodegenOptions, compiled, generate_source, source_hash
+from hsv_casadi.core.codegen import CodegenOptions, compiled, generate_source, source_hash
 from sims import SCENARIOS, SimulationOptions, simulate_scenario
 
 

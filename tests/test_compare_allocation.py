@@ -5,24 +5,25 @@ import json
 import numpy as np
 import pytest
 
-from allocation.compare import open_loop_sweep
+from sims.compare_allocation import open_loop_sweep
 from allocation.qp import QPAllocatorSettings
 from hsv_casadi.cli import main
-from hsv_casadi.controller import ControllerSettings
-from hsv_casadi.params import VehicleParams
+from hsv_casadi.control.controller import ControllerSettings
+from hsv_casadi.core.params import VehicleParams
 from sims import SCENARIOS, SimulationOptions, simulate_scenario
 
 
 @pytest.mark.parametrize("wide", [False, True])
 def test_unbinding_qp_gives_the_closed_form_closed_loop(wide):
     sc = dataclasses.replace(SCENARIOS["paper-case2"], duration=300.0)
-    kw = {}
+    kw, qp_settings = {}, {}
     if wide:  # limits so wide that nothing can bind
-        kw = dict(params=VehicleParams(elevator_limit=1.5, nozzle_limit=1.5),
-                  controller=ControllerSettings(qp=QPAllocatorSettings(elevator_rate_limit=float("inf"),
-                                                                       nozzle_rate_limit=float("inf"))))
-    cf = simulate_scenario(sc, SimulationOptions(seed=4, allocator="closed-form", **kw), progress=False).runs[0].history
-    qp = simulate_scenario(sc, SimulationOptions(seed=4, allocator="qp", **kw), progress=False).runs[0].history
+        kw = dict(params=VehicleParams(elevator_limit=1.5, nozzle_limit=1.5))
+        qp_settings = dict(qp=QPAllocatorSettings(elevator_rate_limit=float("inf"), nozzle_rate_limit=float("inf")))
+    cf = simulate_scenario(sc, SimulationOptions(seed=4, controller=ControllerSettings(allocator="closed-form", **qp_settings),
+                                                 **kw), progress=False).runs[0].history
+    qp = simulate_scenario(sc, SimulationOptions(seed=4, controller=ControllerSettings(allocator="qp", **qp_settings),
+                                                 **kw), progress=False).runs[0].history
     for k in ("V_error", "gamma_error"):
         assert np.max(np.abs(cf[k] - qp[k])) <= 1e-6 * np.max(np.abs(cf[k]))
     assert qp["sat_elevator"].sum() == qp["sat_nozzle"].sum() == 0

@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from hsv_casadi import l1
-from hsv_casadi.controller import (AUX_NAMES, ControllerSettings, build_controller, flight_path_loop, loop_step,
-                                   pitch_loop, velocity_loop)
+from hsv_casadi.control import design, l1
+from hsv_casadi.core import lti
+from hsv_casadi.control.controller import AUX_NAMES, ControllerSettings, build_controller
+from hsv_casadi.control.design import flight_path_loop, pitch_loop, velocity_loop
+from hsv_casadi.control.loop import loop_step
 from trim import trim
 
 DT = 1e-3
@@ -16,7 +18,7 @@ def _isolated_run(loop, A_p, B_p, d, r, T, x0=None, omega0=1.0):
     """Loop + exact-ZOH linear plant x_dot = A_p x + B_p u + d, rolled by mapaccum; returns (t, x, u, estimates)."""
     ls = loop_step(loop, DT)
     n = loop.n
-    Ad, Bd, _, _ = l1.discretize(A_p, np.column_stack([B_p, d]), np.eye(n), np.zeros((n, 2)), DT)
+    Ad, Bd, _, _ = lti.discretize(A_p, np.column_stack([B_p, d]), np.eye(n), np.zeros((n, 2)), DT)
     s = ca.SX.sym("s", ls.step.size1_in(0))
     x = ca.SX.sym("x", n)
     u = ls.command(s)
@@ -37,7 +39,7 @@ def _ideal_response(loop, t, r):
     """x_ref = k_g c (sI - A_m)^-1 b C(s) r: the L1 reference system for a plant that equals the model."""
     A, b, c = loop.matrices()
     Hn, Hd = scipy.signal.ss2tf(A, b, c, np.zeros((1, 1)))
-    Cn, Cd = l1.C_filter(loop.feedback_gain, np.array(loop.D_num), np.array(loop.D_den))
+    Cn, Cd = design.C_filter(loop.feedback_gain, np.array(loop.D_num), np.array(loop.D_den))
     sys = scipy.signal.lti(np.polymul(Hn[0], Cn) * loop.k_g, np.polymul(Hd, Cd))
     return scipy.signal.step(sys, T=t)[1] * r
 

@@ -5,10 +5,12 @@ import pytest
 
 import allocation
 import hsv_casadi
+import hsv_casadi.control
+import hsv_casadi.export
 import sims
 import trim
 
-PACKAGES = [hsv_casadi, trim, allocation, sims]
+PACKAGES = [hsv_casadi, hsv_casadi.control, hsv_casadi.export, trim, allocation, sims]
 
 
 def _public_functions():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hsv_casadi.cli import main
-from hsv_casadi.model import STATE_NAMES
+from hsv_casadi.core.model import STATE_NAMES
 from sims import SCENARIOS, SimulationOptions, simulate_scenario
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None,

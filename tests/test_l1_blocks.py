@@ -1,4 +1,4 @@
-"""Tests of the L1 adaptive control building blocks (hsv_casadi.l1, paper eqs. (12)-(33))."""
+"""Tests of the L1 adaptive control building blocks (hsv_casadi.control.l1, paper eqs. (12)-(33))."""
 from __future__ import annotations
 
 import math
@@ -12,7 +12,8 @@ import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hsv_casadi import l1
+from hsv_casadi.control import design, l1
+from hsv_casadi.core import lti
 
 # Derandomized: the same examples every run, no deadline flakiness.
 PROPERTY = settings(derandomize=True, max_examples=300, deadline=None, database=None)
@@ -149,8 +150,8 @@ def test_projection_rejects_bad_design_constants():
 
 @pytest.mark.parametrize("Q", [np.eye(2), np.array([[4.0, 1.0], [1.0, 0.5]])])
 def test_lyapunov_P_residual_and_definiteness(Q):
-    A_m, _, _ = l1.pitch_reference_model()
-    P = l1.lyapunov_P(A_m, Q)
+    A_m, _, _ = design.pitch_reference_model()
+    P = lti.lyapunov_P(A_m, Q)
     assert np.max(np.abs(A_m.T @ P + P @ A_m + Q)) < 1e-12
     assert np.array_equal(P, P.T)
     assert np.linalg.eigvalsh(P).min() > 0
@@ -158,32 +159,32 @@ def test_lyapunov_P_residual_and_definiteness(Q):
 
 def test_lyapunov_P_scalar_outer_loop():
     # A_m,gamma = -0.24 (eq. (21)): 2 A P = -Q  ->  P = Q / 0.48.
-    assert l1.lyapunov_P(-0.24, 1.0)[0, 0] == pytest.approx(1.0 / 0.48, rel=1e-14)
+    assert lti.lyapunov_P(-0.24, 1.0)[0, 0] == pytest.approx(1.0 / 0.48, rel=1e-14)
 
 
 def test_lyapunov_P_errors():
     with pytest.raises(ValueError, match="Hurwitz"):
-        l1.lyapunov_P([[0.0, 1.0], [1.3, -1.8]], np.eye(2))  # det < 0: a pole in the right half plane
+        lti.lyapunov_P([[0.0, 1.0], [1.3, -1.8]], np.eye(2))  # det < 0: a pole in the right half plane
     with pytest.raises(ValueError, match="Hurwitz"):
-        l1.lyapunov_P([[0.0, 1.0], [-1.3, 0.0]], np.eye(2))  # poles on the imaginary axis
+        lti.lyapunov_P([[0.0, 1.0], [-1.3, 0.0]], np.eye(2))  # poles on the imaginary axis
     with pytest.raises(ValueError, match="symmetric"):
-        l1.lyapunov_P(l1.pitch_reference_model()[0], [[1.0, 0.5], [0.0, 1.0]])
+        lti.lyapunov_P(design.pitch_reference_model()[0], [[1.0, 0.5], [0.0, 1.0]])
     with pytest.raises(ValueError, match="positive definite"):
-        l1.lyapunov_P(l1.pitch_reference_model()[0], [[1.0, 0.0], [0.0, -1.0]])
+        lti.lyapunov_P(design.pitch_reference_model()[0], [[1.0, 0.0], [0.0, -1.0]])
 
 
 def test_feedforward_gain_pitch_loop():
     # A^-1 = [[e2, -1], [-e1, 0]] / (-e1), so A^-1 b = [1/e1, 0], c^T A^-1 b = 1/e1 and k_g = -e1.
     e1 = -1.3
-    A_m, b, c = l1.pitch_reference_model(e1, -1.8)
-    assert l1.feedforward_gain(A_m, b, c) == pytest.approx(-e1, rel=1e-15)  # = 1.3, numerator of eq. (22)
+    A_m, b, c = design.pitch_reference_model(e1, -1.8)
+    assert lti.feedforward_gain(A_m, b, c) == pytest.approx(-e1, rel=1e-15)  # = 1.3, numerator of eq. (22)
 
 
 def test_feedforward_gain_outer_loops_and_error():
-    assert l1.feedforward_gain(-0.24, 0.03, 1.0) == pytest.approx(0.24 / 0.03, rel=1e-15)  # eq. (21)
-    assert l1.feedforward_gain(-0.09, 0.3, 1.0) == pytest.approx(0.09 / 0.3, rel=1e-15)  # eq. (27)
+    assert lti.feedforward_gain(-0.24, 0.03, 1.0) == pytest.approx(0.24 / 0.03, rel=1e-15)  # eq. (21)
+    assert lti.feedforward_gain(-0.09, 0.3, 1.0) == pytest.approx(0.09 / 0.3, rel=1e-15)  # eq. (27)
     with pytest.raises(ValueError, match="undefined"):
-        l1.feedforward_gain(l1.pitch_reference_model()[0], [0.0, 1.0], [0.0, 1.0])  # q = s/(...): zero DC gain
+        lti.feedforward_gain(design.pitch_reference_model()[0], [0.0, 1.0], [0.0, 1.0])  # q = s/(...): zero DC gain
 
 
 # ---------------------------------------------------------------------------
@@ -200,16 +201,16 @@ def _min_root_distance(num, den):
 
 
 @pytest.mark.parametrize("name, tf, order", [
-    ("D_theta", l1.D_theta(), 4),
-    ("D_gamma", l1.D_gamma(), 6),
-    ("D_V", l1.D_V(), 1),
+    ("D_theta", design.D_theta(), 4),
+    ("D_gamma", design.D_gamma(), 6),
+    ("D_V", design.D_V(), 1),
     ("common factor (s+2)/((s+2)(s+1))", (np.array([1.0, 2.0]), np.polymul([1.0, 2.0], [1.0, 1.0])), 1),
     ("double cancellation (s+6)/(s+6)^3", (np.array([1.0, 6.0]), np.poly([-6.0, -6.0, -6.0])), 2),
     ("complex cancellation", (np.array([1.0, 2.0, 5.0]), np.polymul([1.0, 2.0, 5.0], [1.0, 3.0, 1.0])), 2),
 ])
 def test_minimal_realization_order_and_frequency_response(name, tf, order):
     num, den = tf
-    A, B, C, D = l1.tf_to_minimal_ss(num, den)
+    A, B, C, D = lti.tf_to_minimal_ss(num, den)
     assert A.shape == (order, order), name
     for w in (0.01, 0.3, 1.0, 4.0, 30.0):
         s = 1j * w
@@ -219,61 +220,61 @@ def test_minimal_realization_order_and_frequency_response(name, tf, order):
 
 def test_paper_filters_have_no_common_roots():
     # So their McMillan degree is the denominator degree: 4 for eq. (20), 6 for eq. (26).
-    for (num, den), degree in ((l1.D_theta(), 4), (l1.D_gamma(), 6)):
+    for (num, den), degree in ((design.D_theta(), 4), (design.D_gamma(), 6)):
         assert len(den) - 1 == degree
         assert _min_root_distance(num, den) > 0.1
 
 
 def test_paper_filter_polynomials():
     w = 6.0
-    num, den = l1.D_theta(w)
+    num, den = design.D_theta(w)
     np.testing.assert_allclose(num, w**2 * np.array([3.0, w]), rtol=1e-15)
     np.testing.assert_allclose(den, np.polymul([1.0, 0.0], np.poly([-w, -w, -w])), rtol=1e-14)
     w = 1.2
-    num, den = l1.D_gamma(w)
+    num, den = design.D_gamma(w)
     s = 0.7 + 0.4j
     ref = (s**2 + 2 * s + 5) / (s**3 + 20 * s**2 + 200 * s) * (3 * w**2 * s + w**3) / (s + w) ** 3
     assert np.polyval(num, s) / np.polyval(den, s) == pytest.approx(ref, rel=1e-14)
 
 
 def test_static_gain_realization():
-    A, B, C, D = l1.tf_to_minimal_ss([2.0], [4.0])
+    A, B, C, D = lti.tf_to_minimal_ss([2.0], [4.0])
     assert A.shape == (0, 0) and D[0, 0] == 0.5
 
 
 @pytest.mark.parametrize("k, D, order", [
-    (l1.K_THETA, l1.D_theta(), 4),
-    (l1.K_GAMMA, l1.D_gamma(), 6),
-    (l1.K_V, l1.D_V(), 1),
+    (design.K_THETA, design.D_theta(), 4),
+    (design.K_GAMMA, design.D_gamma(), 6),
+    (design.K_V, design.D_V(), 1),
 ])
 def test_C_filters_unit_dc_gain_stable(k, D, order):
-    num, den = l1.C_filter(k, *D)
+    num, den = design.C_filter(k, *D)
     assert np.polyval(num, 0.0) / np.polyval(den, 0.0) == pytest.approx(1.0, abs=1e-14)
     assert np.roots(den).real.max() < 0
-    assert l1.tf_to_minimal_ss(num, den)[0].shape == (order, order)
+    assert lti.tf_to_minimal_ss(num, den)[0].shape == (order, order)
     assert len(num) < len(den)  # strictly proper
 
 
 def test_C_filter_velocity_loop_is_first_order_lag():
-    num, den = l1.C_filter(0.1, *l1.D_V())
+    num, den = design.C_filter(0.1, *design.D_V())
     np.testing.assert_allclose(num, [0.1], rtol=1e-15)
     np.testing.assert_allclose(den, [1.0, 0.1], rtol=1e-15)
 
 
 def test_C_filter_with_actuator_dynamics():
     # Outer loop with F_theta of eq. (22): still C(0) = 1, order 6 + 2.
-    num, den = l1.C_filter(l1.K_GAMMA, *l1.D_gamma(), F_num=[1.3], F_den=[1.0, 1.8, 1.3])
+    num, den = design.C_filter(design.K_GAMMA, *design.D_gamma(), F_num=[1.3], F_den=[1.0, 1.8, 1.3])
     assert np.polyval(num, 0.0) / np.polyval(den, 0.0) == pytest.approx(1.0, abs=1e-14)
     assert len(den) - 1 == 8
 
 
 def test_C_filter_errors():
     with pytest.raises(ValueError, match="C\\(0\\)"):
-        l1.C_filter(1.0, [1.0], [1.0, 1.0])  # no integrator: C(0) = k/(1+k)
+        design.C_filter(1.0, [1.0], [1.0, 1.0])  # no integrator: C(0) = k/(1+k)
     with pytest.raises(ValueError, match="unstable"):
-        l1.C_filter(20.0, *l1.D_theta())  # k_theta too high for eq. (20)
+        design.C_filter(20.0, *design.D_theta())  # k_theta too high for eq. (20)
     with pytest.raises(ValueError, match="strictly proper"):
-        l1.C_filter(1.0, [1.0, 0.0], [1.0, 0.0])
+        design.C_filter(1.0, [1.0, 0.0], [1.0, 0.0])
 
 
 # ---------------------------------------------------------------------------
@@ -282,15 +283,15 @@ def test_C_filter_errors():
 
 @pytest.mark.parametrize("dt", [1e-3, 0.01, 0.5, 3.0])
 def test_zoh_first_order(dt):
-    Ad, Bd, Cd, Dd = l1.discretize([[-1.0]], [[1.0]], [[1.0]], [[0.0]], dt)
+    Ad, Bd, Cd, Dd = lti.discretize([[-1.0]], [[1.0]], [[1.0]], [[0.0]], dt)
     assert Ad[0, 0] == pytest.approx(math.exp(-dt), rel=1e-15)
     assert Bd[0, 0] == pytest.approx(-math.expm1(-dt), rel=1e-14)
     assert Cd[0, 0] == 1.0 and Dd[0, 0] == 0.0
 
 
 def test_zoh_matches_scipy_for_pitch_filter():
-    sys = l1.tf_to_minimal_ss(*l1.C_filter(l1.K_THETA, *l1.D_theta()))
-    mine = l1.discretize(*sys, 0.01)
+    sys = lti.tf_to_minimal_ss(*design.C_filter(design.K_THETA, *design.D_theta()))
+    mine = lti.discretize(*sys, 0.01)
     ref = scipy.signal.cont2discrete(sys, 0.01, method="zoh")[:4]
     for a, b in zip(mine, ref):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
@@ -302,7 +303,7 @@ def test_zoh_matches_scipy_for_pitch_filter():
 
 @pytest.mark.parametrize("a", [0.1, 1.0, 7.0, 300.0])
 def test_l1_norm_first_order_lag_is_one(a):
-    assert l1.l1_norm([[-a]], [[a]], [[1.0]], [[0.0]]) == pytest.approx(1.0, rel=1e-9)
+    assert lti.l1_norm([[-a]], [[a]], [[1.0]], [[0.0]]) == pytest.approx(1.0, rel=1e-9)
 
 
 @pytest.mark.parametrize("zeta, omega", [(0.05, 2.0), (0.2, 0.5)])
@@ -325,30 +326,30 @@ def test_l1_norm_lightly_damped_second_order(zeta, omega):
     closed = 1.0 / math.tanh(math.pi * zeta / (2.0 * math.sqrt(1.0 - zeta**2)))
     assert ref == pytest.approx(closed, rel=1e-11)
     A = [[0.0, 1.0], [-omega**2, -2 * zeta * omega]]
-    assert l1.l1_norm(A, [[0.0], [omega**2]], [[1.0, 0.0]], [[0.0]]) == pytest.approx(ref, rel=1e-9)
+    assert lti.l1_norm(A, [[0.0], [omega**2]], [[1.0, 0.0]], [[0.0]]) == pytest.approx(ref, rel=1e-9)
 
 
 def test_l1_norm_static_gains():
-    assert l1.l1_norm(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[-2.5]]) == 2.5
+    assert lti.l1_norm(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[-2.5]]) == 2.5
     # MIMO: max over rows of the row sums of |D|.
-    assert l1.l1_norm(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), [[1.0, -2.0], [3.0, 0.5]]) == 3.5
+    assert lti.l1_norm(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), [[1.0, -2.0], [3.0, 0.5]]) == 3.5
 
 
 def test_l1_norm_mimo_is_max_row_sum():
     # G = [[1/(s+1), 2/(s+1) + 0.5], [0.5/(s+1), 1/(s+1)]]: row sums 1 + 2.5 = 3.5 and 0.5 + 1 = 1.5.
     A, B, C, D = [[-1.0]], [[1.0, 2.0]], [[1.0], [0.5]], [[0.0, 0.5], [0.0, 0.0]]
-    assert l1.l1_norm(A, B, C, D) == pytest.approx(3.5, rel=1e-9)
+    assert lti.l1_norm(A, B, C, D) == pytest.approx(3.5, rel=1e-9)
 
 
 def test_l1_norm_ignores_hidden_unstable_mode_and_rejects_unstable():
     A, B, C, D = scipy.signal.tf2ss([1.0, -1.0], np.polymul([1.0, -1.0], [1.0, 1.0]))  # (s-1)/((s-1)(s+1))
-    assert l1.l1_norm(A, B, C, D) == pytest.approx(1.0, rel=1e-9)
+    assert lti.l1_norm(A, B, C, D) == pytest.approx(1.0, rel=1e-9)
     with pytest.raises(ValueError, match="Hurwitz"):
-        l1.l1_norm([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+        lti.l1_norm([[0.5]], [[1.0]], [[1.0]], [[0.0]])
 
 
 def test_l1_norm_finite_horizon():
-    assert l1.l1_norm([[-1.0]], [[1.0]], [[1.0]], [[0.0]], t_final=2.0) == pytest.approx(-math.expm1(-2.0), rel=1e-12)
+    assert lti.l1_norm([[-1.0]], [[1.0]], [[1.0]], [[0.0]], t_final=2.0) == pytest.approx(-math.expm1(-2.0), rel=1e-12)
 
 
 # ---------------------------------------------------------------------------
@@ -386,7 +387,7 @@ def _l1_by_residues(num, den, t_end=60.0):
 
 
 def test_G_theta_realization_matches_transfer_functions():
-    A, B, C, D = l1.G_theta()
+    A, B, C, D = design.G_theta()
     assert (A.shape, B.shape, C.shape, D.shape) == ((6, 6), (6, 1), (2, 6), (2, 1))
     assert np.linalg.eigvals(A).real.max() < 0
     for w in (0.0, 0.2, 1.0, 5.0, 40.0):
@@ -403,7 +404,7 @@ def test_l1_condition_at_paper_design():
         assert tail_sample < 1e-18  # 60 s is far into the negligible tail (slowest pole -0.9)
         refs.append(value)
     reference = max(refs)  # MIMO L1 norm: max over the two outputs (one input)
-    cond = l1.l1_condition(L_chi=1.0)
+    cond = design.l1_condition(L_chi=1.0)
     assert cond.g_norm == pytest.approx(reference, rel=1e-8), \
         f"||G_theta||_L1 = {cond.g_norm:.12g}, residue/quad reference {reference:.12g}"
     assert cond.max_L_chi == pytest.approx(1.0 / reference, rel=1e-8)
@@ -412,6 +413,6 @@ def test_l1_condition_at_paper_design():
     for (num, den), r in zip(_G_theta_polys(), refs):
         assert np.max(np.abs(np.polyval(num, 1j * w) / np.polyval(den, 1j * w))) <= r
     # Condition (18) is strict.
-    assert l1.l1_condition(0.999 * cond.max_L_chi).holds is True
-    assert l1.l1_condition(cond.max_L_chi * 1.001).holds is False
-    assert l1.l1_condition().holds is None
+    assert design.l1_condition(0.999 * cond.max_L_chi).holds is True
+    assert design.l1_condition(cond.max_L_chi * 1.001).holds is False
+    assert design.l1_condition().holds is None

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import scipy.io
 
-from hsv_casadi.linearize import linearize, linearize_trim, modal_analysis
-from hsv_casadi.model import INPUT_NAMES, STATE_NAMES, vehicle_model
+from hsv_casadi.core.linearize import linearize, linearize_trim, modal_analysis
+from hsv_casadi.core.model import INPUT_NAMES, STATE_NAMES, vehicle_model
 from trim import trim
 
 

@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from hsv_casadi.model import NP, NU, NX, vehicle_model
-from hsv_casadi.params import (FOOT, SLUG, UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES, AeroCoefficients,
+from hsv_casadi.core.model import NP, NU, NX, vehicle_model
+from hsv_casadi.core.params import (FOOT, SLUG, UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES, AeroCoefficients,
                                VehicleParams, describe)
 from tests.reference_model import xdot as reference_xdot
 

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from hsv_casadi.errors import InputRangeError
-from sims.references import (
+from hsv_casadi.core.errors import InputRangeError
+from hsv_casadi.control.references import (
     ReferenceFilterSettings,
     ReferenceScenario,
     command_steps,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hsv_casadi.cli import main
-from hsv_casadi.controller import ControllerSettings, build_controller
+from hsv_casadi.control.controller import ControllerSettings, build_controller
 from sims import SCENARIOS, SimulationDiverged, SimulationOptions, run_closed_loop, scenario_figures, simulate_scenario
 from sims.closed_loop import EXOGENOUS_NAMES
 from trim import trim

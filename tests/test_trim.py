@@ -5,9 +5,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hsv_casadi.errors import InputRangeError, TrimInfeasibleError
-from hsv_casadi.model import vehicle_model
-from hsv_casadi.params import VehicleParams
+from hsv_casadi.core.errors import InputRangeError, TrimInfeasibleError
+from hsv_casadi.core.model import vehicle_model
+from hsv_casadi.core.params import VehicleParams
 from tests.conftest import NOMINAL_H, NOMINAL_V
 from tests.reference_model import xdot as reference_xdot
 from trim import RESIDUAL_TOLERANCE, trim, trim_map, trim_sweep

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from hsv_casadi.errors import InputRangeError
-from hsv_casadi.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
+from hsv_casadi.core.errors import InputRangeError
+from hsv_casadi.core.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
 from sims.uncertainty import (
     UncertaintySettings,
     clipped_fraction,

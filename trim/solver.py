@@ -12,7 +12,7 @@ The equations are solved by a CasADi Newton rootfinder with exact Jacobians,
 built once per vehicle and mode.  A result is returned only if its relative
 residual (each equation's residual over the sum of the magnitudes of its terms)
 is below :data:`RESIDUAL_TOLERANCE` and every input is within its limits;
-anything else raises :class:`~hsv_casadi.errors.TrimInfeasibleError` with the cause.
+anything else raises :class:`~hsv_casadi.core.errors.TrimInfeasibleError` with the cause.
 """
 from __future__ import annotations
 
@@ -24,10 +24,11 @@ from typing import Optional, Sequence
 import casadi as ca
 import numpy as np
 
-from hsv_casadi.errors import InputRangeError, TrimInfeasibleError
-from hsv_casadi.model import NP, VehicleModel, vehicle_model
-from hsv_casadi.params import NOMINAL_UNCERTAINTY, AeroCoefficients, VehicleParams
-from hsv_casadi.validation import check_finite_array, check_flight_condition, check_kappa, check_scalar
+from hsv_casadi.core.effectiveness import dynamic_pressure
+from hsv_casadi.core.errors import InputRangeError, TrimInfeasibleError
+from hsv_casadi.core.model import NP, VehicleModel, vehicle_model
+from hsv_casadi.core.params import NOMINAL_UNCERTAINTY, AeroCoefficients, VehicleParams
+from hsv_casadi.core.validation import check_finite_array, check_flight_condition, check_kappa, check_scalar
 
 #: Largest accepted relative residual of a trim solution.
 RESIDUAL_TOLERANCE = 1e-9
@@ -39,7 +40,7 @@ class TrimPoint:
     """A verified trim solution (SI units, radians).
 
     ``x`` and ``u`` are the full state and input vectors (order of
-    :data:`hsv_casadi.model.STATE_NAMES` / ``INPUT_NAMES``) and ``p`` the
+    :data:`hsv_casadi.core.model.STATE_NAMES` / ``INPUT_NAMES``) and ``p`` the
     uncertainty multipliers the trim was computed for.
     """
 
@@ -119,7 +120,7 @@ def _initial_guess(model: VehicleModel, V, h, gamma, kappa, p) -> np.ndarray:
     """Closed-form approximate trim: lift balances effective gravity, thrust balances drag."""
     P, A = model.params, model.aero
     r = h + P.earth_radius
-    qS = 0.5 * P.sea_level_density * math.exp(-h / P.density_scale_height) * V**2 * P.reference_area
+    qS = float(dynamic_pressure(V, h, P)) * P.reference_area
     g_eff = P.gravitational_parameter / r**2 - V**2 / r
     alpha = P.mass * g_eff * math.cos(gamma) / (qS * A.lift_alpha * p[0])
     C_D = p[1] * (A.drag_alpha2 * alpha**2 + A.drag_alpha * alpha + A.drag_zero)
@@ -158,7 +159,7 @@ def trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
     uncertainty : sequence of 5 floats, optional
         Table 1 multipliers, order of eq. (42); nominal (all 1) by default.
     params, aero : optional
-        Vehicle constants; the defaults of :mod:`hsv_casadi.params`.
+        Vehicle constants; the defaults of :mod:`hsv_casadi.core.params`.
     initial_guess : sequence of 4 floats, optional
         (alpha, beta, delta_e, phi) to start Newton from, e.g. a neighbouring
         trim (:attr:`TrimPoint.unknowns`); a closed-form estimate otherwise.

@@ -9,8 +9,9 @@ from typing import Callable, Iterable, Optional, Sequence
 
 import numpy as np
 
-from hsv_casadi.errors import TrimInfeasibleError
-from hsv_casadi.params import AeroCoefficients, VehicleParams
+from hsv_casadi.core.errors import TrimInfeasibleError
+from hsv_casadi.core.figures import pyplot, save_figure
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 
 from .solver import TrimPoint, trim
 
@@ -108,9 +109,9 @@ def trim_map(V: Sequence[float], h: Sequence[float], gamma: float = 0.0, kappa: 
     kappa : float
         Nozzle share of the control moment, [0, 1].
     params, aero : optional
-        Vehicle constants (defaults of :mod:`hsv_casadi.params`).
+        Vehicle constants (defaults of :mod:`hsv_casadi.core.params`).
     progress : callable(done, total), optional
-        Called after every point (e.g. ``hsv_casadi.progress.text_progress(label)``).
+        Called after every point (e.g. ``hsv_casadi.core.progress.text_progress(label)``).
     """
     V = np.asarray(V, dtype=float)
     h = np.asarray(h, dtype=float)
@@ -150,9 +151,7 @@ def plot_trim_map(tmap: TrimMap, out_dir) -> Path:
     out_dir : path
         Folder for ``trim_map.png``.
     """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     panels = [("alpha", "angle of attack α [deg]", True), ("beta", "throttle β [-]", False),
               ("delta_e", "elevator δe [deg]", True), ("phi", "nozzle φ [deg]", True)]
@@ -186,9 +185,4 @@ def plot_trim_map(tmap: TrimMap, out_dir) -> Path:
                    ncol=min(len(handles), 4), fontsize=9)
     fig.suptitle(f"Trim map at γ = {math.degrees(tmap.gamma):g}°, κ = {tmap.kappa:g}  "
                  f"({int(np.sum(tmap.status == 0))}/{tmap.status.size} points trimmed)")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "trim_map.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, Path(out_dir) / "trim_map.png", dpi=120)

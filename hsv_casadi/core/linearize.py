@@ -185,7 +185,7 @@ def modal_analysis(A: np.ndarray) -> tuple[np.ndarray, tuple]:
     Parameters
     ----------
     A : ndarray, shape (7, 7)
-        State matrix in the state order of :data:`hsv_casadi.model.STATE_NAMES`.
+        State matrix in the state order of :data:`hsv_casadi.core.model.STATE_NAMES`.
 
     Returns
     -------

@@ -9,6 +9,10 @@ import sys
 import time
 from pathlib import Path
 
+from hsv_casadi.control.controller import ControllerSettings, build_controller
+from sims.closed_loop import closed_loop_function, plant_step_function
+from sims.scenarios import SCENARIOS, SimulationOptions, simulate_scenario
+
 
 def machine() -> dict:
     """Where the figures come from: CPU model, cores, Python, CasADi."""
@@ -41,9 +45,6 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
         If > 0, also time a ``paper-case2`` Monte Carlo campaign of this many runs on a local pool
         of all cores and extrapolate to 1000 runs (target: <= 15 min on 2 cores).
     """
-    from sims.closed_loop import closed_loop_function, plant_step_function
-    from sims.scenarios import SCENARIOS, SimulationOptions, simulate_scenario
-    from hsv_casadi.controller import build_controller
 
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
@@ -51,7 +52,7 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     rows = []
     configs = [(b, "closed-form") for b in backends] + [(b, "qp") for b in backends]
     for backend, allocator in configs:
-        options = SimulationOptions(backend=backend, allocator=allocator)
+        options = SimulationOptions(backend=backend, controller=ControllerSettings(allocator=allocator))
         simulate_scenario(scenario, options, progress=False)  # warm-up: code generation and compilation
         best = None
         for _ in range(max(1, repeats)):

@@ -18,6 +18,7 @@ from functools import lru_cache
 
 import casadi as ca
 
+from .effectiveness import air_density, thrust_coefficient, thrust_coefficient_slope
 from .params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
 
 STATE_NAMES: tuple[str, ...] = ("V", "h", "alpha", "gamma", "q", "beta", "beta_dot")
@@ -27,22 +28,6 @@ INPUT_UNITS: tuple[str, ...] = ("-", "rad", "rad")
 OUTPUT_NAMES: tuple[str, ...] = ("V", "gamma")
 OUTPUT_UNITS: tuple[str, ...] = ("m/s", "rad")
 NX, NU, NP = len(STATE_NAMES), len(INPUT_NAMES), len(UNCERTAINTY_NAMES)
-
-
-def air_density(h, params: VehicleParams):
-    """Air density (kg/m^3) at altitude ``h`` (m), eq. (3)."""
-    return params.sea_level_density * ca.exp(-h / params.density_scale_height)
-
-
-def thrust_coefficient(beta, aero: AeroCoefficients):
-    """Two-branch thrust-coefficient fit of eq. (5); continuous at beta = 1."""
-    return ca.if_else(beta < 1, aero.thrust_lean_slope * beta,
-                      aero.thrust_rich_offset + aero.thrust_rich_slope * beta)
-
-
-def thrust_coefficient_slope(beta, aero: AeroCoefficients):
-    """dC_T/dbeta of the fit of eq. (5) (the rich branch at beta = 1 exactly, like the fit itself)."""
-    return ca.if_else(beta < 1, aero.thrust_lean_slope, aero.thrust_rich_slope)
 
 
 def _terms(x, u, p, params: VehicleParams, aero: AeroCoefficients) -> dict:

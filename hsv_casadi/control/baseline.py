@@ -26,13 +26,14 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from allocation.closed_form import delivered_moment
+
+from hsv_casadi.core.effectiveness import delivered_moment, dynamic_pressure, thrust
+from hsv_casadi.core.linearize import jacobian_function
+from hsv_casadi.core.model import vehicle_model
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams
+from hsv_casadi.core.params import sourced as _f
 
 from .controller import Controller, ControllerSettings, actuate, assemble, front_end
-from .linearize import jacobian_function
-from .model import thrust_coefficient, vehicle_model
-from .params import AeroCoefficients, VehicleParams
-from .params import sourced as _f
 
 
 
@@ -87,9 +88,8 @@ def baseline_gains(x0, u0, settings: BaselineSettings = BaselineSettings(), para
     wg, zg = settings.flight_path_bandwidth, settings.flight_path_damping
     wv, zv = settings.velocity_bandwidth, settings.velocity_damping
     h, V = x0[1], x0[0]
-    qbar = 0.5 * params.sea_level_density * np.exp(-h / params.density_scale_height) * V**2
-    thrust = float(qbar * params.reference_area * thrust_coefficient(u0[0], aero))
-    delta_M = delivered_moment(qbar, thrust, u0[1], u0[2], params)
+    qbar = dynamic_pressure(V, h, params)
+    delta_M = delivered_moment(qbar, float(thrust(qbar, u0[0], params, aero)), u0[1], u0[2], params)
     return BaselineGains(k_theta=float(a1 + M_alpha), k_q=float(a2 + M_q), k_i_theta=float(a0),
                          k_p_gamma=float(2 * zg * wg / Z_alpha - 1), k_i_gamma=float(wg**2 / Z_alpha),
                          k_p_V=float((2 * zv * wv + X_V) / X_beta), k_i_V=float(wv**2 / X_beta),

@@ -15,7 +15,7 @@ Discretization at the controller period ``dt`` (what the generated C will run):
 
 1. u_k = -k C_D z_k (D(s) is strictly proper, so no algebraic loop);
 2. x_tilde_k = x_hat_k - x_k; each estimate takes one projected Euler step
-   (:func:`hsv_casadi.l1.projected_update`);
+   (:func:`hsv_casadi.control.l1.projected_update`);
 3. eta_hat_k is formed with the *updated* estimates (semi-implicit / symplectic Euler:
    with Gamma up to 1.5e5 the predictor-adaptation pair oscillates at ~270 rad/s and
    plain forward Euler would amplify it);
@@ -35,90 +35,21 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
-from allocation.closed_form import (closed_form_allocation_function, delivered_moment, kappa_filter_step_function,
-                                    kappa_filter_steady_state)
+from allocation.closed_form import closed_form_allocation_function
 from allocation.qp import QPAllocatorSettings, exact_allocation_function
-from sims.references import reference_step_function
+from hsv_casadi.core.effectiveness import delivered_moment, dynamic_pressure, thrust
+from hsv_casadi.core.model import vehicle_model
+from hsv_casadi.core.options import ADAPTATION_INPUTS, ALLOCATORS, NORMS, VELOCITY_REFERENCES, check_choice
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams
+from hsv_casadi.core.params import sourced as _f
+from hsv_casadi.core.validation import check_scalar
 
-from . import l1
-from .model import air_density, thrust_coefficient
-from .params import AeroCoefficients, VehicleParams
-from .params import sourced as _f
-
-
-
-
-@dataclass(frozen=True)
-class EstimateBounds:
-    """Projection sets of the three estimates of one loop (paper silent; see docs/FIDELITY.md)."""
-
-    omega: tuple[float, float]
-    chi: tuple[float, float]
-    sigma: tuple[float, float]
-    epsilon: float = 0.1
+from .design import LoopDesign, flight_path_loop, pitch_loop, velocity_loop
+from .kappa_filter import kappa_filter_steady_state, kappa_filter_step_function
+from .loop import Layout, loop_step
+from .references import reference_step_function
 
 
-@dataclass(frozen=True)
-class LoopDesign:
-    """Design numbers of one L1 loop.  Matrices are nested tuples (hashable, so Functions cache)."""
-
-    name: str
-    A_m: tuple
-    b: tuple
-    c: tuple
-    Q: tuple
-    adaptation_gain: float
-    feedback_gain: float
-    D_num: tuple
-    D_den: tuple
-    bounds: EstimateBounds
-
-    @property
-    def n(self) -> int:
-        return len(self.b)
-
-    def matrices(self):
-        A = np.array(self.A_m, dtype=float).reshape(self.n, self.n)
-        b = np.array(self.b, dtype=float).reshape(self.n, 1)
-        c = np.array(self.c, dtype=float).reshape(1, self.n)
-        return A, b, c
-
-    @property
-    def P(self) -> np.ndarray:
-        A, _, _ = self.matrices()
-        return l1.lyapunov_P(A, np.array(self.Q, dtype=float).reshape(self.n, self.n))
-
-    @property
-    def k_g(self) -> float:
-        A, b, c = self.matrices()
-        return l1.feedforward_gain(A, b.ravel(), c.ravel())
-
-    def filter_realization(self):
-        """Minimal realization (A, B, C, D) of D(s)."""
-        return l1.tf_to_minimal_ss(np.array(self.D_num), np.array(self.D_den))
-
-
-def pitch_loop(bounds: Optional[EstimateBounds] = None) -> LoopDesign:
-    """Inner loop, eqs. (12)-(20): e1 = -1.3, e2 = -1.8, Gamma = 150000, k = 3, omega_c = 6."""
-    num, den = l1.D_theta(6.0)
-    return LoopDesign("pitch", ((0.0, 1.0), (-1.3, -1.8)), (0.0, 1.0), (1.0, 0.0), ((1.0, 0.0), (0.0, 1.0)),
-                      150000.0, 3.0, tuple(num), tuple(den),
-                      bounds or EstimateBounds(omega=(0.5, 2.0), chi=(-1.9, 1.9), sigma=(-1.0, 1.0)))
-
-
-def flight_path_loop(bounds: Optional[EstimateBounds] = None) -> LoopDesign:
-    """Flight-path loop, eqs. (21)-(26): A_m = -0.24, b = 0.03, Gamma = 120000, k = 12, omega_c = 1.2."""
-    num, den = l1.D_gamma(1.2)
-    return LoopDesign("flight_path", ((-0.24,),), (0.03,), (1.0,), ((1.0,),), 120000.0, 12.0,
-                      tuple(num), tuple(den),
-                      bounds or EstimateBounds(omega=(0.1, 5.0), chi=(-2.0, 2.0), sigma=(-10.0, 10.0)))
-
-
-def velocity_loop(bounds: Optional[EstimateBounds] = None) -> LoopDesign:
-    """Velocity loop, eqs. (27)-(33): A_m = -0.09, b = 0.3, Gamma = 30000, k = 0.1, D = 1/s."""
-    num, den = l1.D_V()
-    return LoopDesign("velocity", ((-0.09,),), (0.3,), (1.0,), ((1.0,),), 30000.0, 0.1, tuple(num), tuple(den),
-                      bounds or EstimateBounds(omega=(5.0, 100.0), chi=(-10.0, 10.0), sigma=(-200.0, 200.0)))
 
 
 @dataclass(frozen=True)
@@ -138,106 +69,11 @@ class ControllerSettings:
     velocity: LoopDesign = field(default_factory=velocity_loop)
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.dt, (int, float)) and 0 < self.dt <= 0.01):
-            raise ValueError(f"controller dt must be in (0, 0.01] s, got {self.dt!r}")
-        if self.norm not in ("truncated", "instantaneous"):
-            raise ValueError(f"norm must be 'truncated' or 'instantaneous', got {self.norm!r}")
-        if self.velocity_reference not in ("error", "literal"):
-            raise ValueError(f"velocity_reference must be 'error' or 'literal', got {self.velocity_reference!r}")
-        if self.adaptation_input not in ("applied", "commanded"):
-            raise ValueError(f"adaptation_input must be 'applied' or 'commanded', got {self.adaptation_input!r}")
-        if self.allocator not in ("closed-form", "qp"):
-            raise ValueError(f"allocator must be 'closed-form' or 'qp', got {self.allocator!r}")
-
-
-class _Layout:
-    """Named slices of a flat state vector."""
-
-    def __init__(self, parts: list[tuple[str, int]]):
-        self.slices, start = {}, 0
-        for name, size in parts:
-            self.slices[name] = slice(start, start + size)
-            start += size
-        self.size = start
-
-    def split(self, v) -> dict:
-        return {k: v[s] for k, s in self.slices.items()}
-
-    def join(self, parts: dict):
-        return ca.vertcat(*[parts[k] for k in self.slices])
-
-
-
-@dataclass(frozen=True, eq=False)
-class LoopStep:
-    """One L1 loop discretized at ``dt``.
-
-    ``command(s) -> u`` is the loop's output (16)/(25)/(32) for its state ``s``;
-    ``step(s, x, r, u_applied) -> (s_next, eta_hat)`` advances the state given the measured loop
-    state ``x``, the reference ``r`` and the input the plant actually received (``u`` itself
-    when nothing clips it).  ``s`` holds (slices in ``layout``) the predictor ``x_hat``, the
-    estimates ``omega``, ``chi``, ``sigma``, the D(s) state ``z`` and the running norm ``norm``.
-    """
-
-    design: LoopDesign
-    dt: float
-    step: ca.Function
-    command: ca.Function
-    layout: dict
-    D_realization: tuple
-    P: np.ndarray
-    k_g: float
-
-
-def loop_step(loop: LoopDesign, dt: float, norm: str = "truncated") -> LoopStep:
-    """Build one loop's sampled-data step (eqs. (14)-(16), (23)-(25) or (30)-(32)), once per arguments.
-
-    Parameters
-    ----------
-    loop : LoopDesign
-        Design numbers of the loop.
-    dt : float
-        Controller period, s.
-    norm : str
-        ``"truncated"`` (sup of |x| over [0, t]) or ``"instantaneous"`` (|x(t)|) for ||x_t||_Loo.
-    """
-    return _loop_step(loop, float(dt), norm)  # positional: lru_cache keys f(a) and f(a, default) apart
-
-
-@lru_cache(maxsize=32)
-def _loop_step(loop: LoopDesign, dt: float, norm: str) -> LoopStep:
-    A_D, B_D, C_D, D_D = loop.filter_realization()
-    if np.any(np.abs(D_D) > 0):
-        raise ValueError(f"D(s) of the {loop.name} loop must be strictly proper")
-    Am, b, _ = loop.matrices()
-    Ad_p, Bd_p, _, _ = (ca.DM(M) for M in l1.discretize(Am, b, np.eye(loop.n), np.zeros((loop.n, 1)), dt))
-    Ad_D, Bd_D, Cd_D, _ = (ca.DM(M) for M in l1.discretize(A_D, B_D, C_D, D_D, dt))
-    P, k_g = loop.P, loop.k_g
-    Pb = ca.DM(P @ b)
-    layout = _Layout([("x_hat", loop.n), ("omega", 1), ("chi", 1), ("sigma", 1), ("z", A_D.shape[0]), ("norm", 1)])
-    s_sym = ca.SX.sym("s", layout.size)
-    xm = ca.SX.sym("x", loop.n)
-    r = ca.SX.sym("r")
-    u_applied = ca.SX.sym("u_applied")
-    s = layout.split(s_sym)
-    u = -loop.feedback_gain * ca.mtimes(Cd_D, s["z"])  # (16)/(25)/(32); D strictly proper: no algebraic loop
-    command = ca.Function(f"l1_{loop.name}_command", [s_sym], [u], ["s"], ["u"])
-    xnorm = ca.mmax(ca.fabs(xm))
-    nrm = ca.fmax(s["norm"], xnorm) if norm == "truncated" else xnorm
-    y = -ca.mtimes((s["x_hat"] - xm).T, Pb)  # -x_tilde^T P b of (15)/(24)/(31)
-    B, G, eps = loop.bounds, loop.adaptation_gain, loop.bounds.epsilon
-    # The laws and the predictor see the input the plant actually gets (u clipped by an actuator or
-    # allocation limit), so that a saturated command does not corrupt the estimates (docs/FIDELITY.md).
-    omega = l1.projected_update(s["omega"], y * u_applied, G, dt, B.omega, eps)
-    chi = l1.projected_update(s["chi"], y * nrm, G, dt, B.chi, eps)
-    sigma = l1.projected_update(s["sigma"], y, G, dt, B.sigma, eps)
-    eta = omega * u_applied + chi * nrm + sigma  # with the updated estimates (semi-implicit Euler)
-    nxt = {"x_hat": ca.mtimes(Ad_p, s["x_hat"]) + ca.mtimes(Bd_p, eta),  # predictor (14), exact ZOH
-           "omega": omega, "chi": chi, "sigma": sigma,
-           "z": ca.mtimes(Ad_D, s["z"]) + ca.mtimes(Bd_D, eta - k_g * r), "norm": nrm}
-    fn = ca.Function(f"l1_{loop.name}_step", [s_sym, xm, r, u_applied], [layout.join(nxt), eta],
-                     ["s", "x", "r", "u_applied"], ["s_next", "eta_hat"])
-    return LoopStep(loop, dt, fn, command, dict(layout.slices), (A_D, B_D, C_D), P, k_g)
+        check_scalar("controller dt", self.dt, 1e-6, 0.01, "s")
+        check_choice("norm", self.norm, NORMS)
+        check_choice("velocity_reference", self.velocity_reference, VELOCITY_REFERENCES)
+        check_choice("adaptation_input", self.adaptation_input, ADAPTATION_INPUTS)
+        check_choice("allocator", self.allocator, ALLOCATORS)
 
 
 AUX_NAMES: tuple[str, ...] = (
@@ -266,7 +102,7 @@ class Controller:
     init : casadi.Function
         ``(x0[7], u0[3], kappa0, V0, gamma0) -> c0``: the state at rest on a trim.
     kind : str
-        ``"l1"`` (the paper's loops) or ``"baseline"`` (fixed-gain PI, :mod:`hsv_casadi.baseline`).
+        ``"l1"`` (the paper's loops) or ``"baseline"`` (fixed-gain PI, :mod:`hsv_casadi.control.baseline`).
     """
 
     settings: ControllerSettings
@@ -339,7 +175,7 @@ def front_end(dt: float, loop_parts: list, allocator: str = "closed-form") -> tu
 
     The QP allocator adds the previous deflections [delta_e, phi] (its rate limits) as state ``alloc_prev``.
     """
-    layout = _Layout([("ref", 6), ("kappa", 3)] + loop_parts + ([("alloc_prev", 2)] if allocator == "qp" else []))
+    layout = Layout([("ref", 6), ("kappa", 3)] + loop_parts + ([("alloc_prev", 2)] if allocator == "qp" else []))
     c = ca.SX.sym("c", layout.size)
     x = ca.SX.sym("x", 7)
     V_c, gamma_c, kappa_c = ca.SX.sym("V_c"), ca.SX.sym("gamma_c"), ca.SX.sym("kappa_c")
@@ -362,26 +198,25 @@ def actuate(fe: FrontEnd, beta_c_raw, delta_M_c, settings: ControllerSettings, p
     """
     V, h = fe.x[0], fe.x[1]
     beta_c = ca.fmin(ca.fmax(beta_c_raw, params.throttle_min), params.throttle_max)
-    qbar = 0.5 * air_density(h, params) * V**2
-    thrust = qbar * params.reference_area * thrust_coefficient(beta_c, aero)
+    qbar = dynamic_pressure(V, h, params)
+    T = thrust(qbar, beta_c, params, aero)
     delta_M = params.pitch_inertia * delta_M_c  # (34)
-    de, phi, de_raw, sphi_raw, sat_e, sat_n = closed_form_allocation_function(params)(delta_M, fe.kappa_f, qbar,
-                                                                                       thrust)  # (35)
+    de, phi, de_raw, sphi_raw, sat_e, sat_n = closed_form_allocation_function(params)(delta_M, fe.kappa_f, qbar, T)  # (35)
     nxt = {}
     if settings.allocator == "qp":
         prev = fe.parts["alloc_prev"]
         de, phi, _, sat_e, sat_n = exact_allocation_function(params, settings.qp)(
-            delta_M, fe.kappa_f, qbar, thrust, prev[0], prev[1], settings.dt)
+            delta_M, fe.kappa_f, qbar, T, prev[0], prev[1], settings.dt)
         nxt["alloc_prev"] = ca.vertcat(de, phi)
     else:
         prev = ca.vertcat(de, phi)  # the closed form keeps no rate state: log the command itself
-    allocated = delivered_moment(qbar, thrust, de, phi, params)  # the allocator's model of eq. (2)
+    allocated = delivered_moment(qbar, T, de, phi, params)  # the allocator's model of eq. (2)
     return dict(beta_c=beta_c, delta_e=de, phi=phi, de_raw=de_raw, sphi_raw=sphi_raw,
                 sat_throttle=ca.if_else(beta_c != beta_c_raw, 1.0, 0.0), sat_e=sat_e, sat_n=sat_n, qbar=qbar,
-                thrust=thrust, allocated=allocated, prev=prev, nxt=nxt)
+                thrust=T, allocated=allocated, prev=prev, nxt=nxt)
 
 
-def assemble(fe: FrontEnd, layout: "_Layout", nxt: dict, act: dict, beta_c_raw, theta_c, delta_M_c, estimates: list,
+def assemble(fe: FrontEnd, layout: "Layout", nxt: dict, act: dict, beta_c_raw, theta_c, delta_M_c, estimates: list,
              name: str) -> ca.Function:
     """The step Function with the common signature ``(c, x, V_c, gamma_c, kappa_c) -> (c_next, u, aux)``."""
     aux = ca.vertcat(fe.V_r, fe.V_r_dot, fe.gamma_r, fe.gamma_r_dot, theta_c, delta_M_c, fe.kappa_f, beta_c_raw,
@@ -433,7 +268,7 @@ def init_function(ctrl: Controller) -> ca.Function:
     Parameters
     ----------
     ctrl : Controller
-        From :func:`build_controller` or :func:`hsv_casadi.baseline.build_baseline`.
+        From :func:`build_controller` or :func:`hsv_casadi.control.baseline.build_baseline`.
     """
     return ctrl.init
 
@@ -448,8 +283,6 @@ def _l1_init_function(ctrl: Controller) -> ca.Function:
     1 for the pitch loop (Delta M' = Delta M_c, F_M = 1); chi_hat = 0; sigma_hat so that
     A_m x + b eta_hat = 0; D(s) states so that the first commands reproduce u0.  See docs/FIDELITY.md.
     """
-    from .model import vehicle_model
-
     S, P, A = ctrl.settings, ctrl.params, ctrl.aero
     x0, u0 = ca.SX.sym("x0", 7), ca.SX.sym("u0", 3)
     kappa0, V0, gamma0 = ca.SX.sym("kappa0"), ca.SX.sym("V0"), ca.SX.sym("gamma0")
@@ -457,9 +290,8 @@ def _l1_init_function(ctrl: Controller) -> ca.Function:
     beta_c, delta_e, phi = u0[0], u0[1], u0[2]
     theta = alpha + gamma
     # The trim moment as the allocation's own model computes it (eq. (2) with nominal c_e, T(beta_c)).
-    qbar = 0.5 * air_density(h, P) * V**2
-    thrust = qbar * P.reference_area * thrust_coefficient(beta_c, A)
-    delta_M = delivered_moment(qbar, thrust, delta_e, phi, P)
+    qbar = dynamic_pressure(V, h, P)
+    delta_M = delivered_moment(qbar, thrust(qbar, beta_c, P, A), delta_e, phi, P)
     J = ca.jacobian(vehicle_model(P, A).dynamics(x0, u0, ca.DM.ones(5)), x0)
     parts = {"ref": ca.vertcat(V0, V0, 0, gamma0, gamma0, 0), "kappa": ca.vertcat(kappa0, kappa0, 0)}
     loops = {"velocity": (S.velocity, V - V0, beta_c, J[0, 5] / S.velocity.b[0]),

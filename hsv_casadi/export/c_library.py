@@ -1,8 +1,8 @@
 """``hsv export-c``: plant, controller and allocator as a standalone C99 library.
 
 The C is what CasADi generates from the very Functions the Python simulations run
-(:func:`hsv_casadi.model.vehicle_model`, :func:`sims.closed_loop.plant_step_function`,
-:func:`hsv_casadi.controller.build_controller`, :func:`hsv_casadi.controller.init_function`,
+(:func:`hsv_casadi.core.model.vehicle_model`, :func:`sims.closed_loop.plant_step_function`,
+:func:`hsv_casadi.control.controller.build_controller`, :func:`hsv_casadi.control.controller.init_function`,
 :func:`allocation.closed_form.closed_form_allocation_function`), plus a small hand-written API
 (``hsv_api.h``) with fixed-size, caller-owned state and no ``malloc``, a ``Makefile``, a
 ``CMakeLists.txt``, an example ``main.c`` that flies nominal ``paper-case2`` and prints CSV, and a
@@ -16,9 +16,14 @@ from pathlib import Path
 
 import casadi as ca
 
-from .controller import AUX_NAMES, ControllerSettings, build_controller, init_function
-from .model import INPUT_NAMES, STATE_NAMES, vehicle_model
-from .params import AeroCoefficients, VehicleParams
+from allocation.closed_form import closed_form_allocation_function
+from allocation.qp import exact_allocation_function
+from hsv_casadi.control.controller import AUX_NAMES, ControllerSettings, build_controller, init_function
+from hsv_casadi.core.model import INPUT_NAMES, STATE_NAMES, vehicle_model
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams
+from sims.closed_loop import plant_step_function
+from sims.scenarios import SCENARIOS
+from trim import trim
 
 #: Pragma prepended to CasADi-generated files: the generator leaves some parameters unused
 #: (``iw``, ``w``, ``mem``), which ``-Wextra -Werror`` would reject.  Hand-written files get none.
@@ -60,12 +65,6 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
     params, aero :
         Vehicle constants.
     """
-    from allocation.closed_form import closed_form_allocation_function
-    from allocation.qp import exact_allocation_function
-    from sims.closed_loop import plant_step_function
-    from sims.scenarios import SCENARIOS
-    from trim import trim
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ctrl = build_controller(settings, params, aero)

@@ -22,10 +22,12 @@ import dataclasses
 import math
 from dataclasses import dataclass, field, fields
 
+from .errors import UsageError
+from .units import DEG
+
 # Exact conversion factors (NIST SP 811).
 FOOT = 0.3048  # m
 SLUG = 14.593902937206364  # kg  (= lbf s^2/ft = 0.45359237 * 9.80665 / 0.3048)
-DEG = math.pi / 180.0  # rad
 
 
 def sourced(value, unit: str, source: str):
@@ -125,3 +127,26 @@ def describe(obj) -> list[dict]:
     """Rows ``{name, value, unit, source}`` for a parameter dataclass instance."""
     return [{"name": f.name, "value": getattr(obj, f.name), "unit": f.metadata.get("unit", ""),
              "source": f.metadata.get("source", "")} for f in fields(obj)]
+
+
+def parse_assignments(pairs) -> VehicleParams:
+    """``VehicleParams`` with the ``NAME=VALUE`` overrides of ``pairs`` (the ``--set`` flag), validated.
+
+    Raises
+    ------
+    UsageError
+        A pair without ``=``, an unknown name (the message lists the valid ones) or a value that is not a number.
+    """
+    changes = {}
+    names = field_names(VehicleParams)
+    for pair in pairs or ():
+        name, sep, value = pair.partition("=")
+        if not sep:
+            raise UsageError(f"--set expects NAME=VALUE, got {pair!r}")
+        if name not in names:
+            raise UsageError(f"--set: unknown vehicle parameter {name!r}; valid names: {', '.join(names)}")
+        try:
+            changes[name] = float(value)
+        except ValueError:
+            raise UsageError(f"--set {name}: value {value!r} is not a number") from None
+    return VehicleParams().replace(**changes)

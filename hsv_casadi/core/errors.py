@@ -6,6 +6,10 @@ class HsvError(Exception):
     """Base class of the errors this package raises on purpose."""
 
 
+class UsageError(HsvError, ValueError):
+    """A command-line usage error (a malformed flag value): one line on stderr, exit code 2."""
+
+
 class InputRangeError(HsvError, ValueError):
     """An input is NaN, infinite or outside its documented range."""
 

@@ -10,35 +10,21 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .errors import HsvError
-from .params import VehicleParams, field_names
+from hsv_casadi.core.errors import HsvError, UsageError
+from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, CONTROLLERS, DESCRIPTIONS, NORMS,
+                                     VELOCITY_REFERENCES)
+from hsv_casadi.core.params import parse_assignments
 
 NOMINAL_V = 4590.28  # m/s, paper Section 2 / 4.1 trim condition
 NOMINAL_H = 33528.0  # m
 
 
-BACKEND_TEXT = {"compiled": "CasADi-generated C compiled with -O3, mapaccum chunks",
-                "vm": "CasADi SX virtual machine, mapaccum chunks"}
 
 
-class CliError(Exception):
-    """A usage error reported as one line with exit code 2."""
-
-
-def _parse_set(pairs: Sequence[str]) -> VehicleParams:
-    changes = {}
-    for pair in pairs or ():
-        name, sep, value = pair.partition("=")
-        if not sep:
-            raise CliError(f"--set expects NAME=VALUE, got {pair!r}")
-        if name not in field_names(VehicleParams):
-            raise CliError(f"--set: unknown vehicle parameter {name!r}; valid names: "
-                           f"{', '.join(field_names(VehicleParams))}")
-        try:
-            changes[name] = float(value)
-        except ValueError:
-            raise CliError(f"--set {name}: value {value!r} is not a number") from None
-    return VehicleParams().replace(**changes)
+def add_choice(p: argparse.ArgumentParser, flag: str, choices: tuple[str, ...]) -> None:
+    """A choice flag whose values, default (the first) and help come from :mod:`hsv_casadi.core.options`."""
+    p.add_argument(flag, choices=choices, default=choices[0],
+                   help="; ".join(f"{c}: {DESCRIPTIONS[c]}" + (" (default)" if i == 0 else "") for i, c in enumerate(choices)))
 
 
 def _add_vehicle_flags(p: argparse.ArgumentParser) -> None:
@@ -62,7 +48,7 @@ def _add_trim_flags(p: argparse.ArgumentParser) -> None:
 
 def _trim_from_args(args):
     from trim import trim
-    params = _parse_set(args.set)
+    params = parse_assignments(args.set)
     return trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa, fix_elevator=args.fix_elevator,
                 fix_nozzle=args.fix_nozzle, uncertainty=args.uncertainty, params=params), params
 
@@ -97,8 +83,8 @@ def cmd_trim(args) -> int:
 
 
 def cmd_linearize(args) -> int:
-    from .linearize import linearize_trim
-    from .model import vehicle_model
+    from hsv_casadi.core.linearize import linearize_trim
+    from hsv_casadi.core.model import vehicle_model
     point, params = _trim_from_args(args)
     lin = linearize_trim(point, vehicle_model(params))
     for path in args.out or ():
@@ -127,11 +113,11 @@ def cmd_linearize(args) -> int:
 
 def cmd_trim_map(args) -> int:
     from trim.trim_map import plot_trim_map, trim_map
-    from .progress import text_progress
-    params = _parse_set(args.set)
+    from hsv_casadi.core.progress import text_progress
+    params = parse_assignments(args.set)
     for name in ("nV", "nh"):
         if getattr(args, name) < 2:
-            raise CliError(f"--{name} must be >= 2, got {getattr(args, name)}")
+            raise UsageError(f"--{name} must be >= 2, got {getattr(args, name)}")
     V = np.linspace(args.V_min, args.V_max, args.nV)
     h = np.linspace(args.h_min, args.h_max, args.nh)
     tmap = trim_map(V, h, math.radians(args.gamma_deg), args.kappa, params=params,
@@ -150,29 +136,29 @@ def cmd_trim_map(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    from hsv_casadi.controller import ControllerSettings
+    from hsv_casadi.control.controller import ControllerSettings
     from sims.scenarios import SCENARIOS, SimulationOptions, save_results, simulate_scenario
 
     import dataclasses
 
-    params = _parse_set(args.set)
+    params = parse_assignments(args.set)
     scenario = SCENARIOS[args.scenario]
     if not (1 <= args.substeps <= 100):
-        raise CliError(f"--substeps must be in [1, 100], got {args.substeps}")
+        raise UsageError(f"--substeps must be in [1, 100], got {args.substeps}")
     if args.duration is not None:
         if not 0 < args.duration <= 1e5:
-            raise CliError(f"--duration must be in (0, 1e5] s, got {args.duration:g}")
+            raise UsageError(f"--duration must be in (0, 1e5] s, got {args.duration:g}")
         scenario = dataclasses.replace(scenario, duration=args.duration)
     settings = ControllerSettings(dt=args.dt, norm=args.norm, velocity_reference=args.velocity_reference,
-                                  adaptation_input=args.adaptation_input)
+                                  adaptation_input=args.adaptation_input, allocator=args.allocator)
     options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings, substeps=args.substeps,
-                                params=params, backend=args.backend, allocator=args.allocator,
-                                controller_kind=args.controller, uncertainty_corner=args.corner)
+                                params=params, backend=args.backend, controller_kind=args.controller,
+                                uncertainty_corner=args.corner)
     out = Path(args.out or f"results/{scenario.name}")
     print(f"hsv simulate: {scenario.name} ({scenario.description}), "
           f"{'nominal' if args.nominal else (f'corner {args.corner}' if args.corner is not None else f'seed {args.seed}')}"
           f", dt = {args.dt:g} s, controller {args.controller}, allocator {args.allocator}, backend: {args.backend} "
-          f"({BACKEND_TEXT[args.backend]})", file=sys.stderr)
+          f"({DESCRIPTIONS[args.backend]})", file=sys.stderr)
     result = simulate_scenario(scenario, options, progress=not args.quiet)
     paths = save_results(result, out)
     if not args.no_plots:
@@ -181,7 +167,7 @@ def cmd_simulate(args) -> int:
     if args.json:
         print(json.dumps(result.to_json()))
         return 0
-    print(f"backend: {options.backend} ({BACKEND_TEXT[options.backend]})")
+    print(f"backend: {options.backend} ({DESCRIPTIONS[options.backend]})")
     head = f"  {'run':<36} {'max|V-Vr| m/s':>14} {'max|g-gr| deg':>14} {'% of step':>9} {'rms V':>8} " \
            f"{'rms g deg':>10} {'sat (thr/elev/noz)':>19} {'wall s':>7}"
     print(head)
@@ -199,13 +185,12 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_l1_check(args) -> int:
-    from hsv_casadi import l1
-    from hsv_casadi.controller import pitch_loop
+    from hsv_casadi.control.design import OMEGA_C_THETA, l1_condition, pitch_loop
 
     loop = pitch_loop()
     A = np.array(loop.A_m)
     L_chi = args.L_chi if args.L_chi is not None else max(abs(b) for b in loop.bounds.chi)
-    cond = l1.l1_condition(L_chi, e1=A[1, 0], e2=A[1, 1], k=loop.feedback_gain, omega_c=6.0)
+    cond = l1_condition(L_chi, e1=A[1, 0], e2=A[1, 1], k=loop.feedback_gain, omega_c=OMEGA_C_THETA)
     out = {"G_theta_L1_norm": cond.g_norm, "L_chi": L_chi, "L_chi_source": "--L-chi" if args.L_chi is not None
            else "projection bound of chi_hat (pitch loop)", "max_L_chi": cond.max_L_chi,
            "product": cond.g_norm * L_chi, "condition_18_holds": bool(cond.holds)}
@@ -221,8 +206,8 @@ def cmd_l1_check(args) -> int:
 
 
 def cmd_export_c(args) -> int:
-    from .export import export_c
-    files = export_c(args.out, params=_parse_set(args.set))
+    from hsv_casadi.export import export_c
+    files = export_c(args.out, params=parse_assignments(args.set))
     for f in files:
         print(f"wrote {f}")
     print(f"build: make -C {args.out}  (or cmake -S {args.out} -B {args.out}/build)")
@@ -238,11 +223,11 @@ def cmd_bench(args) -> int:
 
 
 def cmd_compare_allocation(args) -> int:
-    from allocation.compare import run_comparison
+    from sims.compare_allocation import run_comparison
     if not 0 < args.elevator_limit_deg <= 20:
-        raise CliError(f"--elevator-limit-deg must be in (0, 20] deg, got {args.elevator_limit_deg:g}")
+        raise UsageError(f"--elevator-limit-deg must be in (0, 20] deg, got {args.elevator_limit_deg:g}")
     if not 1.0 <= args.duration <= 1e5:
-        raise CliError(f"--duration must be in [1, 1e5] s, got {args.duration:g}")
+        raise UsageError(f"--duration must be in [1, 1e5] s, got {args.duration:g}")
     res = run_comparison(args.out, args.elevator_limit_deg, args.seed, args.duration, progress=not args.quiet)
     doc = res["document"]
     if args.json:
@@ -308,22 +293,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1")
     p.add_argument("--corner", type=int, metavar="K", help="constant Table 1 corner K in [0, 31] instead of the "
                    "random process (order of itertools.product over the bounds, first multiplier slowest)")
-    p.add_argument("--allocator", choices=("closed-form", "qp"), default="closed-form",
-                   help="closed-form: eq. (35), clipped (default); qp: constrained QP allocator")
-    p.add_argument("--controller", choices=("l1", "baseline"), default="l1",
-                   help="l1: the paper's adaptive loops (default); baseline: fixed-gain PI, no adaptation")
+    add_choice(p, "--allocator", ALLOCATORS)
+    add_choice(p, "--controller", CONTROLLERS)
     p.add_argument("--duration", type=float, help="simulated time, s (default: the scenario's 800 s)")
     p.add_argument("--dt", type=float, default=1e-3, help="controller period and integration step, s (default 1e-3)")
     p.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per controller period")
-    p.add_argument("--norm", choices=("truncated", "instantaneous"), default="truncated",
-                   help="||x_t||_Loo in the predictors: truncated (sup over [0, t], default) or instantaneous")
-    p.add_argument("--velocity-reference", choices=("error", "literal"), default="error",
-                   help="eq. (32): r = 0 for the error state (default) or k_g V_r as printed")
-    p.add_argument("--adaptation-input", choices=("applied", "commanded"), default="applied",
-                   help="what the L1 laws and predictors see: the clipped/delivered input (default) or the "
-                        "loops' unclipped outputs")
-    p.add_argument("--backend", choices=("compiled", "vm"), default="compiled",
-                   help="compiled: generated C at -O3 (default); vm: CasADi virtual machine, for debugging")
+    add_choice(p, "--norm", NORMS)
+    add_choice(p, "--velocity-reference", VELOCITY_REFERENCES)
+    add_choice(p, "--adaptation-input", ADAPTATION_INPUTS)
+    add_choice(p, "--backend", BACKENDS)
     p.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -369,11 +347,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (CliError, HsvError, ValueError, KeyError, OSError) as err:
+    except (UsageError, HsvError, ValueError, KeyError, OSError) as err:
         msg = err.args[0] if isinstance(err, KeyError) and err.args else err
         print(f"hsv {args.command}: error: {msg}", file=sys.stderr)
         return 2
 
-
-if __name__ == "__main__":
-    sys.exit(main())

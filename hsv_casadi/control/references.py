@@ -19,11 +19,11 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from allocation.closed_form import cascade_filter_state_space, check_dt, simulate_zoh, zoh_discretize
-from hsv_casadi.errors import InputRangeError
-from hsv_casadi.params import DEG
-from hsv_casadi.validation import FLIGHT_PATH_RANGE, SPEED_RANGE, check_scalar
-from hsv_casadi.params import sourced as _f
+from hsv_casadi.core.lti import cascade_filter_state_space, simulate_zoh, zoh_discretize
+from hsv_casadi.core.errors import InputRangeError
+from hsv_casadi.core.units import DEG
+from hsv_casadi.core.validation import FLIGHT_PATH_RANGE, SPEED_RANGE, check_dt, check_scalar
+from hsv_casadi.core.params import sourced as _f
 
 
 

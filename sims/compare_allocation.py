@@ -15,12 +15,17 @@ from pathlib import Path
 
 import numpy as np
 
-from hsv_casadi.params import VehicleParams
+from allocation.closed_form import allocate
+from allocation.qp import QPAllocator, QPAllocatorSettings, exact_allocation
+from hsv_casadi.control.controller import ControllerSettings
+from hsv_casadi.core.effectiveness import elevator_effectiveness, nozzle_authority
+from hsv_casadi.core.params import VehicleParams
+from hsv_casadi.core.figures import pyplot, save_figure
+from hsv_casadi.core.units import DEG, to_deg
+from trim import trim
 
-from .closed_form import allocate
-from .qp import QPAllocator, QPAllocatorSettings, exact_allocation
+from .scenarios import SCENARIOS, KappaSchedule, SimulationOptions, simulate_scenario
 
-DEG = math.pi / 180.0
 OPEN_LOOP_ALTITUDES = (28000.0, 33528.0, 38000.0, 42000.0)  # m: q_bar from ~280 to ~40 kPa at V = 4590 m/s, all trimmable
 
 
@@ -43,15 +48,13 @@ def open_loop_sweep(elevator_limit: float, kappa: float = 0.3, V: float = 4590.2
     params : VehicleParams
         Vehicle (its elevator limit is replaced by ``elevator_limit``).
     """
-    from trim import trim
-
     P = dataclasses.replace(params, elevator_limit=elevator_limit)
     settings = QPAllocatorSettings()
     out = []
     for h in altitudes:
         pt = trim(V, h, 0.0, kappa, params=params)
-        E = pt.dynamic_pressure * P.reference_area * P.mean_chord * P.elevator_coefficient
-        B = pt.thrust * P.nozzle_arm
+        E = elevator_effectiveness(pt.dynamic_pressure, P)
+        B = nozzle_authority(pt.thrust, P)
         authority = E * P.elevator_limit + B * math.sin(P.nozzle_limit)
         demand = np.linspace(-1.25, 1.25, n) * authority
         cf = allocate(demand, kappa, pt.dynamic_pressure, pt.thrust, P)
@@ -88,7 +91,6 @@ def closed_loop_comparison(elevator_limit: float, seed: int = 1, duration: float
     progress : bool
         Show progress bars.
     """
-    from sims.scenarios import SCENARIOS, KappaSchedule, SimulationOptions, simulate_scenario
 
     scenario = dataclasses.replace(SCENARIOS["paper-case2"], name="thermal-elevator", duration=duration,
                                    description=f"paper-case2 references, kappa = 0, elevator limit "
@@ -96,7 +98,7 @@ def closed_loop_comparison(elevator_limit: float, seed: int = 1, duration: float
     params = VehicleParams(elevator_limit=elevator_limit)
     results = {}
     for allocator in ("closed-form", "qp"):
-        results[allocator] = simulate_scenario(scenario, SimulationOptions(seed=seed, allocator=allocator, params=params),
+        results[allocator] = simulate_scenario(scenario, SimulationOptions(seed=seed, controller=ControllerSettings(allocator=allocator), params=params),
                                                progress=progress)
     return {"scenario": scenario, "results": results, "params": params}
 
@@ -138,9 +140,7 @@ def plot_comparison(open_loop: dict, closed: dict, out_dir) -> dict:
     out_dir : path
         Output folder.
     """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -166,20 +166,18 @@ def plot_comparison(open_loop: dict, closed: dict, out_dir) -> dict:
         ax.grid(alpha=0.3)
     fig.suptitle(f"Open loop: κ = {open_loop['kappa']:g}, elevator limit {open_loop['elevator_limit_deg']:g}°, "
                  f"nozzle limit {open_loop['nozzle_limit_deg']:g}° (solid: QP, dashed: clipped closed form)")
-    paths["open_loop_png"] = out / "open_loop.png"
-    fig.savefig(paths["open_loop_png"], dpi=110)
-    plt.close(fig)
+    paths["open_loop_png"] = save_figure(fig, out / "open_loop.png")
 
     fig, axes = plt.subplots(2, 2, figsize=(14, 7), sharex=True, constrained_layout=True)
     for allocator, res in closed["results"].items():
         h = res.runs[0].history
         status = res.metrics[0]["status"]
         lbl = f"{allocator}" + (f" (diverged at {h['t'][-1]:.0f} s)" if status != "ok" else "")
-        axes[0, 0].plot(h["t"], h["gamma_error"] * 180 / math.pi, label=lbl)
+        axes[0, 0].plot(h["t"], to_deg(h["gamma_error"]), label=lbl)
         axes[0, 1].plot(h["t"], h["V_error"], label=lbl)
-        axes[1, 0].plot(h["t"], np.degrees(h["delta_e"]), label=lbl)
-        axes[1, 1].plot(h["t"], np.degrees(h["phi"]), label=lbl)
-    lim = closed["params"].elevator_limit * 180 / math.pi
+        axes[1, 0].plot(h["t"], to_deg(h["delta_e"]), label=lbl)
+        axes[1, 1].plot(h["t"], to_deg(h["phi"]), label=lbl)
+    lim = to_deg(closed["params"].elevator_limit)
     for y in (-lim, lim):
         axes[1, 0].axhline(y, color="r", ls=":", lw=0.8)
     axes[0, 0].set(ylabel="γ − γ_r [deg]", title="(a) flight-path error")
@@ -191,9 +189,7 @@ def plot_comparison(open_loop: dict, closed: dict, out_dir) -> dict:
         ax.legend(fontsize=8)
     fig.suptitle(f"Closed loop: {closed['scenario'].description}, seed "
                  f"{next(iter(closed['results'].values())).options.seed}")
-    paths["closed_loop_png"] = out / "closed_loop.png"
-    fig.savefig(paths["closed_loop_png"], dpi=110)
-    plt.close(fig)
+    paths["closed_loop_png"] = save_figure(fig, out / "closed_loop.png")
     return paths
 
 

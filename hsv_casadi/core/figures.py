@@ -1,0 +1,21 @@
+"""Figures: matplotlib on the non-interactive Agg backend, and one way to save a figure."""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend, imported on first use (it costs ~0.3 s of start-up)."""
+    import matplotlib  # noqa: PLC0415 - start-up time: only commands that draw pay for it
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+    return plt
+
+
+def save_figure(fig, path, dpi: int = 110) -> Path:
+    """Write ``fig`` to ``path`` (PNG by extension), creating the folder, and close it; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    pyplot().close(fig)
+    return path

@@ -1,0 +1,162 @@
+"""Range checks for user-facing inputs (SI units)."""
+from __future__ import annotations
+
+import math
+from numbers import Real
+from typing import Optional
+
+import numpy as np
+
+from .errors import InputRangeError
+
+#: Valid flight-condition ranges accepted by trim and linearization.  The
+#: aerodynamic fits of eq. (5) are local to Mach 15 cruise; these ranges only
+#: exclude inputs that make the equations themselves meaningless.
+SPEED_RANGE = (1.0, 10_000.0)  # m/s
+ALTITUDE_RANGE = (0.0, 100_000.0)  # m
+FLIGHT_PATH_RANGE = (-math.radians(89.0), math.radians(89.0))  # rad
+
+
+def check_scalar(name: str, value: float, lo: float, hi: float, unit: str = "") -> float:
+    """Return ``float(value)`` or raise :class:`InputRangeError` naming ``name`` and ``[lo, hi]``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputRangeError(f"{name} must be a number, got {value!r}") from None
+    u = f" {unit}" if unit else ""
+    if not math.isfinite(v):
+        raise InputRangeError(f"{name} must be finite, got {v}{u}; valid range [{lo:g}, {hi:g}]{u}")
+    if not lo <= v <= hi:
+        raise InputRangeError(f"{name} = {v:g}{u} is outside the valid range [{lo:g}, {hi:g}]{u}")
+    return v
+
+
+def check_flight_condition(V: float, h: float, gamma: float) -> tuple[float, float, float]:
+    """Check speed (m/s), altitude (m) and flight-path angle (rad)."""
+    return (check_scalar("V", V, *SPEED_RANGE, "m/s"),
+            check_scalar("h", h, *ALTITUDE_RANGE, "m"),
+            check_scalar("gamma", gamma, *FLIGHT_PATH_RANGE, "rad"))
+
+
+def check_kappa(kappa: float) -> float:
+    """Check the nozzle share of the control moment, kappa in [0, 1] (eq. (35))."""
+    return check_scalar("kappa", kappa, 0.0, 1.0)
+
+
+def check_finite_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    """Return ``value`` as a float array of ``shape``; raise on wrong shape or non-finite entries."""
+    a = np.asarray(value, dtype=float)
+    if a.shape != shape:
+        raise InputRangeError(f"{name} must have shape {shape}, got {a.shape}")
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        raise InputRangeError(f"{name} has non-finite entries at index {bad.tolist()}")
+    return a
+
+
+def is_number(v) -> bool:
+    return isinstance(v, (Real, np.number)) and not isinstance(v, (bool, np.bool_))
+
+
+def check_finite_number(name: str, v) -> float:
+    if not is_number(v):
+        raise InputRangeError(f"{name} must be a real number, got {v!r}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise InputRangeError(f"{name} must be finite, got {x}")
+    return x
+
+
+def check_positive(name: str, v) -> float:
+    x = check_finite_number(name, v)
+    if not x > 0:
+        raise InputRangeError(f"{name} must be > 0, got {x:g}")
+    return x
+
+
+def check_bounds(theta_min, theta_max) -> tuple[float, float]:
+    lo, hi = check_finite_number("theta_min", theta_min), check_finite_number("theta_max", theta_max)
+    if not lo < hi:
+        raise InputRangeError(f"theta_min ({lo:g}) must be < theta_max ({hi:g})")
+    return lo, hi
+
+
+def check_matrix(name: str, a, shape: Optional[tuple[Optional[int], Optional[int]]] = None) -> np.ndarray:
+    """``a`` as a finite 2-D float array (scalars become 1x1); ``None`` in ``shape`` is free."""
+    m = np.asarray(a, dtype=float)
+    if m.ndim < 2:
+        m = m.reshape(1, -1) if m.ndim == 1 else m.reshape(1, 1)
+    if m.ndim != 2:
+        raise InputRangeError(f"{name} must be a matrix, got an array of shape {m.shape}")
+    if shape is not None:
+        for axis, want in enumerate(shape):
+            if want is not None and m.shape[axis] != want:
+                raise InputRangeError(f"{name} must have shape {tuple('n' if s is None else s for s in shape)} "
+                                      f"consistent with the other matrices, got {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise InputRangeError(f"{name} has non-finite entries")
+    return m
+
+
+def check_vector(name: str, v, n: int) -> np.ndarray:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.size != n:
+        raise InputRangeError(f"{name} must have {n} entries, got {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise InputRangeError(f"{name} has non-finite entries")
+    return a
+
+
+def check_polynomial(name: str, p) -> np.ndarray:
+    a = np.atleast_1d(np.asarray(p, dtype=float))
+    if a.ndim != 1 or not np.all(np.isfinite(a)):
+        raise InputRangeError(f"{name} must be a 1-D array of finite polynomial coefficients")
+    a = np.trim_zeros(a, "f")
+    if a.size == 0:
+        raise InputRangeError(f"{name} is the zero polynomial")
+    return a
+
+
+def check_state_space(A, B, C, D) -> tuple:
+    """Check an (A, B, C, D) tuple; a system without states has A of shape (0, 0)."""
+    A = np.asarray(A, dtype=float)
+    n = 0 if A.size == 0 else check_matrix("A", A).shape[0]
+    A = check_matrix("A", A, (n, n)) if n else np.zeros((0, 0))
+    D = check_matrix("D", D)
+    p, m = D.shape
+    if n:
+        B = np.asarray(B, dtype=float)
+        B = check_matrix("B", B.reshape(n, -1) if B.ndim == 1 else B, (n, m))
+        C = check_matrix("C", C, (p, n))
+    else:
+        B, C = np.zeros((0, m)), np.zeros((p, 0))
+    return A, B, C, D
+
+
+def check_dt(dt) -> float:
+    """Return ``float(dt)`` or raise :class:`InputRangeError` unless 0 < dt < inf (s)."""
+    try:
+        v = float(dt)
+    except (TypeError, ValueError):
+        raise InputRangeError(f"dt must be a number of seconds, got {dt!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise InputRangeError(f"dt = {v:g} s is outside the valid range (0, inf) s")
+    return v
+
+
+def check_array(name: str, value, lo: float, hi: float, unit: str = "") -> np.ndarray:
+    """Float array of ``value``; raise :class:`InputRangeError` naming ``name``, the first bad entry and ``[lo, hi]``."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputRangeError(f"{name} must be a number or an array of numbers, got {value!r}") from None
+    u = f" {unit}" if unit else ""
+    bad = np.flatnonzero(np.isnan(a))
+    if bad.size:
+        raise InputRangeError(f"{name} is NaN at flat index {bad[:10].tolist()}; valid range [{lo:g}, {hi:g}]{u}")
+    bad = np.flatnonzero(~((a >= lo) & (a <= hi)))
+    if bad.size:
+        i = int(bad[0])
+        raise InputRangeError(f"{name} = {a.flat[i]:g}{u} (flat index {i}, {bad.size} entries) is outside "
+                              f"the valid range [{lo:g}, {hi:g}]{u}")
+    return a
