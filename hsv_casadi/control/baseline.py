@@ -33,6 +33,7 @@ from hsv_casadi.core.model import vehicle_model
 from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.params import sourced as _f
 
+from .design import E1_THETA, E2_THETA
 from .controller import Controller, ControllerSettings, actuate, assemble, front_end
 
 
@@ -84,7 +85,7 @@ def baseline_gains(x0, u0, settings: BaselineSettings = BaselineSettings(), para
     A, B, _, _ = (np.array(M) for M in jacobian_function(vehicle_model(params, aero))(x0, u0, np.ones(5)))
     M_alpha, M_q = A[4, 2], A[4, 4]
     Z_alpha, X_V, X_beta = A[3, 2], A[0, 0], A[0, 5]
-    a2, a1, a0 = np.poly(np.r_[np.roots([1.0, 1.8, 1.3]), -settings.pitch_integrator_pole])[1:]
+    a2, a1, a0 = np.poly(np.r_[np.roots([1.0, -E2_THETA, -E1_THETA]), -settings.pitch_integrator_pole])[1:]
     wg, zg = settings.flight_path_bandwidth, settings.flight_path_damping
     wv, zv = settings.velocity_bandwidth, settings.velocity_damping
     h, V = x0[1], x0[0]

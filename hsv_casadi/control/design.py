@@ -25,6 +25,13 @@ OMEGA_C_THETA = 6.0  # rad/s, eq. (20)
 K_GAMMA = 12.0  # eq. (26)
 OMEGA_C_GAMMA = 1.2  # rad/s, eq. (26)
 K_V = 0.1  # eq. (33)
+GAMMA_THETA = 150000.0  # adaptation gain, pitch loop (Section 4)
+A_M_GAMMA = -0.24  # 1/s, desired flight-path dynamics, eq. (21)
+B_GAMMA = 0.03  # eq. (21)
+GAMMA_GAMMA = 120000.0  # adaptation gain, flight-path loop (Section 4)
+A_M_V = -0.09  # 1/s, desired velocity dynamics, eq. (27)
+B_V = 0.3  # eq. (27)
+GAMMA_V = 30000.0  # adaptation gain, velocity loop (Section 4)
 
 
 class L1Condition(NamedTuple):
@@ -280,23 +287,42 @@ class LoopDesign:
 
 
 def pitch_loop(bounds: Optional[EstimateBounds] = None) -> LoopDesign:
-    """Inner loop, eqs. (12)-(20): e1 = -1.3, e2 = -1.8, Gamma = 150000, k = 3, omega_c = 6."""
+    """Inner loop, eqs. (12)-(20): e1 = -1.3, e2 = -1.8, Gamma = 150000, k = 3, omega_c = 6.
+
+    Parameters
+    ----------
+    bounds : EstimateBounds, optional
+        Projection sets of omega_hat, chi_hat, sigma_hat (default: the project's choice, docs/FIDELITY.md).
+    """
     num, den = D_theta(OMEGA_C_THETA)
-    return LoopDesign("pitch", ((0.0, 1.0), (-1.3, -1.8)), (0.0, 1.0), (1.0, 0.0), ((1.0, 0.0), (0.0, 1.0)),
-                      150000.0, 3.0, tuple(num), tuple(den),
+    A_m, b, c = pitch_reference_model(E1_THETA, E2_THETA)
+    return LoopDesign("pitch", tuple(tuple(float(v) for v in row) for row in A_m), tuple(map(float, b)), tuple(map(float, c)), ((1.0, 0.0), (0.0, 1.0)),
+                      GAMMA_THETA, K_THETA, tuple(num), tuple(den),
                       bounds or EstimateBounds(omega=(0.5, 2.0), chi=(-1.9, 1.9), sigma=(-1.0, 1.0)))
 
 
 def flight_path_loop(bounds: Optional[EstimateBounds] = None) -> LoopDesign:
-    """Flight-path loop, eqs. (21)-(26): A_m = -0.24, b = 0.03, Gamma = 120000, k = 12, omega_c = 1.2."""
+    """Flight-path loop, eqs. (21)-(26): A_m = -0.24, b = 0.03, Gamma = 120000, k = 12, omega_c = 1.2.
+
+    Parameters
+    ----------
+    bounds : EstimateBounds, optional
+        Projection sets of omega_hat, chi_hat, sigma_hat (default: the project's choice, docs/FIDELITY.md).
+    """
     num, den = D_gamma(OMEGA_C_GAMMA)
-    return LoopDesign("flight_path", ((-0.24,),), (0.03,), (1.0,), ((1.0,),), 120000.0, 12.0,
+    return LoopDesign("flight_path", ((A_M_GAMMA,),), (B_GAMMA,), (1.0,), ((1.0,),), GAMMA_GAMMA, K_GAMMA,
                       tuple(num), tuple(den),
                       bounds or EstimateBounds(omega=(0.1, 5.0), chi=(-2.0, 2.0), sigma=(-10.0, 10.0)))
 
 
 def velocity_loop(bounds: Optional[EstimateBounds] = None) -> LoopDesign:
-    """Velocity loop, eqs. (27)-(33): A_m = -0.09, b = 0.3, Gamma = 30000, k = 0.1, D = 1/s."""
+    """Velocity loop, eqs. (27)-(33): A_m = -0.09, b = 0.3, Gamma = 30000, k = 0.1, D = 1/s.
+
+    Parameters
+    ----------
+    bounds : EstimateBounds, optional
+        Projection sets of omega_hat, chi_hat, sigma_hat (default: the project's choice, docs/FIDELITY.md).
+    """
     num, den = D_V()
-    return LoopDesign("velocity", ((-0.09,),), (0.3,), (1.0,), ((1.0,),), 30000.0, 0.1, tuple(num), tuple(den),
+    return LoopDesign("velocity", ((A_M_V,),), (B_V,), (1.0,), ((1.0,),), GAMMA_V, K_V, tuple(num), tuple(den),
                       bounds or EstimateBounds(omega=(5.0, 100.0), chi=(-10.0, 10.0), sigma=(-200.0, 200.0)))
