@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
-from scipy.signal import lfilter
 
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
@@ -117,12 +116,27 @@ def sample_uncertainty(duration: float, dt: float, seed, settings: UncertaintySe
     e = np.einsum("ij,kjn->kin", L, w)  # exact process noise, covariance L L^T per step
     e[0] = np.einsum("ij,jn->in", L0, w[0])  # stationary start
     a = Ad[0, 0]
-    x1 = lfilter([1.0], [1.0, -a], e[:, 0, :], axis=0)
+    x1 = _first_order_recursion(a, e[:, 0, :])
     # x2_k = a x2_{k-1} + Ad[1, 0] x1_{k-1} + e2_k
     drive = e[:, 1, :].copy()
     drive[1:] += Ad[1, 0] * x1[:-1]
-    x2 = lfilter([1.0], [1.0, -a], drive, axis=0)
+    x2 = _first_order_recursion(a, drive)
     return t, np.clip(settings.mean + x2 * settings.sigma, settings.lower, settings.upper)
+
+
+def _first_order_recursion(a: float, x: np.ndarray) -> np.ndarray:
+    """y_k = x_k + a y_{k-1}, y_{-1} = 0, down axis 0 (all columns at once).
+
+    Bit for bit what ``scipy.signal.lfilter([1], [1, -a], x, axis=0)`` returns (checked by a test),
+    without importing ``scipy.signal`` (about 1 s of start-up, most of ``hsv simulate``'s).  One
+    NumPy operation per time sample, over every column: a batch of runs costs the same as one.
+    """
+    y = np.empty_like(x)
+    prev = np.zeros(x.shape[1:])
+    for k in range(x.shape[0]):
+        prev = x[k] + a * prev
+        y[k] = prev
+    return y
 
 
 def _second_order_matrices(dt: float, tau: float):

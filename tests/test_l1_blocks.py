@@ -12,8 +12,9 @@ import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hsv_casadi.control import design, l1
+from hsv_casadi.control import design, l1, l1_check
 from hsv_casadi.core import lti
+from hsv_casadi.core.l1_norm import l1_norm
 
 # Derandomized: the same examples every run, no deadline flakiness.
 PROPERTY = settings(derandomize=True, max_examples=300, deadline=None, database=None)
@@ -303,7 +304,7 @@ def test_zoh_matches_scipy_for_pitch_filter():
 
 @pytest.mark.parametrize("a", [0.1, 1.0, 7.0, 300.0])
 def test_l1_norm_first_order_lag_is_one(a):
-    assert lti.l1_norm([[-a]], [[a]], [[1.0]], [[0.0]]) == pytest.approx(1.0, rel=1e-9)
+    assert l1_norm([[-a]], [[a]], [[1.0]], [[0.0]]) == pytest.approx(1.0, rel=1e-9)
 
 
 @pytest.mark.parametrize("zeta, omega", [(0.05, 2.0), (0.2, 0.5)])
@@ -326,30 +327,30 @@ def test_l1_norm_lightly_damped_second_order(zeta, omega):
     closed = 1.0 / math.tanh(math.pi * zeta / (2.0 * math.sqrt(1.0 - zeta**2)))
     assert ref == pytest.approx(closed, rel=1e-11)
     A = [[0.0, 1.0], [-omega**2, -2 * zeta * omega]]
-    assert lti.l1_norm(A, [[0.0], [omega**2]], [[1.0, 0.0]], [[0.0]]) == pytest.approx(ref, rel=1e-9)
+    assert l1_norm(A, [[0.0], [omega**2]], [[1.0, 0.0]], [[0.0]]) == pytest.approx(ref, rel=1e-9)
 
 
 def test_l1_norm_static_gains():
-    assert lti.l1_norm(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[-2.5]]) == 2.5
+    assert l1_norm(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[-2.5]]) == 2.5
     # MIMO: max over rows of the row sums of |D|.
-    assert lti.l1_norm(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), [[1.0, -2.0], [3.0, 0.5]]) == 3.5
+    assert l1_norm(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), [[1.0, -2.0], [3.0, 0.5]]) == 3.5
 
 
 def test_l1_norm_mimo_is_max_row_sum():
     # G = [[1/(s+1), 2/(s+1) + 0.5], [0.5/(s+1), 1/(s+1)]]: row sums 1 + 2.5 = 3.5 and 0.5 + 1 = 1.5.
     A, B, C, D = [[-1.0]], [[1.0, 2.0]], [[1.0], [0.5]], [[0.0, 0.5], [0.0, 0.0]]
-    assert lti.l1_norm(A, B, C, D) == pytest.approx(3.5, rel=1e-9)
+    assert l1_norm(A, B, C, D) == pytest.approx(3.5, rel=1e-9)
 
 
 def test_l1_norm_ignores_hidden_unstable_mode_and_rejects_unstable():
     A, B, C, D = scipy.signal.tf2ss([1.0, -1.0], np.polymul([1.0, -1.0], [1.0, 1.0]))  # (s-1)/((s-1)(s+1))
-    assert lti.l1_norm(A, B, C, D) == pytest.approx(1.0, rel=1e-9)
+    assert l1_norm(A, B, C, D) == pytest.approx(1.0, rel=1e-9)
     with pytest.raises(ValueError, match="Hurwitz"):
-        lti.l1_norm([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+        l1_norm([[0.5]], [[1.0]], [[1.0]], [[0.0]])
 
 
 def test_l1_norm_finite_horizon():
-    assert lti.l1_norm([[-1.0]], [[1.0]], [[1.0]], [[0.0]], t_final=2.0) == pytest.approx(-math.expm1(-2.0), rel=1e-12)
+    assert l1_norm([[-1.0]], [[1.0]], [[1.0]], [[0.0]], t_final=2.0) == pytest.approx(-math.expm1(-2.0), rel=1e-12)
 
 
 # ---------------------------------------------------------------------------
@@ -387,7 +388,7 @@ def _l1_by_residues(num, den, t_end=60.0):
 
 
 def test_G_theta_realization_matches_transfer_functions():
-    A, B, C, D = design.G_theta()
+    A, B, C, D = l1_check.G_theta()
     assert (A.shape, B.shape, C.shape, D.shape) == ((6, 6), (6, 1), (2, 6), (2, 1))
     assert np.linalg.eigvals(A).real.max() < 0
     for w in (0.0, 0.2, 1.0, 5.0, 40.0):
@@ -404,7 +405,7 @@ def test_l1_condition_at_paper_design():
         assert tail_sample < 1e-18  # 60 s is far into the negligible tail (slowest pole -0.9)
         refs.append(value)
     reference = max(refs)  # MIMO L1 norm: max over the two outputs (one input)
-    cond = design.l1_condition(L_chi=1.0)
+    cond = l1_check.l1_condition(L_chi=1.0)
     assert cond.g_norm == pytest.approx(reference, rel=1e-8), \
         f"||G_theta||_L1 = {cond.g_norm:.12g}, residue/quad reference {reference:.12g}"
     assert cond.max_L_chi == pytest.approx(1.0 / reference, rel=1e-8)
@@ -413,6 +414,6 @@ def test_l1_condition_at_paper_design():
     for (num, den), r in zip(_G_theta_polys(), refs):
         assert np.max(np.abs(np.polyval(num, 1j * w) / np.polyval(den, 1j * w))) <= r
     # Condition (18) is strict.
-    assert design.l1_condition(0.999 * cond.max_L_chi).holds is True
-    assert design.l1_condition(cond.max_L_chi * 1.001).holds is False
-    assert design.l1_condition().holds is None
+    assert l1_check.l1_condition(0.999 * cond.max_L_chi).holds is True
+    assert l1_check.l1_condition(cond.max_L_chi * 1.001).holds is False
+    assert l1_check.l1_condition().holds is None

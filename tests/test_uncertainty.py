@@ -130,3 +130,13 @@ def test_constant_uncertainty():
         constant_uncertainty([1.0] * 4, 3)
     with pytest.raises(InputRangeError, match="^n must"):
         constant_uncertainty([1.0] * 5, 0)
+
+
+def test_first_order_recursion_is_lfilter_bit_for_bit():
+    """The recursion that replaced scipy.signal.lfilter (start-up time) gives identical bits."""
+    from scipy.signal import lfilter
+
+    from sims.uncertainty import _first_order_recursion
+    x = np.random.default_rng(7).standard_normal((3001, 5))
+    for a in (0.0, 0.5, 0.98019867330675525, 0.999999):
+        assert np.array_equal(_first_order_recursion(a, x), lfilter([1.0], [1.0, -a], x, axis=0))

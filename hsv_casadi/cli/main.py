@@ -185,7 +185,8 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_l1_check(args) -> int:
-    from hsv_casadi.control.design import OMEGA_C_THETA, l1_condition, pitch_loop
+    from hsv_casadi.control.design import OMEGA_C_THETA, pitch_loop
+    from hsv_casadi.control.l1_check import l1_condition
 
     loop = pitch_loop()
     A = np.array(loop.A_m)

@@ -1,6 +1,6 @@
 """Controllers: the paper's three L1 loops, the fixed-gain baseline, and the command filters.
 
-* :mod:`.design` - the loop design numbers (one place) and the L1-norm condition (18);
+* :mod:`.design` - the loop design numbers (one place); :mod:`.l1_check` - the L1-norm condition (18);
 * :mod:`.l1` - the projection-based adaptation law (15), (24), (31);
 * :mod:`.loop` - one L1 loop discretized at the controller period;
 * :mod:`.references` - the reference filters (38)-(41); :mod:`.kappa_filter` - eqs. (36)-(37);
@@ -8,8 +8,8 @@
 """
 from .baseline import BaselineSettings, build_baseline
 from .controller import AUX_NAMES, Controller, ControllerSettings, build_controller, init_function
-from .design import EstimateBounds, LoopDesign, flight_path_loop, l1_condition, pitch_loop, velocity_loop
+from .design import EstimateBounds, LoopDesign, flight_path_loop, pitch_loop, velocity_loop
 
 __all__ = ["AUX_NAMES", "BaselineSettings", "Controller", "ControllerSettings", "EstimateBounds", "LoopDesign",
-           "build_baseline", "build_controller", "flight_path_loop", "init_function", "l1_condition", "pitch_loop",
+           "build_baseline", "build_controller", "flight_path_loop", "init_function", "pitch_loop",
            "velocity_loop"]

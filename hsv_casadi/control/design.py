@@ -2,18 +2,18 @@
 
 One place for every loop design number (eqs. (13), (20), (21)-(26), (27)-(33)): the reference
 models, the filters D(s) and C(s) (17), the projection sets, and the L1-norm condition (18)
-with G_theta of eq. (19).  Everything here is offline NumPy; the run-time laws are in
-:mod:`hsv_casadi.control.l1`.
+with G_theta of eq. (19) is checked by :mod:`hsv_casadi.control.l1_check`.  Everything here is offline
+NumPy; the run-time laws are in :mod:`hsv_casadi.control.l1`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple, Optional
+from typing import Optional
 
 import numpy as np
 
 from hsv_casadi.core.errors import InputRangeError
-from hsv_casadi.core.lti import Poly, StateSpace, check_hurwitz, feedforward_gain, l1_norm, lyapunov_P, tf_to_minimal_ss
+from hsv_casadi.core.lti import Poly, feedforward_gain, lyapunov_P, tf_to_minimal_ss
 from hsv_casadi.core.validation import check_finite_number as _finite, check_polynomial as _poly
 from hsv_casadi.core.validation import check_positive as _positive
 
@@ -32,25 +32,6 @@ GAMMA_GAMMA = 120000.0  # adaptation gain, flight-path loop (Section 4)
 A_M_V = -0.09  # 1/s, desired velocity dynamics, eq. (27)
 B_V = 0.3  # eq. (27)
 GAMMA_V = 30000.0  # adaptation gain, velocity loop (Section 4)
-
-
-class L1Condition(NamedTuple):
-    """Result of :func:`l1_condition`.
-
-    Attributes
-    ----------
-    g_norm : float
-        ||G_theta||_L1 of eq. (19).
-    max_L_chi : float
-        1 / ||G_theta||_L1: condition (18) holds for every L_chi strictly below it.
-    holds : bool or None
-        Whether (18), ||G_theta||_L1 L_chi < 1, holds for the L_chi given; None if none was given.
-    """
-
-    g_norm: float
-    max_L_chi: float
-    holds: Optional[bool]
-
 
 
 def pitch_reference_model(e1: float = E1_THETA, e2: float = E2_THETA) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -171,67 +152,6 @@ def C_filter(k: float, D_num, D_den, *, F_num=(1.0,), F_den=(1.0,), dc_tol: floa
         raise InputRangeError(f"C(0) = {dc:.15g}, eq. (17) requires C(0) = 1 (D(s) needs an integrator)")
     return num, den
 
-
-
-def G_theta(e1: float = E1_THETA, e2: float = E2_THETA, k: float = K_THETA,
-            omega_c: float = OMEGA_C_THETA) -> StateSpace:
-    """State space of ``G_theta(s) = H_theta(s) (1 - C_theta(s))``, eq. (19).
-
-    ``H_theta = (s I - A_m,theta)^{-1} b_theta`` (eq. (13)) has two outputs, the
-    responses of theta and q; so has G_theta (one input).  ``1 - C_theta`` is
-    ``D_den / (D_den + k D_num)`` with D_theta of eq. (20) and F_M = 1; it is
-    realized minimally and put in series before H_theta (order 4 + 2 = 6).
-
-    Parameters
-    ----------
-    e1, e2 : float
-        Reference model of eq. (13) (see :func:`pitch_reference_model`).
-    k : float
-        k_theta of eq. (20).
-    omega_c : float
-        omega_c,theta of eq. (20), rad/s.
-
-    Returns
-    -------
-    A (6, 6), B (6, 1), C (2, 6), D (2, 1) : ndarray
-        Outputs ``[theta, q]``.
-    """
-    A_m, b, _ = pitch_reference_model(e1, e2)
-    check_hurwitz("A_m,theta", A_m)
-    Cn, Cd = C_filter(k, *D_theta(omega_c))
-    Af, Bf, Cf, Df = tf_to_minimal_ss(np.polysub(Cd, Cn), Cd)
-    nf = Af.shape[0]
-    A = np.block([[Af, np.zeros((nf, 2))], [np.outer(b, Cf[0]), A_m]])
-    B = np.vstack([Bf, b.reshape(2, 1) * Df[0, 0]])
-    C = np.hstack([np.zeros((2, nf)), np.eye(2)])
-    return A, B, C, np.zeros((2, 1))
-
-
-def l1_condition(L_chi: Optional[float] = None, *, e1: float = E1_THETA, e2: float = E2_THETA,
-                 k: float = K_THETA, omega_c: float = OMEGA_C_THETA) -> L1Condition:
-    """The L1-norm condition ``||G_theta||_L1 L_chi < 1`` of eq. (18) for the pitch loop.
-
-    Parameters
-    ----------
-    L_chi : float, optional
-        Lipschitz-type bound L_chi of eq. (19), >= 0.
-    e1, e2, k, omega_c :
-        Design of eqs. (13), (20); defaults are the paper's (-1.3, -1.8, 3, 6).
-
-    Returns
-    -------
-    L1Condition
-        ``(g_norm, max_L_chi, holds)``; the inequality is strict, so ``max_L_chi``
-        itself is a supremum, not an admissible value.
-    """
-    g = l1_norm(*G_theta(e1, e2, k, omega_c))
-    holds = None
-    if L_chi is not None:
-        L = _finite("L_chi", L_chi)
-        if L < 0:
-            raise InputRangeError(f"L_chi must be >= 0, got {L:g}")
-        holds = bool(g * L < 1.0)
-    return L1Condition(g, 1.0 / g, holds)
 
 
 # Loop designs: the paper's numbers, one place.
