@@ -12,7 +12,6 @@ scenario), or with all multipliers at 1 (``nominal``).
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from dataclasses import dataclass, field

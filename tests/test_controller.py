@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from hsv_casadi.control import design, l1
+from hsv_casadi.control import design
 from hsv_casadi.core import lti
 from hsv_casadi.control.controller import AUX_NAMES, ControllerSettings, build_controller
 from hsv_casadi.control.design import flight_path_loop, pitch_loop, velocity_loop

@@ -4,12 +4,14 @@ Design-time only (``hsv l1-check``): it imports ``scipy.optimize``, which the si
 """
 from __future__ import annotations
 
+import math
 from typing import Optional
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
 
+from .errors import InputRangeError
 from .lti import _minimal, check_hurwitz
 from .validation import check_positive as _positive
 from .validation import check_state_space as _state_space

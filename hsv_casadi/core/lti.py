@@ -8,7 +8,6 @@ not imported (its import costs ~1 s of start-up): the controller-canonical form 
 from __future__ import annotations
 
 import math
-from typing import Optional
 
 import numpy as np
 import scipy.linalg
