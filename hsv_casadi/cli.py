@@ -222,9 +222,13 @@ def cmd_l1_check(args) -> int:
 
 def cmd_export_c(args) -> int:
     from .export import export_c
-    files = export_c(args.out, params=_parse_set(args.set))
-    for f in files:
+    report = export_c(args.out, params=_parse_set(args.set), force=args.force)
+    for f in report.written:
         print(f"wrote {f}")
+    for f in report.removed:
+        print(f"removed {f} (written by an earlier export, no longer part of it)")
+    if report.kept:
+        print(f"left {len(report.kept)} other file(s) in {args.out} untouched")
     print(f"build: make -C {args.out}  (or cmake -S {args.out} -B {args.out}/build)")
     return 0
 
@@ -332,7 +336,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("export-c", help="write plant, controller and allocator as a standalone C99 library")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder: new, empty, or an earlier export (it holds hsv-export.json)")
+    p.add_argument("--force", action="store_true",
+                   help="also write into a non-empty folder that is not an export, and replace edited files of "
+                        "an earlier export; files hsv did not write are never overwritten")
     _add_vehicle_flags(p)
     p.set_defaults(func=cmd_export_c)
 

@@ -9,8 +9,17 @@ covers the generated C source, the compiler (name and ``--version``), the flags,
 architecture and OS, and the CasADi version.  A changed
 Function therefore gets a new file name: loading a rebuilt ``.so`` from the *same* path in
 one process would silently return the old code (casadi issue 1361).  Compilation happens only
-when that folder has no ``.so`` yet, and says what it compiles on stderr.  Code generation is
-not thread-safe (casadi issues 2463, 3518): use processes, not threads, for parallel work.
+when that folder has no ``.so`` yet, and says what it compiles on stderr.  A cached library
+that fails to load (truncated or corrupted file) is rebuilt once, with a one-line note.  Code
+generation is not thread-safe (casadi issues 2463, 3518): use processes, not threads, for
+parallel work.
+
+The cache folder is ``$HSV_CACHE_DIR``, else ``$XDG_CACHE_HOME/hsv-casadi``, else
+``~/.cache/hsv-casadi``: per user, never the working folder, so every command runs from a
+read-only folder and one configuration compiles once per machine.
+
+:func:`generate_c` is the one CasADi code-generator routine: the compiled backend here and
+``hsv export-c`` (:mod:`hsv_casadi.export`) both call it.
 """
 from __future__ import annotations
 
@@ -24,7 +33,7 @@ import tempfile
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 import casadi as ca
 
@@ -39,8 +48,19 @@ class CompilationError(HsvError, RuntimeError):
 
 
 def default_cache_dir() -> Path:
-    """``$HSV_CACHE_DIR``, else ``.hsv_cache`` in the current folder (git-ignored in this repository)."""
-    return Path(os.environ.get(CACHE_ENV) or Path.cwd() / ".hsv_cache")
+    """``$HSV_CACHE_DIR``, else ``$XDG_CACHE_HOME/hsv-casadi``, else ``~/.cache/hsv-casadi``.
+
+    A relative ``XDG_CACHE_HOME`` is ignored, as the XDG base-directory specification asks.
+    """
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    if xdg and os.path.isabs(xdg):
+        return Path(xdg) / "hsv-casadi"
+    try:
+        return Path.home() / ".cache" / "hsv-casadi"
+    except RuntimeError:  # no home folder (e.g. a service account without HOME or passwd entry)
+        raise CompilationError(f"no cache folder: HOME is not set; set {CACHE_ENV} to a writable folder") from None
 
 
 @dataclass(frozen=True)
@@ -59,6 +79,39 @@ class CodegenOptions:
 _LOADED: dict[str, ca.Function] = {}
 
 
+@dataclass(frozen=True)
+class GeneratedC:
+    """C text CasADi generated for one or more Functions: the source and, if asked, its header."""
+
+    source: str
+    header: Optional[str] = None
+
+
+def generate_c(name: str, functions: Sequence[ca.Function], with_header: bool = False) -> GeneratedC:
+    """C that CasADi's code generator writes for ``functions``, as one file ``<name>.c`` (and ``<name>.h``).
+
+    CasADi's generator only writes to disk, so it runs in a private temporary folder that is
+    removed afterwards.
+
+    Parameters
+    ----------
+    name : str
+        Base name of the generated files.
+    functions : sequence of casadi.Function
+        Functions to generate into the one file; their names are the C entry points.
+    with_header : bool
+        Also return the header declaring the entry points (the source is the same either way).
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": with_header})
+        for fn in functions:
+            cg.add(fn)
+        cg.generate(tmp + os.sep)
+        folder = Path(tmp)
+        return GeneratedC((folder / f"{name}.c").read_text(),
+                          (folder / f"{name}.h").read_text() if with_header else None)
+
+
 def generate_source(fn: ca.Function) -> str:
     """The C source CasADi generates for ``fn`` (one self-contained file, no header).
 
@@ -67,11 +120,7 @@ def generate_source(fn: ca.Function) -> str:
     fn : casadi.Function
         Function to generate.
     """
-    with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
-        cg.add(fn)
-        cg.generate(tmp + os.sep)
-        return (Path(tmp) / f"{fn.name()}.c").read_text()
+    return generate_c(fn.name(), [fn]).source
 
 
 @lru_cache(maxsize=8)
@@ -119,20 +168,42 @@ def compiled(fn: ca.Function, options: CodegenOptions = CodegenOptions()) -> ca.
     folder = Path(options.cache_dir or default_cache_dir()) / key
     lib = folder / f"{key}.so"
     if not lib.exists():
-        folder.mkdir(parents=True, exist_ok=True)
-        src = folder / f"{fn.name()}.{os.getpid()}.c"  # per process: another one may be compiling too
-        src.write_text(source)
-        if shutil.which(options.compiler) is None:
-            raise CompilationError(f"C compiler {options.compiler!r} not found; install gcc or set CC")
-        if options.verbose:
-            print(f"hsv: compiling {fn.name()} ({len(source) // 1024} kB of C, hash {digest}) "
-                  f"with {options.compiler} {' '.join(options.flags)}", file=sys.stderr)
-        tmp = folder / f".{key}.{os.getpid()}.so"  # compile aside, then rename: safe for concurrent processes
-        res = subprocess.run(options.command(src, tmp), capture_output=True, text=True)
-        if res.returncode != 0:
-            raise CompilationError(f"compiling {src} failed:\n{res.stderr.strip()[:2000]}")
-        os.replace(tmp, lib)
-        os.replace(src, folder / f"{fn.name()}.c")
-    loaded = ca.external(fn.name(), str(lib))
+        _build(fn.name(), source, digest, folder, lib, options)
+    try:
+        loaded = ca.external(fn.name(), str(lib))
+    except RuntimeError as err:
+        # A truncated or corrupted cache entry (interrupted copy, full disk, ...): rebuild it once.
+        # Safe to rebuild at the same path: the failed load left no handle to reuse (casadi#1361).
+        reason = str(err).strip().splitlines()[-1] if str(err).strip() else type(err).__name__
+        print(f"hsv: cached library {lib} failed to load ({reason[:200]}); rebuilding it", file=sys.stderr)
+        lib.unlink(missing_ok=True)
+        _build(fn.name(), source, digest, folder, lib, options)
+        try:
+            loaded = ca.external(fn.name(), str(lib))
+        except RuntimeError as err2:
+            raise CompilationError(f"library {lib} rebuilt but still fails to load: "
+                                   f"{str(err2).strip().splitlines()[-1][:300]}") from None
     _LOADED[key] = loaded
     return loaded
+
+
+def _build(name: str, source: str, digest: str, folder: Path, lib: Path, options: CodegenOptions) -> None:
+    """Compile ``source`` into ``lib`` (aside, then renamed into place: safe for concurrent processes)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise CompilationError(f"cannot create the code cache folder {folder}: {err.strerror or err}; "
+                               f"set {CACHE_ENV} to a writable folder") from None
+    src = folder / f"{name}.{os.getpid()}.c"  # per process: another one may be compiling too
+    src.write_text(source)
+    if shutil.which(options.compiler) is None:
+        raise CompilationError(f"C compiler {options.compiler!r} not found; install gcc or set CC")
+    if options.verbose:
+        print(f"hsv: compiling {name} ({len(source) // 1024} kB of C, hash {digest}) "
+              f"with {options.compiler} {' '.join(options.flags)}", file=sys.stderr)
+    tmp = folder / f".{lib.name}.{os.getpid()}.tmp"
+    res = subprocess.run(options.command(src, tmp), capture_output=True, text=True)
+    if res.returncode != 0:
+        raise CompilationError(f"compiling {src} failed:\n{res.stderr.strip()[:2000]}")
+    os.replace(tmp, lib)
+    os.replace(src, folder / f"{name}.c")
