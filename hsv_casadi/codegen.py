@@ -9,8 +9,10 @@ covers the generated C source, the compiler (name and ``--version``), the flags,
 architecture and OS, and the CasADi version.  A changed
 Function therefore gets a new file name: loading a rebuilt ``.so`` from the *same* path in
 one process would silently return the old code (casadi issue 1361).  Compilation happens only
-when that folder has no ``.so`` yet, and says what it compiles on stderr.  A cached library
-that fails to load (truncated or corrupted file) is rebuilt once, with a one-line note.  Code
+when that folder has no ``.so`` yet, and says what it compiles on stderr.  Each library has a
+checksum file written at compile time; a cached library whose bytes no longer match it
+(truncated or corrupted: loading such a file can crash the process with SIGBUS) or that fails to
+load is rebuilt once, automatically, with a one-line note on stderr.  Code
 generation is not thread-safe (casadi issues 2463, 3518): use processes, not threads, for
 parallel work.
 
@@ -167,27 +169,62 @@ def compiled(fn: ca.Function, options: CodegenOptions = CodegenOptions()) -> ca.
         return _LOADED[key]
     folder = Path(options.cache_dir or default_cache_dir()) / key
     lib = folder / f"{key}.so"
+    built = False
     if not lib.exists():
         _build(fn.name(), source, digest, folder, lib, options)
+        built = True
+    else:
+        # dlopen of a truncated file can die with SIGBUS instead of failing, so check before loading.
+        problem = _library_problem(lib)
+        if problem:
+            print(f"hsv: cached library {lib} {problem}; rebuilding it", file=sys.stderr)
+            _build(fn.name(), source, digest, folder, lib, options, announce=False)
+            built = True
     try:
         loaded = ca.external(fn.name(), str(lib))
     except RuntimeError as err:
-        # A truncated or corrupted cache entry (interrupted copy, full disk, ...): rebuild it once.
-        # Safe to rebuild at the same path: the failed load left no handle to reuse (casadi#1361).
-        reason = str(err).strip().splitlines()[-1] if str(err).strip() else type(err).__name__
-        print(f"hsv: cached library {lib} failed to load ({reason[:200]}); rebuilding it", file=sys.stderr)
-        lib.unlink(missing_ok=True)
-        _build(fn.name(), source, digest, folder, lib, options)
+        if built:  # a library compiled just now that does not load: rebuilding would not help
+            raise CompilationError(f"library {lib} does not load: {_last_line(err)}") from None
+        # Intact bytes that still fail to load (e.g. a foreign file under our name): rebuild once.
+        # Safe at the same path: the failed load left no handle to reuse (casadi#1361).
+        print(f"hsv: cached library {lib} failed to load ({_last_line(err)}); rebuilding it", file=sys.stderr)
+        _build(fn.name(), source, digest, folder, lib, options, announce=False)
         try:
             loaded = ca.external(fn.name(), str(lib))
         except RuntimeError as err2:
-            raise CompilationError(f"library {lib} rebuilt but still fails to load: "
-                                   f"{str(err2).strip().splitlines()[-1][:300]}") from None
+            raise CompilationError(f"library {lib} rebuilt but still fails to load: {_last_line(err2)}") from None
     _LOADED[key] = loaded
     return loaded
 
 
-def _build(name: str, source: str, digest: str, folder: Path, lib: Path, options: CodegenOptions) -> None:
+def _last_line(err: Exception) -> str:
+    text = str(err).strip()
+    return text.splitlines()[-1][:300] if text else type(err).__name__
+
+
+def _stamp_path(lib: Path) -> Path:
+    return lib.with_name(lib.name + ".sha256")
+
+
+def _stamp(data: bytes) -> str:
+    return f"{hashlib.sha256(data).hexdigest()} {len(data)}\n"
+
+
+def _library_problem(lib: Path) -> Optional[str]:
+    """Why the cached ``lib`` must not be loaded (its bytes differ from what was compiled), or None."""
+    try:
+        expected = _stamp_path(lib).read_text()
+    except OSError:
+        return "has no checksum (written by an older version or an interrupted build)"
+    try:
+        actual = _stamp(lib.read_bytes())
+    except OSError as err:
+        return f"cannot be read ({err.strerror or err})"
+    return None if actual == expected else "does not match its checksum (truncated or corrupted)"
+
+
+def _build(name: str, source: str, digest: str, folder: Path, lib: Path, options: CodegenOptions,
+           announce: bool = True) -> None:
     """Compile ``source`` into ``lib`` (aside, then renamed into place: safe for concurrent processes)."""
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -198,12 +235,16 @@ def _build(name: str, source: str, digest: str, folder: Path, lib: Path, options
     src.write_text(source)
     if shutil.which(options.compiler) is None:
         raise CompilationError(f"C compiler {options.compiler!r} not found; install gcc or set CC")
-    if options.verbose:
+    if options.verbose and announce:
         print(f"hsv: compiling {name} ({len(source) // 1024} kB of C, hash {digest}) "
               f"with {options.compiler} {' '.join(options.flags)}", file=sys.stderr)
     tmp = folder / f".{lib.name}.{os.getpid()}.tmp"
     res = subprocess.run(options.command(src, tmp), capture_output=True, text=True)
     if res.returncode != 0:
         raise CompilationError(f"compiling {src} failed:\n{res.stderr.strip()[:2000]}")
+    # Checksum first, then the library: a reader never sees a library without its (matching) checksum.
+    stamp_tmp = folder / f".{lib.name}.{os.getpid()}.sha256.tmp"
+    stamp_tmp.write_text(_stamp(tmp.read_bytes()))
+    os.replace(stamp_tmp, _stamp_path(lib))
     os.replace(tmp, lib)
     os.replace(src, folder / f"{name}.c")
