@@ -10,6 +10,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from hsv_casadi import __version__
 from hsv_casadi.core.errors import HsvError, UsageError
 from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, CONTROLLERS, DESCRIPTIONS, NORMS,
                                      VELOCITY_REFERENCES)
@@ -259,6 +260,7 @@ def cmd_compare_allocation(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hsv", description="Winged-cone hypersonic vehicle: trim, linearization "
                                      "and flight-control design on CasADi.")
+    parser.add_argument("--version", action="version", version=f"hsv-casadi {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("trim", help="trim at a flight condition")

@@ -24,6 +24,7 @@ import numpy as np
 import scipy.io
 import scipy.linalg
 
+from .errors import HsvError
 from .model import INPUT_NAMES, NP, NU, NX, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
 from .params import NOMINAL_UNCERTAINTY
 from .validation import check_finite_array
@@ -111,6 +112,25 @@ class LinearModel:
             "modes": [m.to_dict() for m in self.modes],
         }
 
+    def to_statespace(self, name: Optional[str] = None):
+        """The model as a python-control ``StateSpace`` with named states, inputs and outputs.
+
+        Signal names are the plain model names (``V``, ``h``, ``alpha``, ..., ``delta_e``), so
+        ``sys["gamma", "delta_e"]`` and :func:`control.interconnect` work by name; python-control has
+        no unit field, so the units are those of :data:`hsv_casadi.core.model.STATE_UNITS`,
+        ``INPUT_UNITS`` and ``OUTPUT_UNITS`` (SI, rad).  Deviation variables about (x0, u0).
+
+        Parameters
+        ----------
+        name : str, optional
+            System name; by default ``hsv_V<V>_h<h>`` (m/s, m, rounded) from the operating point.
+        """
+        control = python_control()
+        if name is None:
+            name = f"hsv_V{self.x0[0]:.0f}_h{self.x0[1]:.0f}"  # python-control forbids "." in names
+        return control.ss(self.A, self.B, self.C, self.D, states=list(self.state_names),
+                          inputs=list(self.input_names), outputs=list(self.output_names), name=name)
+
     def save(self, path) -> Path:
         """Save by extension: ``.npz``, ``.mat`` or ``.json``."""
         path = Path(path)
@@ -129,6 +149,15 @@ class LinearModel:
         else:
             raise ValueError(f"unknown file type {path.suffix!r} for {path}; use .npz, .mat or .json")
         return path
+
+
+def python_control():
+    """The ``control`` module (python-control, an optional extra), or a one-line HsvError if missing."""
+    try:
+        import control  # optional dependency: imported only by the functions that need it
+    except ImportError:
+        raise HsvError("python-control is not installed: pip install -e '.[control]'") from None
+    return control
 
 
 @lru_cache(maxsize=32)
