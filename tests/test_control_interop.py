@@ -103,3 +103,14 @@ def test_pitch_loop_margins_at_49km_with_the_nominal_gains(nominal_trim, high_tr
     flipped = np.linalg.eigvals(m.loop.A + m.loop.B @ m.loop.C)
     assert flipped.real.max() > 0.1
     assert control.stability_margins(m.loop)[1] == pytest.approx(np.rad2deg(m.phase_margin), rel=1e-12)
+
+
+@pytest.mark.parametrize("where", ["nominal", "49km"])
+def test_gain_margin_bounds_the_stable_gains(nominal_trim, high_trim, where):
+    """GM is a gain-reduction margin: unstable just below it, stable from just above it up to 1e4."""
+    m = pitch_loop_margins(nominal_trim if where == "nominal" else high_trim, nominal_trim)
+    A, B, C = m.loop.A, m.loop.B, m.loop.C
+    most_unstable = lambda k: np.linalg.eigvals(A - k * B @ C).real.max()  # noqa: E731
+    assert most_unstable(0.99 * m.gain_margin) > 0
+    for k in (1.01 * m.gain_margin, 1.0, 100.0, 1e4):
+        assert most_unstable(k) < 1e-12, k

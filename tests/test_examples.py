@@ -72,3 +72,12 @@ def test_03_export_and_run_c(tmp_path):
     c_alpha, py_alpha = re.search(r"C ([\d.]+) deg, Python ([\d.]+) deg", out_text).groups()
     assert c_alpha == py_alpha
     assert (out / "c" / "hsv_example").is_file() and (out / "c_run.csv").stat().st_size > 0
+
+
+def test_readme_python_control_snippet_runs_and_prints_the_table_numbers(capsys):
+    readme = (EXAMPLES.parent / "README.md").read_text()
+    block = readme.split("### Python: python-control", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    exec(compile(block, "README.md", "exec"), {})
+    printed = capsys.readouterr().out
+    assert "GM = 0.06187 (-24.17 dB) at 0.508 rad/s, PM = 62.09 deg" in printed
+    assert "| 0.062 (−24.2 dB) at 0.508 rad/s | 62.1° | 2.45 rad/s | 443 ms | stable |" in readme
