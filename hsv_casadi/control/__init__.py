@@ -4,12 +4,14 @@
 * :mod:`.l1` - the projection-based adaptation law (15), (24), (31);
 * :mod:`.loop` - one L1 loop discretized at the controller period;
 * :mod:`.references` - the reference filters (38)-(41); :mod:`.kappa_filter` - eqs. (36)-(37);
-* :mod:`.controller` - the sampled-data L1 controller with allocation; :mod:`.baseline` - fixed-gain PI.
+* :mod:`.controller` - the sampled-data L1 controller with allocation; :mod:`.baseline` - fixed-gain PI;
+* :mod:`.pitch_margins` - the baseline pitch loop's classical margins (python-control, optional).
 """
 from .baseline import BaselineSettings, build_baseline
 from .controller import AUX_NAMES, Controller, ControllerSettings, build_controller, init_function
 from .design import EstimateBounds, LoopDesign, flight_path_loop, l1_condition, pitch_loop, velocity_loop
+from .pitch_margins import PitchLoopMargins, margins_summary, pitch_loop_margins, pitch_loop_transfer
 
 __all__ = ["AUX_NAMES", "BaselineSettings", "Controller", "ControllerSettings", "EstimateBounds", "LoopDesign",
-           "build_baseline", "build_controller", "flight_path_loop", "init_function", "l1_condition", "pitch_loop",
-           "velocity_loop"]
+           "PitchLoopMargins", "build_baseline", "build_controller", "flight_path_loop", "init_function", "l1_condition",
+           "margins_summary", "pitch_loop", "pitch_loop_margins", "pitch_loop_transfer", "velocity_loop"]

@@ -108,7 +108,16 @@ def pitch_loop_margins(point, design=None, settings: BaselineSettings = Baseline
                        params: VehicleParams = VehicleParams()) -> PitchLoopMargins:
     """Gain, phase and delay margins of :func:`pitch_loop_transfer` with ``control.margin``.
 
-    Parameters are those of :func:`pitch_loop_transfer`.
+    Parameters
+    ----------
+    point : trim.TrimPoint
+        Operating point of the plant (kappa = 0 trim).
+    design : trim.TrimPoint, optional
+        Trim the gains are designed at; ``point`` by default.
+    settings : BaselineSettings
+        Baseline closed-loop targets.
+    params : VehicleParams
+        Vehicle constants.
     """
     control = python_control()
     loop = pitch_loop_transfer(point, design, settings, params)
@@ -123,7 +132,15 @@ def pitch_loop_margins(point, design=None, settings: BaselineSettings = Baseline
 
 
 def margins_summary(m: PitchLoopMargins, label: Optional[str] = None) -> str:
-    """One line: GM (factor and dB), PM (deg), crossovers, delay margin, stability."""
+    """One line: GM (factor and dB), PM (deg), crossovers, delay margin, stability.
+
+    Parameters
+    ----------
+    m : PitchLoopMargins
+        From :func:`pitch_loop_margins`.
+    label : str, optional
+        Prefix, e.g. the operating point.
+    """
     gm_db = 20 * np.log10(m.gain_margin) if np.isfinite(m.gain_margin) and m.gain_margin > 0 else float("inf")
     return (f"{label + ': ' if label else ''}GM = {m.gain_margin:.4g} ({gm_db:+.2f} dB) at {m.phase_crossover:.4g} rad/s, "
             f"PM = {np.rad2deg(m.phase_margin):.2f} deg at {m.gain_crossover:.4g} rad/s, "
