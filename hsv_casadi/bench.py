@@ -74,7 +74,7 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     out = {"machine": machine(), "runs": rows, "operation_counts": ops}
     if campaign_runs > 0:
         import tempfile
-        from sims.montecarlo import CampaignSpec, run_campaign
+        from sims.campaign import CampaignSpec, run_campaign
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             run_campaign(CampaignSpec(runs=campaign_runs, seed=1), tmp, workers=os.cpu_count(), progress=False,

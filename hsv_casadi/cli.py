@@ -10,6 +10,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from .cli_montecarlo import add_montecarlo_parser
 from .errors import HsvError
 from .params import VehicleParams, field_names
 
@@ -359,8 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)
 
-    from sims.montecarlo import add_montecarlo_parser, cmd_montecarlo
-    add_montecarlo_parser(sub).set_defaults(func=cmd_montecarlo)
+    add_montecarlo_parser(sub)
     return parser
 
 

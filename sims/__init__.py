@@ -10,9 +10,9 @@ _EXPORTS = {
     "SCENARIOS": "scenarios", "KappaSchedule": "scenarios", "Scenario": "scenarios", "SimulationOptions": "scenarios",
     "save_results": "scenarios", "simulate_scenario": "scenarios", "SimulationDiverged": "closed_loop",
     "run_closed_loop": "closed_loop", "plot_scenario": "plots", "scenario_figures": "plots",
-    "CampaignSpec": "montecarlo", "run_campaign": "montecarlo", "run_one": "montecarlo",
-    "load_campaign": "montecarlo", "plot_campaign": "montecarlo", "aggregate": "montecarlo",
-    "percentiles": "montecarlo",
+    "CampaignSpec": "campaign", "run_campaign": "campaign", "run_one": "campaign",
+    "load_campaign": "campaign", "plot_campaign": "campaign", "aggregate": "campaign",
+    "percentiles": "campaign",
 }
 __all__ = sorted(_EXPORTS)
 

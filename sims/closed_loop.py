@@ -30,7 +30,14 @@ EXOGENOUS_NAMES: tuple[str, ...] = ("V_c", "gamma_c", "kappa_c") + tuple(f"p{i}"
 
 
 class SimulationDiverged(HsvError, RuntimeError):
-    """The plant state became NaN/inf or left its physical range; the message says when and where."""
+    """The plant state became NaN/inf or left its physical range; the message says when and where.
+
+    ``time_s`` holds the simulated time of the first bad step, s (None if unknown).
+    """
+
+    def __init__(self, message: str, time_s: Optional[float] = None):
+        super().__init__(message)
+        self.time_s = time_s
 
 
 @lru_cache(maxsize=16)
@@ -138,6 +145,7 @@ class RunResult:
     wall_time_s: float
     compute_time_s: float = 0.0  # of which inside the compiled/VM chunk calls
     diverged: Optional[str] = None  # why and when the run stopped early, if it did
+    diverged_at_s: Optional[float] = None  # simulated time of the first bad step, s (None: no divergence)
 
 
 # Physical envelope beyond which a run is declared diverged (the model and its fits mean nothing there).
@@ -194,7 +202,7 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
     maxima = {n: -math.inf for n in ("beta_c", "delta_e", "phi")}
     sat = {n: 0 for n in ("sat_throttle", "sat_elevator", "sat_nozzle")}
     t_start = time.perf_counter()
-    diverged = None
+    diverged = diverged_at_s = None
     compute = 0.0
     done = 0
     while done < n_steps:
@@ -210,10 +218,10 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
         Xs, OUT = X_buf.T[:, :m].copy(), OUT_buf.T[:, :m].copy()
         failure = _first_failure(Xs, OUT, done, dt)
         if failure is not None:
+            m, diverged_at_s, diverged = failure
             if on_divergence == "raise":
-                raise SimulationDiverged(failure[1])
-            diverged = failure[1]
-            m = failure[0]  # keep the good steps before the failure
+                raise SimulationDiverged(diverged, diverged_at_s)
+            # keep the m good steps before the failure
             Xs, OUT, W = Xs[:, :m], OUT[:, :m], W[:, :m]
             n_steps = done + m
             if m == 0:
@@ -254,11 +262,11 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
         history[n] = Wh[i]
     history["V_error"] = history["V"] - history["V_r"]
     history["gamma_error"] = history["gamma"] - history["gamma_r"]
-    return RunResult(t_out, history, acc, minima, maxima, sat, n_steps, wall, compute, diverged)
+    return RunResult(t_out, history, acc, minima, maxima, sat, n_steps, wall, compute, diverged, diverged_at_s)
 
 
 def _first_failure(Xs: np.ndarray, OUT: np.ndarray, done: int, dt: float):
-    """(index, message) of the first step whose result is NaN/inf or outside the envelope, else None."""
+    """(index, time in s, message) of the first step whose result is NaN/inf or outside the envelope, else None."""
     bad = ~np.isfinite(Xs[:NX])
     for i, name in enumerate(STATE_NAMES):
         lo, hi = DIVERGENCE_LIMITS.get(name, (-math.inf, math.inf))
@@ -269,9 +277,10 @@ def _first_failure(Xs: np.ndarray, OUT: np.ndarray, done: int, dt: float):
     if not (bad_state.any() or bad_ctrl.any()):
         return None
     k = int(np.argmax(bad_state | bad_ctrl))
-    where = f"simulation stopped at t = {(done + k + 1) * dt:.4f} s (step {done + k + 1}): "
+    t_bad = (done + k + 1) * dt
+    where = f"simulation stopped at t = {t_bad:.4f} s (step {done + k + 1}): "
     if bad_state[k]:
         names = [STATE_NAMES[i] for i in np.flatnonzero(bad[:, k])]
         values = ", ".join(f"{n} = {Xs[STATE_NAMES.index(n), k]:.6g}" for n in names)
-        return k, where + f"{values} is NaN/inf or outside the model's envelope {DIVERGENCE_LIMITS}"
-    return k, where + "the controller state or output became NaN/inf"
+        return k, t_bad, where + f"{values} is NaN/inf or outside the model's envelope {DIVERGENCE_LIMITS}"
+    return k, t_bad, where + "the controller state or output became NaN/inf"

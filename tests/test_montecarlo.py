@@ -1,4 +1,4 @@
-"""Monte Carlo campaign (sims/montecarlo.py): executors agree byte for byte, resume, divergence, aggregates, CLI."""
+"""Monte Carlo campaign (sims/campaign/, hsv_casadi/cli_montecarlo.py): executors agree byte for byte, resume, divergence, aggregates, CLI."""
 import argparse
 import inspect
 import json
@@ -12,8 +12,9 @@ import zipfile
 import numpy as np
 import pytest
 
+from hsv_casadi import cli_montecarlo
 from hsv_casadi.cli import build_parser, main
-from sims import montecarlo as mc
+from sims import campaign as mc
 from sims import scenarios
 from sims.scenarios import simulate_scenario
 
@@ -256,7 +257,7 @@ def test_divergent_run_is_reported_with_its_seed_and_a_working_reproduce_command
 def _cli(argv):
     parser = argparse.ArgumentParser(prog="hsv")
     sub = parser.add_subparsers(dest="command", required=True)
-    mc.add_montecarlo_parser(sub)
+    cli_montecarlo.add_montecarlo_parser(sub)
     args = parser.parse_args(argv)
     return args.func(args)
 
@@ -266,7 +267,7 @@ def test_cli_runs_a_campaign_with_progress_summary_and_json(tmp_path, capsys):
     code = _cli(["montecarlo", "--runs", "2", "--seed", "3", "--duration", "20", "--workers", "1", "--out", str(out),
                  "--max-gamma-error-deg", "0.001"])
     cap = capsys.readouterr()
-    assert code == 0 and "2/2 runs" in cap.err and "ETA" in cap.err
+    assert code == 1 and "2/2 runs" in cap.err and "ETA" in cap.err  # exit 1: the campaign ran, runs failed
     assert "max |γ−γ_r| [deg]" in cap.out and "failing runs: 2" in cap.out and "--seed 4" in cap.out
     for f in ("campaign.npz", "timing.json", "envelope.png", "error_histograms.png", "runs/seed-00003.json"):
         assert (out / f).stat().st_size > 0
@@ -274,7 +275,7 @@ def test_cli_runs_a_campaign_with_progress_summary_and_json(tmp_path, capsys):
                  "--quiet", "--no-plots", "--max-gamma-error-deg", "0.001"])
     cap = capsys.readouterr()
     d = json.loads(cap.out)
-    assert code == 0 and cap.err == "" and d["runs"] == 2 and d["thresholds"] == {"max_abs_gamma_error_deg": 0.001}
+    assert code == 1 and cap.err == "" and d["runs"] == 2 and d["thresholds"] == {"max_abs_gamma_error_deg": 0.001}
     assert d == {**mc.load_campaign(out / "campaign.npz").aggregates, "files": d["files"]}
 
 
@@ -315,8 +316,8 @@ def test_errors_are_clear(tmp_path, reference, monkeypatch):
         mc.CampaignSpec(vehicle={"wingspan": 3.0})
     with pytest.raises(mc.CampaignError, match="allocator must be"):
         mc.CampaignSpec(allocator="lp")
-    with pytest.raises(mc.CampaignError, match="needs the scheduler address"):
-        mc.run_campaign(REF, tmp_path, executor="dask")
+    with pytest.raises(mc.CampaignError, match="is not a scheduler address"):  # no address: a LocalCluster
+        mc.run_campaign(REF, tmp_path, executor="dask", scheduler="notanaddress")
     with pytest.raises(mc.CampaignError, match="bad run id"):
         mc.parse_run_id("corner-32")
     with monkeypatch.context() as m:
@@ -333,8 +334,8 @@ def test_errors_are_clear(tmp_path, reference, monkeypatch):
 
 
 def test_public_functions_document_every_argument():
-    public = [getattr(mc, n) for n in dir(mc) if not n.startswith("_") and inspect.isfunction(getattr(mc, n))
-              and getattr(mc, n).__module__ == mc.__name__]
+    public = [getattr(m, n) for m in (mc, cli_montecarlo) for n in dir(m) if not n.startswith("_")
+              and inspect.isfunction(getattr(m, n)) and getattr(m, n).__module__.startswith(m.__name__)]
     assert len(public) >= 15
     for fn in public:
         doc = inspect.getdoc(fn) or ""

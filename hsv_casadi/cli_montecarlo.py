@@ -1,0 +1,143 @@
+"""``hsv montecarlo``: the command-line glue of :mod:`sims.campaign` (flags, checks, printing, exit codes).
+
+Exit codes: 0 every run passed, 1 the campaign ran (or loaded) but some runs failed (diverged,
+invalid record, or above a ``--max-...`` threshold), 2 bad input, 130 interrupted (runs saved).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from .params import VehicleParams
+
+#: Threshold flags: (option, attribute, scalar name in sims.campaign.SCALARS).
+THRESHOLD_FLAGS = (("--max-gamma-error-deg", "max_gamma_error_deg", "max_abs_gamma_error_deg"),
+                   ("--max-V-error-mps", "max_V_error_mps", "max_abs_V_error_mps"))
+
+
+class MontecarloUsageError(ValueError):
+    """A flag value refused before any work (reported as one line, exit 2)."""
+
+
+def _parse_vehicle(pairs) -> tuple:
+    """``--set`` pairs as sorted (name, value) overrides, checked like ``hsv simulate --set``."""
+    from .cli import _parse_set  # cli imports this module; the shared --set parser moves with the CLI layer
+    params = _parse_set(pairs)
+    default = VehicleParams()
+    return tuple(sorted((f, getattr(params, f)) for f in vars(params) if getattr(params, f) != getattr(default, f)))
+
+
+def _thresholds(args) -> dict:
+    th = {}
+    for flag, attr, scalar in THRESHOLD_FLAGS:
+        value = getattr(args, attr)
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise MontecarloUsageError(f"{flag} {value!r}: not a valid limit; valid range: a finite number >= 0")
+        th[scalar] = value
+    return th
+
+
+def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``montecarlo`` subcommand to an ``argparse`` subparsers object; return its parser.
+
+    The parser's default ``func`` is :func:`cmd_montecarlo`.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        From ``parser.add_subparsers()``.
+    """
+    p = subparsers.add_parser("montecarlo", help="Monte Carlo robustness campaign over the Table 1 uncertainty",
+                              description="Run N seeded realizations of the Table 1 uncertainty (seeds S..S+N-1) and "
+                              "optionally the 32 box corners; resume an interrupted campaign by rerunning the command. "
+                              "Exit code 0: every run passed; 1: some runs failed (diverged, invalid, or above a "
+                              "threshold); 2: bad input.")
+    p.add_argument("--scenario", default="paper-case2",
+                   help="a name in sims.scenarios.SCENARIOS: paper-case1, paper-case2 (default)")
+    p.add_argument("--runs", type=int, default=100,
+                   help="random realizations N (default 100; refused above sims.campaign.MAX_RUNS unless --allow-large)")
+    p.add_argument("--allow-large", action="store_true", help="allow a campaign above the run-count ceiling")
+    p.add_argument("--seed", type=int, default=1, help="base seed S: realization i uses seed S+i (default 1)")
+    p.add_argument("--corners", action="store_true", help="also run the 32 constant corners of the Table 1 box")
+    p.add_argument("--allocator", choices=("closed-form", "qp"), default="closed-form", help="allocator (default closed-form)")
+    p.add_argument("--controller", choices=("l1", "baseline"), default="l1", help="controller (default l1)")
+    p.add_argument("--workers", type=int, help="worker processes of the local pool or local dask cluster "
+                   "(default: CPU count; 1 = in-process)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="local process pool (default) or dask.distributed: the cluster at --scheduler, or else a "
+                   "LocalCluster of --workers processes started for this campaign")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address tcp://host:port or host:port "
+                   "(--executor dask; default: start a local cluster)")
+    p.add_argument("--duration", type=float, help="simulated time per run, s (default: the scenario's)")
+    p.add_argument("--backend", choices=("compiled", "vm"), default="compiled", help="closed-loop backend (default compiled)")
+    p.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
+                   help="override a vehicle parameter (SI) in every run, as in hsv simulate")
+    p.add_argument("--max-gamma-error-deg", type=float, metavar="X",
+                   help="mark runs with max |γ−γ_r| > X deg as failing (X finite, >= 0)")
+    p.add_argument("--max-V-error-mps", type=float, metavar="X",
+                   help="mark runs with max |V−V_r| > X m/s as failing (X finite, >= 0)")
+    p.add_argument("--out", metavar="DIR", help="campaign folder (default results/montecarlo-SCENARIO; "
+                   "with --load: the file's folder)")
+    p.add_argument("--load", metavar="FILE", help="reload a campaign.npz: print its summary and redraw the figures")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--json", action="store_true", help="print the aggregate JSON instead of the summary")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_montecarlo)
+    return p
+
+
+def cmd_montecarlo(args) -> int:
+    """Run ``hsv montecarlo`` from parsed ``args`` (see :func:`add_montecarlo_parser`); return the exit code.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments.
+    """
+    # Imported when the command runs, for start-up time: the simulation stack (CasADi, SciPy) costs
+    # seconds, and registering this parser must not charge them to every other subcommand.
+    from sims import campaign as mc
+
+    if args.load:
+        campaign = mc.load_campaign(args.load)
+        out = Path(args.out) if args.out else campaign.path.parent
+        if not args.no_plots:
+            mc.check_writable(out, subfolder="")
+        files = {"campaign": campaign.path}
+    else:
+        th = _thresholds(args)
+        spec = mc.CampaignSpec(scenario=args.scenario, runs=args.runs, seed=args.seed, corners=args.corners,
+                               allocator=args.allocator, controller_kind=args.controller, duration=args.duration,
+                               backend=args.backend, vehicle=_parse_vehicle(args.set))
+        mc.check_run_count(spec, args.allow_large)
+        mc.check_executor(args.executor, args.workers, args.scheduler)
+        out = mc.check_writable(args.out or f"results/montecarlo-{spec.scenario}")
+        if not args.quiet:
+            where = ("local pool" if args.executor == "local" else
+                     f"dask {args.scheduler}" if args.scheduler else "local dask cluster")
+            print(f"hsv montecarlo: {spec.n_runs} runs of {spec.scenario} into {out} ({where})", file=sys.stderr)
+        try:
+            outcome = mc.run_campaign(spec, out, executor=args.executor, workers=args.workers,
+                                      scheduler=args.scheduler, thresholds=th, progress=not args.quiet, plots=False,
+                                      allow_large=args.allow_large)
+        except NotImplementedError as err:
+            raise mc.CampaignError(str(err)) from None
+        except KeyboardInterrupt:
+            done = sum(1 for rid in spec.run_ids() if mc.run_path(out, rid).exists())
+            print(f"\nhsv montecarlo: interrupted with {done} of {spec.n_runs} runs saved in {out / 'runs'}; "
+                  "rerun the same command to resume", file=sys.stderr)
+            return 130
+        campaign = outcome.campaign
+        files = {"campaign": outcome.path, "timing": outcome.timing_path}
+    if not args.no_plots:
+        files.update(mc.plot_campaign(campaign, out))
+    if args.json:
+        print(json.dumps({**campaign.aggregates, "files": {k: str(v) for k, v in files.items()}}))
+    else:
+        print(mc.format_summary(campaign))
+        for p in files.values():
+            print(f"wrote {p}" if not args.load or p != campaign.path else f"loaded {p}")
+    return 1 if campaign.n_failed else 0

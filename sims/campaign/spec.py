@@ -1,0 +1,253 @@
+"""What a campaign simulates (:class:`CampaignSpec`), its run ids, and the checks on its limits."""
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import shlex
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from hsv_casadi.errors import HsvError
+from hsv_casadi.params import VehicleParams, field_names
+from sims.scenarios import SCENARIOS, SimulationOptions
+
+#: Number of constant corners of the Table 1 box (2^5).
+N_CORNERS = 32
+#: Width of the envelope windows, s (the envelopes are the maxima over [k, k + 1) s of the 20 Hz history).
+ENVELOPE_WINDOW_S = 1.0
+#: Names of the envelope arrays (units in the name).
+ENVELOPE_NAMES = ("abs_V_error_mps", "abs_gamma_error_deg")
+#: Per-run scalars summarized by percentiles (worst value over the scenario's kappa runs).
+SCALARS = ("max_abs_gamma_error_deg", "max_abs_V_error_mps", "gamma_error_pct_of_step", "rms_gamma_error_deg",
+           "rms_V_error_mps", "max_abs_delta_e_deg", "max_abs_phi_deg", "max_beta_c")
+EFFECTORS = ("throttle", "elevator", "nozzle")
+PERCENTILES = (5, 50, 95)
+#: Ceiling on the number of runs of one campaign (the run list, its files and the campaign file grow with it;
+#: 1e5 runs of 800 s are ~2 months of one core).  ``allow_large`` lifts it.
+MAX_RUNS = 100_000
+
+_RUN_ID = re.compile(r"^(seed|corner)-(\d+)$")
+
+
+class CampaignError(HsvError, ValueError):
+    """A campaign cannot run or load as asked (bad spec, foreign run files, missing dask, bad file)."""
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """What a campaign simulates.
+
+    Attributes
+    ----------
+    scenario : str
+        Name in :data:`sims.scenarios.SCENARIOS` (default ``"paper-case2"``).
+    runs : int
+        Number N of random realizations, >= 0; realization i uses seed ``seed + i``.
+    seed : int
+        Base seed S, >= 0.
+    corners : bool
+        Also run the 32 constant corners of the Table 1 box (``uncertainty_corner = 0..31``).
+    allocator, controller_kind, backend : str
+        Passed unchanged to :class:`sims.scenarios.SimulationOptions`.
+    duration : float, optional
+        Simulated time override, s (None: the scenario's).
+    vehicle : tuple of (name, value)
+        :class:`~hsv_casadi.params.VehicleParams` overrides, as ``hsv simulate --set NAME=VALUE``
+        (a dict is accepted and sorted by name).
+    """
+
+    scenario: str = "paper-case2"
+    runs: int = 100
+    seed: int = 1
+    corners: bool = False
+    allocator: str = "closed-form"
+    controller_kind: str = "l1"
+    duration: Optional[float] = None
+    backend: str = "compiled"
+    vehicle: tuple = ()
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIOS:
+            raise CampaignError(f"unknown scenario {self.scenario!r}; valid names: {', '.join(SCENARIOS)}")
+        for name in ("runs", "seed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise CampaignError(f"{name} must be an integer >= 0, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        object.__setattr__(self, "corners", bool(self.corners))
+        if self.runs == 0 and not self.corners:
+            raise CampaignError("the campaign is empty: ask for runs >= 1 or for the corners")
+        if self.duration is not None:
+            d = self.duration
+            if isinstance(d, bool) or not isinstance(d, (int, float)) or not 0 < d <= 1e5:
+                raise CampaignError(f"duration must be in (0, 1e5] s, got {d!r}")
+            object.__setattr__(self, "duration", float(d))
+        items = self.vehicle.items() if isinstance(self.vehicle, dict) else self.vehicle
+        try:
+            pairs = tuple(sorted((str(k), float(v)) for k, v in items))
+        except (TypeError, ValueError):
+            raise CampaignError(f"vehicle must be (name, value) pairs, got {self.vehicle!r}") from None
+        object.__setattr__(self, "vehicle", pairs)
+        unknown = sorted({k for k, _ in pairs} - set(field_names(VehicleParams)))
+        if unknown:
+            raise CampaignError(f"unknown vehicle parameter(s) {', '.join(unknown)}; valid names: "
+                                f"{', '.join(field_names(VehicleParams))}")
+        # Everything SimulationOptions checks (allocator, controller_kind, backend, parameter values).
+        self.options("seed", self.seed)
+
+    @property
+    def n_runs(self) -> int:
+        """Number of runs: the random realizations plus the corners if asked."""
+        return self.runs + (N_CORNERS if self.corners else 0)
+
+    def run_ids(self) -> list:
+        """Ids of every run in campaign order: ``seed-SSSSS`` for S..S+N-1, then ``corner-00`` .. ``corner-31``."""
+        ids = [seed_id(self.seed + i) for i in range(self.runs)]
+        if self.corners:
+            ids += [corner_id(k) for k in range(N_CORNERS)]
+        return ids
+
+    def scenario_object(self):
+        """The :class:`sims.scenarios.Scenario`, with the duration override applied."""
+        sc = SCENARIOS[self.scenario]
+        return sc if self.duration is None else dataclasses.replace(sc, duration=self.duration)
+
+    @property
+    def effective_duration(self) -> float:
+        """Simulated time of every run, s."""
+        return float(self.scenario_object().duration)
+
+    @property
+    def n_envelope(self) -> int:
+        """Number of 1-s envelope windows."""
+        return max(1, int(math.ceil(self.effective_duration / ENVELOPE_WINDOW_S - 1e-9)))
+
+    def options(self, kind: str, number: int) -> SimulationOptions:
+        """The :class:`~sims.scenarios.SimulationOptions` of one run (``kind`` "seed" or "corner")."""
+        try:
+            params = VehicleParams().replace(**dict(self.vehicle))
+            common = dict(allocator=self.allocator, controller_kind=self.controller_kind, backend=self.backend,
+                          params=params)
+            if kind == "corner":
+                # seed 1 is hsv simulate's default; a corner replaces the random realization altogether.
+                return SimulationOptions(seed=1, uncertainty_corner=int(number), **common)
+            return SimulationOptions(seed=int(number), **common)
+        except (ValueError, KeyError) as err:
+            raise CampaignError(str(err.args[0] if err.args else err)) from None
+
+    def reproduce_command(self, run_id: str) -> str:
+        """The ``hsv simulate`` command that reproduces run ``run_id`` exactly."""
+        kind, number = parse_run_id(run_id)
+        words = ["hsv", "simulate", "--scenario", self.scenario]
+        words += ["--corner", str(number)] if kind == "corner" else ["--seed", str(number)]
+        words += ["--allocator", self.allocator, "--controller", self.controller_kind]
+        if self.duration is not None:
+            words += ["--duration", repr(self.duration)]
+        if self.backend != "compiled":
+            words += ["--backend", self.backend]
+        for name, value in self.vehicle:
+            words += ["--set", f"{name}={value!r}"]
+        return " ".join(shlex.quote(w) for w in words)
+
+    def to_dict(self) -> dict:
+        """JSON-ready fields (``vehicle`` as [name, value] lists)."""
+        d = dataclasses.asdict(self)
+        d["vehicle"] = [list(p) for p in self.vehicle]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "CampaignSpec":
+        """Inverse of :meth:`to_dict`."""
+        d = dict(d)
+        d["vehicle"] = tuple(tuple(p) for p in d.get("vehicle", ()))
+        return cls(**d)
+
+    def simulation_key(self) -> dict:
+        """The fields that determine each run's result (not the run list): per-run files must match them."""
+        d = self.to_dict()
+        for k in ("runs", "seed", "corners"):
+            d.pop(k)
+        return d
+
+
+def seed_id(seed: int) -> str:
+    """Run id of the random realization with ``seed``, e.g. ``seed-00042``.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the realization, >= 0.
+    """
+    return f"seed-{int(seed):05d}"
+
+
+def corner_id(k: int) -> str:
+    """Run id of Table 1 corner ``k`` (0..31), e.g. ``corner-07``.
+
+    Parameters
+    ----------
+    k : int
+        Corner index in the order of :func:`sims.uncertainty.corners`.
+    """
+    return f"corner-{int(k):02d}"
+
+
+def parse_run_id(run_id: str) -> tuple:
+    """``("seed", S)`` or ``("corner", k)`` from a run id.
+
+    Parameters
+    ----------
+    run_id : str
+        ``seed-SSSSS`` or ``corner-KK``.
+    """
+    m = _RUN_ID.match(str(run_id))
+    if not m or (m.group(1) == "corner" and not 0 <= int(m.group(2)) < N_CORNERS):
+        raise CampaignError(f"bad run id {run_id!r}: expected seed-<N> or corner-<0..31>")
+    return m.group(1), int(m.group(2))
+
+
+def check_run_count(spec: CampaignSpec, allow_large: bool = False) -> int:
+    """Refuse a campaign of more than :data:`MAX_RUNS` runs unless ``allow_large``; return its run count.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    allow_large : bool
+        Lift the ceiling (the user means it).
+    """
+    if spec.n_runs > MAX_RUNS and not allow_large:
+        raise CampaignError(f"runs = {spec.n_runs} is above the ceiling of {MAX_RUNS} runs per campaign; "
+                            "valid range [1, {MAX_RUNS}] (pass --allow-large / allow_large=True if you mean it)")
+    return spec.n_runs
+
+
+def check_thresholds(thresholds) -> dict:
+    """Failure thresholds as a sorted ``{scalar name: limit}``: names in :data:`SCALARS`, limits finite and >= 0.
+
+    ``None`` values are dropped (no threshold).  A NaN limit would disable the comparison
+    silently, hence refused.
+
+    Parameters
+    ----------
+    thresholds : dict or None
+        ``{scalar name: limit}``.
+    """
+    th = {}
+    for k, v in (thresholds or {}).items():
+        if v is None:
+            continue
+        try:
+            limit = float(v)
+        except (TypeError, ValueError):
+            raise CampaignError(f"threshold {k} = {v!r} is not a number; valid range [0, inf)") from None
+        if not (math.isfinite(limit) and limit >= 0):
+            raise CampaignError(f"threshold {k} = {v!r} is not valid; valid range: a finite number >= 0")
+        th[str(k)] = limit
+    bad = sorted(set(th) - set(SCALARS))
+    if bad:
+        raise CampaignError(f"unknown threshold(s) {', '.join(bad)}; valid names: {', '.join(SCALARS)}")
+    return dict(sorted(th.items()))
