@@ -62,7 +62,7 @@ def _worker_init() -> None:
 
 def _import_distributed():
     try:
-        import distributed  # optional dependency, imported only when asked for
+        import distributed  # lazy: an optional dependency, and seconds of start-up for local campaigns
     except ImportError:
         raise CampaignError("executor 'dask' needs the 'distributed' package: pip install distributed "
                             "(or pip install 'hsv-casadi[dask]')") from None

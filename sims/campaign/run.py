@@ -12,6 +12,7 @@ import threading
 import time
 from pathlib import Path
 
+import casadi
 import numpy as np
 
 import allocation
@@ -51,7 +52,6 @@ def code_fingerprint() -> str:
     Stored with each run (outside the deterministic record) so that a resume can warn when
     the saved runs were made by different code.
     """
-    import casadi  # only for its version string (already loaded by the simulation modules)
     h = hashlib.sha256()
     for pkg in (hsv_casadi, allocation, trim, sims):
         root = Path(pkg.__file__).parent
