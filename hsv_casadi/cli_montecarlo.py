@@ -127,7 +127,9 @@ def cmd_montecarlo(args) -> int:
             raise mc.CampaignError(str(err)) from None
         except KeyboardInterrupt:
             done = sum(1 for rid in spec.run_ids() if mc.run_path(out, rid).exists())
-            print(f"\nhsv montecarlo: interrupted with {done} of {spec.n_runs} runs saved in {out / 'runs'}; "
+            if sys.stderr.isatty():
+                print(file=sys.stderr)  # end the progress bar's line
+            print(f"hsv montecarlo: interrupted with {done} of {spec.n_runs} runs saved in {out / 'runs'}; "
                   "rerun the same command to resume", file=sys.stderr)
             return 130
         campaign = outcome.campaign

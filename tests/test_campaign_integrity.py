@@ -89,7 +89,8 @@ def test_thresholds_reject_nan_inf_and_negative_before_any_work(flag, value, tmp
 def test_run_count_ceiling_and_its_override(tmp_path, capsys):
     out = tmp_path / "never"
     assert main(["montecarlo", "--runs", "1000000000", "--out", str(out)]) == 2
-    _one_error_line(capsys, "runs = 1000000000", f"ceiling of {mc.MAX_RUNS}", "--allow-large")
+    _one_error_line(capsys, "runs = 1000000000", f"ceiling of {mc.MAX_RUNS}", f"valid range [1, {mc.MAX_RUNS}]",
+                    "--allow-large")
     assert not out.exists()
     # With --allow-large the ceiling is passed and the next check (here a bad scheduler) is the one that answers.
     assert main(["montecarlo", "--runs", str(mc.MAX_RUNS + 1), "--allow-large", "--executor", "dask",
@@ -246,3 +247,45 @@ def test_progress_bar_counts_runs_with_rate_and_eta_and_stays_quiet_in_logs():
     assert len(lines) == 5 and "\r" not in log.getvalue()
     assert [ln.split("] ")[1].split()[1] for ln in lines] == ["21/100", "25/100", "50/100", "75/100", "100/100"]
     assert lines[-1].split("] ")[1].split()[2] == "runs" and "ETA 0:00" in lines[-1] and "runs/s" in lines[-1]
+
+
+def test_ctrl_c_in_process_stops_at_once_keeps_finished_runs_and_exits_130(tmp_path, capsys, monkeypatch):
+    real = mc.run.simulate_scenario
+
+    def interrupted_on_seed_4(scenario, options, progress):
+        if options.seed == 4 and not options.nominal:
+            raise KeyboardInterrupt
+        return real(scenario, options, progress=progress)
+
+    monkeypatch.setattr(mc.run, "simulate_scenario", interrupted_on_seed_4)
+    assert main(["montecarlo", *TINY, "--workers", "1", "--out", str(tmp_path)]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"hsv montecarlo: interrupted with 1 of 2 runs saved in {tmp_path / 'runs'}; "
+                   "rerun the same command to resume"]
+    assert sorted(p.name for p in (tmp_path / "runs").glob("*.json")) == ["seed-00003.json"]
+
+
+def test_executor_results_keeps_a_bounded_window_and_yields_before_submitting_more():
+    events = []
+
+    class Recording(executors.InProcessExecutor):
+        def submit(self, fn, /, *args, **kwargs):
+            events.append(f"submit {args[1]}")
+            return super().submit(fn, *args, **kwargs)
+
+    def fn(spec, rid):
+        if rid == "seed-00003":
+            raise RuntimeError("boom")
+        return rid
+
+    ids = [mc.seed_id(i) for i in range(5)]
+    results = executors.executor_results(Recording(), fn, None, ids, window=2)
+    for r in results:
+        events.append(f"got {r}")
+        if r == "seed-00002":
+            break
+    results.close()
+    assert events == ["submit seed-00000", "submit seed-00001", "got seed-00000", "got seed-00001",
+                      "submit seed-00002", "submit seed-00003", "got seed-00002"]
+    with pytest.raises(mc.CampaignError, match="run seed-00003 failed: RuntimeError: boom"):
+        list(executors.executor_results(executors.InProcessExecutor(), fn, None, ids, window=1))

@@ -1,12 +1,14 @@
 """Where the runs execute: every executor is a :class:`concurrent.futures.Executor`.
 
-* ``local`` with one worker: a one-thread pool in this process (monkeypatches and debuggers see the runs);
+* ``local`` with one worker: :class:`InProcessExecutor`, each run in this process's main thread
+  (Ctrl-C stops it at once; monkeypatches and debuggers see the runs);
 * ``local`` with several workers: a process pool (``spawn`` start method; CasADi code generation
   is not thread-safe, casadi#2463, so parallel work uses processes);
 * ``dask``: ``Client.get_executor()`` of the cluster at ``scheduler``, or of a
   ``distributed.LocalCluster`` of ``workers`` one-thread processes started here and closed afterwards.
 
-:func:`executor_results` is the one submit/as_completed path they all go through.
+:func:`executor_results` is the one submit/wait path they all go through; it keeps a bounded
+window of runs in flight, so a campaign of 1e5 runs does not hold 1e5 futures.
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import multiprocessing
 import os
 import re
 import signal
-from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Callable, Iterator, Optional
 
@@ -69,9 +71,27 @@ def _import_distributed():
     return distributed
 
 
+class InProcessExecutor(Executor):
+    """An executor that runs each submitted call at once, in the calling thread.
+
+    The one-worker case of the local executor: :func:`executor_results` submits one run at a
+    time to it, so each result is saved before the next run starts, and a KeyboardInterrupt
+    raised inside a run propagates from :meth:`submit` immediately.
+    """
+
+    def submit(self, fn, /, *args, **kwargs):
+        fut = Future()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except Exception as err:  # KeyboardInterrupt and SystemExit propagate
+            fut.set_exception(err)
+        return fut
+
+
 @contextmanager
-def open_executor(executor: str, workers: int, scheduler: Optional[str] = None) -> Iterator[Executor]:
-    """A context yielding the :class:`concurrent.futures.Executor` for ``executor``; shut down on exit.
+def open_executor(executor: str, workers: int, scheduler: Optional[str] = None) -> Iterator[tuple]:
+    """A context yielding ``(executor, window)``: the :class:`concurrent.futures.Executor` and how many
+    runs to keep in flight on it; the executor is shut down on exit.
 
     Parameters
     ----------
@@ -83,11 +103,11 @@ def open_executor(executor: str, workers: int, scheduler: Optional[str] = None) 
         Address of an existing dask scheduler; None with ``"dask"`` starts a ``LocalCluster``.
     """
     if executor == "local":
-        pool = (ThreadPoolExecutor(max_workers=1, thread_name_prefix="hsv-campaign") if workers == 1 else
+        pool = (InProcessExecutor() if workers == 1 else
                 ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                     initializer=_worker_init))
         try:
-            yield pool
+            yield pool, (1 if workers == 1 else 2 * workers)  # 2 per worker: none idles while results are saved
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
         return
@@ -107,8 +127,10 @@ def open_executor(executor: str, workers: int, scheduler: Optional[str] = None) 
         raise CampaignError(f"cannot connect to {where} within {CONNECT_TIMEOUT_S:g} s: "
                             f"{str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
     pool = client.get_executor(pure=False)
+    # An existing cluster may grow: its current thread count (x2), but at least as many as a local cluster.
+    window = 2 * max(workers, sum(client.nthreads().values())) if scheduler else 2 * workers
     try:
-        yield pool
+        yield pool, window
     finally:
         pool.shutdown(wait=False)  # cancels what is still pending (all done on success)
         client.close()
@@ -125,11 +147,12 @@ def _result(fut, rid: str):
         raise CampaignError(f"run {rid} failed: {type(err).__name__}: {err}") from err
 
 
-def executor_results(pool: Executor, fn: Callable, spec, ids: list) -> Iterator[dict]:
-    """Submit ``fn(spec, id)`` for every id and yield the results as they complete.
+def executor_results(pool: Executor, fn: Callable, spec, ids: list, window: int = 1) -> Iterator[dict]:
+    """Submit ``fn(spec, id)`` for the ids, at most ``window`` at a time, and yield the results as they complete.
 
-    Closing the generator early (interruption, an exception in the consumer) cancels the runs
-    not started yet; the executor's context then shuts it down.
+    A result is yielded (and saved by the caller) before the next run is submitted in its
+    place.  Closing the generator early (interruption, an exception in the consumer) cancels
+    the runs in flight that have not started; the executor's context then shuts it down.
 
     Parameters
     ----------
@@ -141,13 +164,27 @@ def executor_results(pool: Executor, fn: Callable, spec, ids: list) -> Iterator[
         The campaign.
     ids : list of str
         Run ids to compute.
+    window : int
+        Runs in flight at most (from :func:`open_executor`).
     """
-    futures = {pool.submit(fn, spec, rid): rid for rid in ids}
+    todo = iter(ids)
+    running = {}  # future -> run id, in submission order
+
+    def fill() -> None:
+        for rid in todo:
+            running[pool.submit(fn, spec, rid)] = rid
+            if len(running) >= window:
+                return
+
     try:
-        for fut in as_completed(futures):
-            yield _result(fut, futures[fut])
+        fill()
+        while running:
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for fut in [f for f in running if f in done]:
+                yield _result(fut, running.pop(fut))
+            fill()
     finally:
-        for fut in futures:
+        for fut in running:
             fut.cancel()
 
 

@@ -91,10 +91,10 @@ def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", worker
     timings = {rid: saved[rid]["timing"] for rid in skipped}
     if pending:
         bar = text_progress(f"hsv montecarlo {spec.scenario}", unit="runs", start=len(skipped)) if progress else None
-        with open_executor(executor, n_workers, scheduler) as pool:  # a bad scheduler fails before the warm-up
+        with open_executor(executor, n_workers, scheduler) as (pool, window):  # a bad scheduler fails before the warm-up
             if spec.backend == "compiled":
                 warm = warm_up(spec)
-            results = executor_results(pool, run_one, spec, pending)
+            results = executor_results(pool, run_one, spec, pending, window)
             try:
                 for result in results:
                     save_run(out, spec, result)

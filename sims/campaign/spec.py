@@ -221,7 +221,7 @@ def check_run_count(spec: CampaignSpec, allow_large: bool = False) -> int:
     """
     if spec.n_runs > MAX_RUNS and not allow_large:
         raise CampaignError(f"runs = {spec.n_runs} is above the ceiling of {MAX_RUNS} runs per campaign; "
-                            "valid range [1, {MAX_RUNS}] (pass --allow-large / allow_large=True if you mean it)")
+                            f"valid range [1, {MAX_RUNS}] (pass --allow-large / allow_large=True if you mean it)")
     return spec.n_runs
 
 
