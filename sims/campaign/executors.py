@@ -118,7 +118,8 @@ def open_executor(executor: str, workers: int, scheduler: Optional[str] = None) 
             client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
         else:
             cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                               dashboard_address=None, silence_logs=logging.ERROR)
+                                               dashboard_address=":0",  # any free port: never clash with 8787
+                                               silence_logs=logging.ERROR)
             client = distributed.Client(cluster, set_as_default=False)
     except (OSError, TimeoutError) as err:
         if cluster is not None:
