@@ -15,22 +15,13 @@ from hsv_casadi.core.errors import HsvError, UsageError
 from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, CONTROLLERS, DESCRIPTIONS, NORMS,
                                      VELOCITY_REFERENCES)
 from hsv_casadi.core.params import parse_assignments
+from .flags import add_choice, add_vehicle_flags
+from .montecarlo import add_montecarlo_parser
 
 NOMINAL_V = 4590.28  # m/s, paper Section 2 / 4.1 trim condition
 NOMINAL_H = 33528.0  # m
 
 
-
-
-def add_choice(p: argparse.ArgumentParser, flag: str, choices: tuple[str, ...]) -> None:
-    """A choice flag whose values, default (the first) and help come from :mod:`hsv_casadi.core.options`."""
-    p.add_argument(flag, choices=choices, default=choices[0],
-                   help="; ".join(f"{c}: {DESCRIPTIONS[c]}" + (" (default)" if i == 0 else "") for i, c in enumerate(choices)))
-
-
-def _add_vehicle_flags(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
-                   help="override a vehicle parameter (SI units) by its field name, e.g. --set nozzle_arm=20")
 
 
 def _add_trim_flags(p: argparse.ArgumentParser) -> None:
@@ -43,7 +34,7 @@ def _add_trim_flags(p: argparse.ArgumentParser) -> None:
     fix.add_argument("--fix-nozzle", type=float, metavar="RAD", help="hold the nozzle at this deflection, rad")
     p.add_argument("--uncertainty", type=float, nargs=5, metavar="EPS",
                    help="Table 1 multipliers in the order of eq. (42) (default: all 1)")
-    _add_vehicle_flags(p)
+    add_vehicle_flags(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
@@ -290,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kappa", type=float, default=0.0, help="nozzle share, [0, 1] (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
-    _add_vehicle_flags(p)
+    add_vehicle_flags(p)
     p.set_defaults(func=cmd_trim_map)
 
     p = sub.add_parser("simulate", help="run the paper's Section 4 simulation studies")
@@ -313,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
-    _add_vehicle_flags(p)
+    add_vehicle_flags(p)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("export-c", help="write plant, controller and allocator as a standalone C99 library")
@@ -322,7 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="also write into a non-empty folder that is not an export, and replace edited files of "
                         "an earlier export; files hsv did not write are never overwritten")
-    _add_vehicle_flags(p)
+    add_vehicle_flags(p)
     p.set_defaults(func=cmd_export_c)
 
     p = sub.add_parser("bench", help="time the paper-case2 closed loop on each backend")
@@ -348,8 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)
 
-    from sims.montecarlo import add_montecarlo_parser, cmd_montecarlo
-    add_montecarlo_parser(sub).set_defaults(func=cmd_montecarlo)
+    add_montecarlo_parser(sub)
     return parser
 
 
