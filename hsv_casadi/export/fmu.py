@@ -1,0 +1,478 @@
+"""``hsv export-fmu``: plant, controller and closed loop as FMI 2.0 co-simulation FMUs.
+
+Each FMU is two CasADi Functions generated to C and one hand-written FMI wrapper
+(``fmu_templates/hsv_fmi2_cs.c``, the same for all three), compiled at export time for this
+platform (``binaries/linux64/<modelIdentifier>.so``) and shipped with its sources:
+
+* ``hsv_fmu_init(q) -> s0``: the internal state from the parameters ``q``;
+* ``hsv_fmu_step(s, v) -> (s_next, y)``: one controller period (``dt``) with the parameters and
+  inputs ``v`` held, and the outputs ``y`` of the sample at ``s``.
+
+They are built from the Functions the simulations and ``export-c`` run:
+:func:`sims.closed_loop.plant_step_function` (RK4 over one period), the controller's ``step`` and
+``init`` (:func:`hsv_casadi.control.controller.build_controller` or the baseline) and
+:func:`sims.closed_loop.closed_loop_function`, so the closed-loop FMU steps exactly as
+``hsv simulate`` does.  ``<scenario>_inputs.csv`` holds the scenario's commands (and Table 1
+multipliers) in FMPy's input-file format: steps as repeated time rows at the controller sample
+that first sees them, the multipliers on their 0.1-s grid (FMPy interpolates linearly, as the
+simulation does).
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import math
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from string import Template
+from typing import Optional
+from xml.sax.saxutils import escape
+
+import casadi as ca
+import numpy as np
+
+from hsv_casadi.control.controller import AUX_NAMES, Controller
+from hsv_casadi.control.references import command_steps
+from hsv_casadi.core.codegen import CompilationError
+from hsv_casadi.core.errors import UsageError
+from hsv_casadi.core.model import NX, STATE_NAMES, vehicle_model
+from hsv_casadi.core.params import UNCERTAINTY_NAMES
+from sims.closed_loop import OUTPUT_NAMES, closed_loop_function, plant_step_function
+from sims.scenarios import Scenario, SimulationOptions, controller_for, uncertainty_realization
+from trim import trim
+
+TEMPLATES = Path(__file__).with_name("fmu_templates")
+WRAPPER_SOURCE = "hsv_fmi2_cs.c"
+FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+FMU_NAMES = ("hsv_plant", "hsv_controller", "hsv_closed_loop")
+#: Compiler flags of the FMU binaries; hidden visibility exports only the fmi2* entry points.
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall")
+#: Fixed zip entry date: the same export gives the same archive bytes.
+ZIP_DATE = (2020, 1, 1, 0, 0, 0)
+
+#: Units by name -> SI base-unit exponents (and a display unit), for <UnitDefinitions>.
+UNITS = {
+    "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "1/s": {"s": -1}, "Pa": {"kg": 1, "m": -1, "s": -2},
+    "N": {"kg": 1, "m": 1, "s": -2}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+}
+_DISPLAY = {"rad": ("deg", 180.0 / math.pi), "rad/s": ("deg/s", 180.0 / math.pi)}
+#: Units of the plant state, in the order of STATE_NAMES (None: dimensionless).
+STATE_UNITS = ("m/s", "m", "rad", "rad", "rad/s", None, "1/s")
+_STATE_TEXT = ("speed", "altitude", "angle of attack", "flight-path angle", "pitch rate",
+               "throttle setting (engine state)", "throttle rate")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMI variable (every variable is a Real)."""
+
+    name: str
+    causality: str  # "parameter", "input" or "output"
+    variability: str  # "fixed", "tunable", "continuous" or "discrete"
+    unit: Optional[str]
+    description: str
+    start: Optional[float] = None  # required for parameters and inputs; none for (calculated) outputs
+
+
+@dataclass(frozen=True, eq=False)
+class FmuModel:
+    """What one FMU holds: its variables (value reference = position in parameters + inputs + outputs)
+    and the two Functions the wrapper calls."""
+
+    identifier: str
+    description: str
+    parameters: tuple
+    inputs: tuple
+    outputs: tuple
+    init: ca.Function  # q[len(parameters)] -> s0
+    step: ca.Function  # (s, v[len(parameters) + len(inputs)]) -> (s_next, y[len(outputs)])
+
+    @property
+    def variables(self) -> tuple:
+        return self.parameters + self.inputs + self.outputs
+
+
+def _trim_parameters(point, kappa0: float, V0: float, gamma0: float) -> tuple:
+    """The 13 parameters a controller starts from: trim state, trim input, kappa0 and the initial commands."""
+    x = [Variable(f"{n}_0", "parameter", "fixed", u, f"initial {d} (trim)", float(v))
+         for n, u, d, v in zip(STATE_NAMES, STATE_UNITS, _STATE_TEXT, point.x)]
+    u = [Variable(f"{n}_0", "parameter", "fixed", unit, f"trim {d}", float(v)) for n, unit, d, v in
+         zip(("beta_c", "delta_e", "phi"), (None, "rad", "rad"),
+             ("throttle command", "elevator deflection", "nozzle deflection"), point.u)]
+    rest = [Variable("kappa_0", "parameter", "fixed", None, "initial nozzle share (kappa filter at rest)", kappa0),
+            Variable("V_cmd_0", "parameter", "fixed", "m/s", "initial speed command (reference filter at rest)", V0),
+            Variable("gamma_cmd_0", "parameter", "fixed", "rad",
+                     "initial flight-path command (reference filter at rest)", gamma0)]
+    return tuple(x + u + rest)
+
+
+def _command_inputs(V0: float, gamma0: float, kappa0: float) -> tuple:
+    return (Variable("V_cmd", "input", "continuous", "m/s", "commanded speed, sampled every controller period", V0),
+            Variable("gamma_cmd", "input", "continuous", "rad", "commanded flight-path angle", gamma0),
+            Variable("kappa_cmd", "input", "continuous", None, "commanded nozzle share in [0, 1] (filtered by (36)-(37))",
+                     kappa0))
+
+
+def _controller_init(ctrl: Controller, q):
+    return ctrl.init(q[0:NX], q[NX:NX + 3], q[NX + 3], q[NX + 4], q[NX + 5])
+
+
+def plant_fmu(options: SimulationOptions, point) -> FmuModel:
+    """``hsv_plant``: eqs. (1)-(5) integrated by RK4 over each controller period, inputs held."""
+    params, aero, dt = options.params, options.aero, options.controller.dt
+    model = vehicle_model(params, aero)
+    rk4 = plant_step_function(params, aero, dt, options.substeps)
+    eps = tuple(Variable(n, "parameter", "tunable", None, "Table 1 uncertainty multiplier (1 = nominal)", 1.0)
+                for n in UNCERTAINTY_NAMES)
+    x0 = tuple(Variable(f"{n}_0", "parameter", "fixed", u, f"initial {d}", float(v))
+               for n, u, d, v in zip(STATE_NAMES, STATE_UNITS, _STATE_TEXT, point.x))
+    inputs = tuple(Variable(n, "input", "continuous", u, d, float(v)) for n, u, d, v in
+                   zip(("beta_c", "delta_e", "phi"), (None, "rad", "rad"),
+                       ("throttle command", "elevator deflection", "nozzle deflection"), point.u))
+    outputs = tuple(Variable(n, "output", "continuous", u, d) for n, u, d in
+                    zip(STATE_NAMES, STATE_UNITS, _STATE_TEXT)) + (
+        Variable("theta", "output", "continuous", "rad", "pitch angle alpha + gamma"),
+        Variable("dynamic_pressure", "output", "continuous", "Pa", "dynamic pressure"),
+        Variable("thrust", "output", "continuous", "N", "thrust"))
+    npar = len(eps) + len(x0)
+    q = ca.SX.sym("q", npar)
+    init = ca.Function("hsv_fmu_init", [q], [q[len(eps):npar]], ["q"], ["s0"])
+    s, v = ca.SX.sym("s", NX), ca.SX.sym("v", npar + len(inputs))
+    p, u = v[0:len(eps)], v[npar:npar + 3]
+    forces = model.forces(s, u, p)
+    y = ca.vertcat(s, s[2] + s[3], forces[5], forces[2])
+    step = ca.Function("hsv_fmu_step", [s, v], [rk4(s, u, p), y], ["s", "v"], ["s_next", "y"])
+    return FmuModel("hsv_plant", "Winged-cone hypersonic vehicle, longitudinal dynamics (eqs. (1)-(5))",
+                    eps + x0, inputs, outputs, init, step)
+
+
+_CONTROLLER_OUTPUTS = (
+    ("beta_c", None, "throttle command"), ("delta_e", "rad", "elevator command"),
+    ("phi", "rad", "nozzle deflection command"), ("V_r", "m/s", "speed reference (38)"),
+    ("gamma_r", "rad", "flight-path reference (39)"), ("theta_c", "rad", "pitch command of the flight-path loop"),
+    ("delta_M_c", "rad/s2", "pitch-acceleration command of the pitch loop"),
+    ("kappa_f", None, "filtered nozzle share (36)-(37)"))
+
+
+def controller_fmu(options: SimulationOptions, point, ctrl: Controller, kappa0: float, V0: float,
+                   gamma0: float) -> FmuModel:
+    """``hsv_controller``: the sampled-data controller; measured V, h, alpha, gamma, q and the commands in."""
+    # The step must not read the engine states it is not given (beta, beta_dot).
+    xs = ca.SX.sym("x", NX)
+    outs = ctrl.step(ca.SX.sym("c", ctrl.n_state), xs, 0.0, 0.0, 0.0)
+    if any(ca.depends_on(o, xs[i]) for o in outs for i in (5, 6)):
+        raise RuntimeError("the controller reads beta or beta_dot; hsv_controller.fmu would need them as inputs")
+    params = _trim_parameters(point, kappa0, V0, gamma0)
+    measured = tuple(Variable(n, "input", "continuous", u, f"measured {d}", float(v)) for n, u, d, v in
+                     zip(STATE_NAMES[:5], STATE_UNITS[:5], _STATE_TEXT[:5], point.x[:5]))
+    inputs = measured + _command_inputs(V0, gamma0, kappa0)
+    outputs = tuple(Variable(n, "output", "discrete", u, d) for n, u, d in _CONTROLLER_OUTPUTS)
+    npar = len(params)
+    q = ca.SX.sym("q", npar)
+    init = ca.Function("hsv_fmu_init", [q], [_controller_init(ctrl, q)], ["q"], ["s0"])
+    s, v = ca.SX.sym("s", ctrl.n_state), ca.SX.sym("v", npar + len(inputs))
+    x = ca.vertcat(v[npar:npar + 5], 0.0, 0.0)
+    c_next, u, aux = ctrl.step(s, x, v[npar + 5], v[npar + 6], v[npar + 7])
+    y = ca.vertcat(u, *[aux[AUX_NAMES.index(n)] for n, _, _ in _CONTROLLER_OUTPUTS[3:]])
+    step = ca.Function("hsv_fmu_step", [s, v], [c_next, y], ["s", "v"], ["s_next", "y"])
+    return FmuModel("hsv_controller", f"{ctrl.kind} controller of hsv-casadi, sampled every {ctrl.settings.dt:g} s",
+                    params, inputs, outputs, init, step)
+
+
+_CLOSED_LOOP_OUTPUTS = (
+    ("V", "m/s", "speed"), ("gamma", "rad", "flight-path angle"), ("V_r", "m/s", "speed reference (38)"),
+    ("gamma_r", "rad", "flight-path reference (39)"), ("alpha", "rad", "angle of attack"), ("h", "m", "altitude"),
+    ("q", "rad/s", "pitch rate"), ("theta", "rad", "pitch angle"), ("beta", None, "throttle setting (engine state)"),
+    ("beta_c", None, "throttle command"), ("delta_e", "rad", "elevator command"),
+    ("phi", "rad", "nozzle deflection command"), ("dynamic_pressure", "Pa", "dynamic pressure"),
+    ("thrust", "N", "thrust"), ("kappa_f", None, "filtered nozzle share (36)-(37)"),
+    ("V_error", "m/s", "V - V_r"), ("gamma_error", "rad", "gamma - gamma_r"),
+    ("max_abs_V_error", "m/s", "max |V - V_r| over the controller samples of the periods done (hsv simulate's "
+     "max_abs_V_error_mps)"),
+    ("max_abs_gamma_error", "rad", "max |gamma - gamma_r| over the controller samples of the periods done"))
+
+
+def closed_loop_fmu(options: SimulationOptions, point, ctrl: Controller, kappa0: float, V0: float,
+                    gamma0: float) -> FmuModel:
+    """``hsv_closed_loop``: plant and controller as ``hsv simulate`` steps them; commands and multipliers in."""
+    params = _trim_parameters(point, kappa0, V0, gamma0)
+    eps = tuple(Variable(n, "input", "continuous", None, "Table 1 uncertainty multiplier (1 = nominal)", 1.0)
+                for n in UNCERTAINTY_NAMES)
+    inputs = _command_inputs(V0, gamma0, kappa0) + eps
+    outputs = tuple(Variable(n, "output", "continuous", u, d) for n, u, d in _CLOSED_LOOP_OUTPUTS)
+    npar = len(params)
+    q = ca.SX.sym("q", npar)
+    # State: plant, controller, then the running maxima of the tracking errors (so that any output
+    # interval reports the metric over every controller sample, as hsv simulate does).
+    nX = NX + ctrl.n_state
+    init = ca.Function("hsv_fmu_init", [q], [ca.vertcat(q[0:NX], _controller_init(ctrl, q), 0.0, 0.0)], ["q"],
+                       ["s0"])
+    s = ca.SX.sym("s", nX + 2)
+    v = ca.SX.sym("v", npar + len(inputs))
+    X_next, out = closed_loop_function(ctrl, options.substeps)(s[:nX], v[npar:])
+    V_err = s[0] - out[OUTPUT_NAMES.index("V_r")]
+    gamma_err = s[3] - out[OUTPUT_NAMES.index("gamma_r")]
+    s_next = ca.vertcat(X_next, ca.fmax(s[nX], ca.fabs(V_err)), ca.fmax(s[nX + 1], ca.fabs(gamma_err)))
+
+    def sig(name):
+        if name in STATE_NAMES:
+            return s[STATE_NAMES.index(name)]
+        if name == "theta":
+            return s[2] + s[3]
+        if name.endswith("_error"):
+            return {"V_error": V_err, "gamma_error": gamma_err, "max_abs_V_error": s[nX],
+                    "max_abs_gamma_error": s[nX + 1]}[name]
+        return out[OUTPUT_NAMES.index(name)]
+
+    y = ca.vertcat(*[sig(n) for n, _, _ in _CLOSED_LOOP_OUTPUTS])
+    step = ca.Function("hsv_fmu_step", [s, v], [s_next, y], ["s", "v"], ["s_next", "y"])
+    return FmuModel("hsv_closed_loop", f"hsv-casadi closed loop: winged-cone plant and {ctrl.kind} controller, "
+                    f"sampled every {ctrl.settings.dt:g} s", params, inputs, outputs, init, step)
+
+
+# ---------------------------------------------------------------- files
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def _variables_xml(model: FmuModel) -> str:
+    rows = []
+    for vr, var in enumerate(model.variables):
+        initial = ' initial="exact"' if var.causality == "parameter" else ""
+        attrs = (f' unit="{var.unit}"' if var.unit else "") + (f' start="{_fmt(var.start)}"' if var.start is not None
+                                                               else "")
+        rows.append(f'    <ScalarVariable name="{var.name}" valueReference="{vr}" description="{escape(var.description)}"'
+                    f' causality="{var.causality}" variability="{var.variability}"{initial}>\n'
+                    f'      <Real{attrs}/>\n    </ScalarVariable>')
+    return "\n".join(rows)
+
+
+def _units_xml(model: FmuModel) -> str:
+    used = sorted({v.unit for v in model.variables if v.unit})
+    rows = []
+    for name in used:
+        base = " ".join(f'{k}="{e}"' for k, e in UNITS[name].items())
+        display = _DISPLAY.get(name)
+        inner = f"<BaseUnit {base}/>" + (f'<DisplayUnit name="{display[0]}" factor="{display[1]!r}"/>' if display else "")
+        rows.append(f'    <Unit name="{name}">{inner}</Unit>')
+    return "\n".join(rows)
+
+
+def model_description(model: FmuModel, guid: str, stop_time: float, dt: float) -> str:
+    """The modelDescription.xml of ``model`` (outputs are 1-based indices in <ModelStructure>)."""
+    n_known = len(model.parameters) + len(model.inputs)
+    outputs = "\n".join(f'      <Unknown index="{n_known + i + 1}"/>' for i in range(len(model.outputs)))
+    sources = "\n".join(f'      <File name="{n}"/>' for n in (WRAPPER_SOURCE, "hsv_fmu_generated.c"))
+    try:
+        version = importlib.metadata.version("hsv-casadi")
+    except importlib.metadata.PackageNotFoundError:
+        version = "unknown"
+    return Template((TEMPLATES / "modelDescription.xml").read_text()).substitute(
+        model_name=model.identifier, guid=guid, description=escape(model.description), version=version,
+        casadi_version=ca.__version__, model_identifier=model.identifier, source_files=sources,
+        units=_units_xml(model), stop_time=_fmt(stop_time), step_size=_fmt(dt), variables=_variables_xml(model),
+        outputs=outputs)
+
+
+def _vars_header(model: FmuModel, guid: str, dt: float) -> str:
+    starts = [v.start if v.start is not None else 0.0 for v in model.variables]
+    tunable = [1 if v.variability == "tunable" else 0 for v in model.parameters]
+    names = "\n".join(f" *   {vr:3d} {v.causality:9s} {v.name}" for vr, v in enumerate(model.variables))
+    return f"""/* Variables of {model.identifier}, written by hsv export-fmu; do not edit.  Value references:
+{names}
+ */
+#ifndef HSV_FMU_VARS_H
+#define HSV_FMU_VARS_H
+#define HSV_MODEL_IDENTIFIER "{model.identifier}"
+#define HSV_GUID "{guid}"
+#define HSV_DT {_fmt(dt)} /* s: the controller period; doStep advances whole periods */
+#define HSV_NPAR {len(model.parameters)}
+#define HSV_NIN {len(model.inputs)}
+#define HSV_NOUT {len(model.outputs)}
+#define HSV_NR (HSV_NPAR + HSV_NIN + HSV_NOUT)
+#define HSV_NS {model.step.size1_in(0)} /* internal state */
+static const double HSV_START[HSV_NR] = {{{", ".join(_fmt(x) for x in starts)}}};
+static const unsigned char HSV_TUNABLE[HSV_NPAR + 1] = {{{", ".join(map(str, tunable + [0]))}}};
+#endif
+"""
+
+
+_PREAMBLE = """/* Generated by CasADi for hsv export-fmu; do not edit.  CasADi's functions take work arguments
+   they do not always use, hence the pragma. */
+#if defined(__GNUC__)
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#endif
+"""
+
+
+def _generated_sources(model: FmuModel) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("hsv_fmu_generated.c", {"with_header": True})
+        cg.add(model.init)
+        cg.add(model.step)
+        cg.generate(tmp + os.sep)
+        return {"hsv_fmu_generated.c": _PREAMBLE + (Path(tmp) / "hsv_fmu_generated.c").read_text(),
+                "hsv_fmu_generated.h": (Path(tmp) / "hsv_fmu_generated.h").read_text()}
+
+
+def platform_folder() -> str:
+    """The FMI 2.0 binaries folder of this machine; only 64-bit Linux is built for."""
+    if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
+        raise CompilationError(f"export-fmu builds binaries for linux64 only; this machine is "
+                               f"{platform.system()} {platform.machine()}")
+    return "linux64"
+
+
+def build_fmu(model: FmuModel, path: Path, stop_time: float, dt: float, compiler: Optional[str] = None) -> Path:
+    """Generate, compile and zip ``model`` into the FMU file ``path``."""
+    generated = _generated_sources(model)
+    wrapper = (TEMPLATES / WRAPPER_SOURCE).read_text()
+    draft = model_description(model, "", stop_time, dt)
+    digest = hashlib.sha256("\0".join([draft, wrapper, *generated.values()]).encode()).hexdigest()
+    guid = "{" + "-".join((digest[:8], digest[8:12], digest[12:16], digest[16:20], digest[20:32])) + "}"
+    sources = {WRAPPER_SOURCE: wrapper, "hsv_fmu_vars.h": _vars_header(model, guid, dt), **generated,
+               **{h: (TEMPLATES / "fmi2" / h).read_text() for h in FMI_HEADERS}}
+    cc = compiler or os.environ.get("CC", "gcc")
+    if shutil.which(cc) is None:
+        raise CompilationError(f"C compiler {cc!r} not found; install gcc or set CC")
+    folder = platform_folder()
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, text in sources.items():
+            (Path(tmp) / name).write_text(text)
+        lib = Path(tmp) / f"{model.identifier}.so"
+        res = subprocess.run([cc, *CFLAGS, "-I", tmp, WRAPPER_SOURCE, "hsv_fmu_generated.c", "-o", str(lib), "-lm"],
+                             cwd=tmp, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise CompilationError(f"compiling {model.identifier} failed:\n{res.stderr.strip()[:2000]}")
+        entries = {"modelDescription.xml": model_description(model, guid, stop_time, dt).encode(),
+                   f"binaries/{folder}/{model.identifier}.so": lib.read_bytes(),
+                   **{f"sources/{n}": t.encode() for n, t in sorted(sources.items())}}
+    tmp_path = path.with_name(f".{path.name}.{os.getpid()}")
+    with zipfile.ZipFile(tmp_path, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, data in entries.items():
+            info = zipfile.ZipInfo(name, ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o755 if name.endswith(".so") else 0o644) << 16
+            z.writestr(info, data)
+    os.replace(tmp_path, path)
+    return path
+
+
+def command_table(scenario: Scenario, options: SimulationOptions, run: int = 0):
+    """(names, rows) of the closed-loop FMU's inputs over the run, in FMPy's input-file layout.
+
+    A command step appears as two rows at the time of the first controller sample that sees it
+    (FMPy takes the value after the event there, and holds it between rows); the multipliers
+    appear on their own grid, where FMPy's linear interpolation equals the simulation's.
+    """
+    dt = options.controller.dt
+    n = int(round(scenario.duration / dt))
+    schedule = scenario.runs[run]
+    t = np.arange(n + 1) * dt  # the samples, as the simulation computes them
+    V_c, gamma_c = command_steps(t, scenario.reference)
+    cmd = np.vstack([V_c, gamma_c, schedule.value(t)])
+    t_u, p_u = uncertainty_realization(scenario.duration, options)
+    events = set((np.flatnonzero(np.any(np.diff(cmd, axis=1) != 0, axis=0)) + 1).tolist())
+    times = [(t[k], k) for k in sorted(events | {0, n})]
+    if not options.nominal:
+        grid = t_u[t_u < t[n]]
+        taken = {float(x) for x, _ in times}
+        times += [(g, None) for g in grid if all(abs(g - x) > 1e-9 for x in taken)]
+    times.sort(key=lambda r: r[0])
+
+    def row(time, k_cmd):
+        p = [float(np.interp(time, t_u, p_u[:, j])) for j in range(p_u.shape[1])]
+        return [float(time), *cmd[:, k_cmd].tolist(), *p]
+
+    rows = []
+    for time, k in times:
+        if k is None:  # a multiplier grid point: the command in force there
+            k = int(np.searchsorted(t, time, side="right")) - 1
+            rows.append(row(time, k))
+        elif k in events:
+            rows += [row(time, k - 1), row(time, k)]
+        else:
+            rows.append(row(time, k))
+    return ("time", "V_cmd", "gamma_cmd", "kappa_cmd") + UNCERTAINTY_NAMES, rows
+
+
+def write_command_file(path: Path, scenario: Scenario, options: SimulationOptions, run: int = 0) -> Path:
+    names, rows = command_table(scenario, options, run)
+    lines = [",".join(names)] + [",".join(_fmt(x) for x in r) for r in rows]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = SimulationOptions()) -> list[Path]:
+    """Write ``hsv_plant.fmu``, ``hsv_controller.fmu``, ``hsv_closed_loop.fmu`` and the command file(s).
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder (created); files already there are not overwritten.
+    scenario : Scenario
+        Initial trim (its first run's kappa), commands and duration (the DefaultExperiment stop time).
+    options : SimulationOptions
+        Controller kind and settings, vehicle, ``nominal`` / ``seed`` of the multipliers in the command file.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} is a file; valid: a folder (created if missing)")
+    targets = [out / f"{n}.fmu" for n in FMU_NAMES] + [out / _command_name(scenario, i)
+                                                       for i in range(len(scenario.runs))]
+    existing = [p.name for p in targets if p.exists()]
+    if existing:
+        raise UsageError(f"--out {out} already holds {', '.join(existing)}; nothing was written "
+                         "(valid: a folder without them)")
+    dt = options.controller.dt
+    ref = scenario.reference
+    kappa0 = float(scenario.runs[0].initial)
+    point = trim(ref.V0, scenario.altitude, ref.gamma0, kappa0, params=options.params, aero=options.aero)
+    ctrl = controller_for(point, options)
+    models = [plant_fmu(options, point),
+              controller_fmu(options, point, ctrl, kappa0, ref.V0, ref.gamma0),
+              closed_loop_fmu(options, point, ctrl, kappa0, ref.V0, ref.gamma0)]
+    out.mkdir(parents=True, exist_ok=True)
+    written = [build_fmu(m, out / f"{m.identifier}.fmu", scenario.duration, dt) for m in models]
+    for i in range(len(scenario.runs)):
+        written.append(write_command_file(out / _command_name(scenario, i), scenario, options, i))
+        if i > 0:  # other runs start from their own trim: the start values to pass to FMPy
+            p = trim(ref.V0, scenario.altitude, ref.gamma0, scenario.runs[i].initial, params=options.params,
+                     aero=options.aero)
+            pairs = [(v.name, v.start) for v in _trim_parameters(p, float(scenario.runs[i].initial), ref.V0, ref.gamma0)]
+            written.append(_write_start_values(out / f"{scenario.name}_run{i + 1}_start_values.txt", pairs))
+    return written
+
+
+def _command_name(scenario: Scenario, run: int) -> str:
+    return f"{scenario.name}_inputs.csv" if run == 0 else f"{scenario.name}_run{run + 1}_inputs.csv"
+
+
+def _write_start_values(path: Path, pairs) -> Path:
+    path.write_text(" ".join(f"{n} {_fmt(v)}" for n, v in pairs) + "\n")
+    return path
+
+
+def fmpy_command(out_dir, scenario: Scenario) -> str:
+    """The FMPy command line that flies the exported closed loop through the scenario's first run."""
+    out = Path(out_dir)
+    return (f"fmpy simulate {out / 'hsv_closed_loop.fmu'} --input-file {out / _command_name(scenario, 0)} "
+            f"--stop-time {scenario.duration:g}")
+
+
+__all__ = ["FMU_NAMES", "FmuModel", "Variable", "build_fmu", "closed_loop_fmu", "command_table", "controller_fmu",
+           "export_fmus", "fmpy_command", "model_description", "plant_fmu", "write_command_file"]
