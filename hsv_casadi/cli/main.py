@@ -214,6 +214,28 @@ def cmd_export_c(args) -> int:
     return 0
 
 
+def cmd_export_fmu(args) -> int:
+    import dataclasses
+
+    from hsv_casadi.control.controller import ControllerSettings
+    from hsv_casadi.export.fmu import export_fmus, fmpy_command
+    from sims.scenarios import SCENARIOS, SimulationOptions
+
+    scenario = SCENARIOS[args.scenario]
+    if not 0 <= args.seed < 2**32:
+        raise UsageError(f"--seed must be an integer in [0, 2**32 - 1], got {args.seed}")
+    if args.duration is not None:
+        if not 0.001 <= args.duration <= 1e5:
+            raise UsageError(f"--duration must be in [0.001, 1e5] s, got {args.duration:g}")
+        scenario = dataclasses.replace(scenario, duration=args.duration)
+    options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=ControllerSettings(),
+                                params=parse_assignments(args.set), controller_kind=args.controller)
+    for f in export_fmus(args.out, scenario, options):
+        print(f"wrote {f}")
+    print(f"run: {fmpy_command(args.out, scenario)}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import print_report, run_benchmark, save_report
     report = run_benchmark(repeats=args.repeats, process=not args.no_process, campaign_runs=args.campaign_runs)
@@ -313,6 +335,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     _add_vehicle_flags(p)
     p.set_defaults(func=cmd_export_c)
+
+    p = sub.add_parser("export-fmu", help="write plant, controller and closed loop as FMI 2.0 co-simulation FMUs")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (existing FMUs are not overwritten)")
+    p.add_argument("--scenario", choices=("paper-case1", "paper-case2"), default="paper-case2",
+                   help="initial trim, command file and stop time (default paper-case2)")
+    p.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1 in the command file")
+    p.add_argument("--seed", type=int, default=1, help="seed of the multipliers in the command file (default 1)")
+    add_choice(p, "--controller", CONTROLLERS)
+    p.add_argument("--duration", type=float, help="length of the command file and stop time, s (default: the "
+                   "scenario's 800 s)")
+    _add_vehicle_flags(p)
+    p.set_defaults(func=cmd_export_fmu)
 
     p = sub.add_parser("bench", help="time the paper-case2 closed loop on each backend")
     p.add_argument("--repeats", type=int, default=3, help="timed runs per configuration (default 3)")

@@ -114,9 +114,11 @@ def _trim_parameters(point, kappa0: float, V0: float, gamma0: float) -> tuple:
 
 
 def _command_inputs(V0: float, gamma0: float, kappa0: float) -> tuple:
-    return (Variable("V_cmd", "input", "continuous", "m/s", "commanded speed, sampled every controller period", V0),
-            Variable("gamma_cmd", "input", "continuous", "rad", "commanded flight-path angle", gamma0),
-            Variable("kappa_cmd", "input", "continuous", None, "commanded nozzle share in [0, 1] (filtered by (36)-(37))",
+    # Discrete: the commands are piecewise constant, and FMPy then holds each CSV value exactly
+    # (its linear interpolation of a constant segment can be off by one ulp).
+    return (Variable("V_cmd", "input", "discrete", "m/s", "commanded speed, sampled every controller period", V0),
+            Variable("gamma_cmd", "input", "discrete", "rad", "commanded flight-path angle", gamma0),
+            Variable("kappa_cmd", "input", "discrete", None, "commanded nozzle share in [0, 1] (filtered by (36)-(37))",
                      kappa0))
 
 

@@ -1,0 +1,289 @@
+"""hsv export-fmu: three FMI 2.0 co-simulation FMUs that FMPy validates and that fly like hsv simulate."""
+import dataclasses
+import math
+import shutil
+import subprocess
+import zipfile
+
+import numpy as np
+import pytest
+
+from hsv_casadi.cli import main
+from hsv_casadi.control.references import command_steps
+from hsv_casadi.core.model import STATE_NAMES, vehicle_model
+from hsv_casadi.export.fmu import TEMPLATES, export_fmus
+from sims import SCENARIOS, SimulationOptions, simulate_scenario
+from sims.closed_loop import plant_step_function
+from sims.scenarios import controller_for
+from trim import trim
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy.simulation import Input  # noqa: E402
+from fmpy.validation import validate_fmu  # noqa: E402
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+
+DURATION = 120.0  # s: past the first V and gamma steps (100 s); 800 s is checked by hand (docs/FIDELITY.md)
+NAMES = ("hsv_plant", "hsv_controller", "hsv_closed_loop")
+
+
+def _scenario(duration):
+    return dataclasses.replace(SCENARIOS["paper-case2"], duration=duration)
+
+
+@pytest.fixture(scope="module")
+def exports(tmp_path_factory):
+    """Export once per configuration: (duration, nominal, controller) -> folder."""
+    made = {}
+
+    def get(duration=DURATION, nominal=True, controller="l1"):
+        key = (duration, nominal, controller)
+        if key not in made:
+            out = tmp_path_factory.mktemp("fmu")
+            options = SimulationOptions(nominal=nominal, seed=3, controller_kind=controller)
+            export_fmus(out, _scenario(duration), options)
+            made[key] = out
+        return made[key]
+
+    return get
+
+
+def _simulate(path, **kw):
+    return fmpy.simulate_fmu(str(path), **kw)
+
+
+def _inputs(folder):
+    return fmpy.read_csv(str(folder / "paper-case2_inputs.csv"))
+
+
+def test_fmus_pass_fmpy_validation_and_declare_the_interface(exports):
+    out = exports()
+    for name in NAMES:
+        assert validate_fmu(str(out / f"{name}.fmu")) == [], name
+        with zipfile.ZipFile(out / f"{name}.fmu") as z:
+            files = set(z.namelist())
+        assert {f"binaries/linux64/{name}.so", "modelDescription.xml", "sources/hsv_fmi2_cs.c",
+                "sources/hsv_fmu_generated.c"} <= files
+    md = {n: fmpy.read_model_description(str(out / f"{n}.fmu")) for n in NAMES}
+
+    def names(m, causality):
+        return {v.name for v in m.modelVariables if v.causality == causality}
+
+    assert names(md["hsv_plant"], "input") == {"beta_c", "delta_e", "phi"}
+    assert {"V", "h", "alpha", "gamma", "q", "theta", "beta", "dynamic_pressure", "thrust"} <= names(
+        md["hsv_plant"], "output")
+    assert {"eps_CL_alpha", "eps_CD_alpha", "eps_CM_alpha", "eps_CM_q", "eps_CM_delta_e", "V_0", "h_0"} <= names(
+        md["hsv_plant"], "parameter")
+    assert names(md["hsv_controller"], "input") == {"V", "h", "alpha", "gamma", "q", "V_cmd", "gamma_cmd", "kappa_cmd"}
+    assert {"beta_c", "delta_e", "phi", "V_r", "gamma_r"} <= names(md["hsv_controller"], "output")
+    assert {"V_cmd", "gamma_cmd", "kappa_cmd"} <= names(md["hsv_closed_loop"], "input")
+    assert {"V", "gamma", "V_r", "gamma_r", "alpha", "h", "q", "beta_c", "delta_e", "phi", "dynamic_pressure"} <= names(
+        md["hsv_closed_loop"], "output")
+    var = {v.name: v for v in md["hsv_closed_loop"].modelVariables}
+    assert var["V"].unit == "m/s" and var["gamma"].unit == "rad" and var["dynamic_pressure"].unit == "Pa"
+    assert var["V_0"].variability == "fixed" and float(var["V_0"].start) == pytest.approx(4590.28)
+    units = {u.name: u for u in md["hsv_closed_loop"].unitDefinitions}
+    assert units["Pa"].baseUnit.kg == 1 and units["Pa"].baseUnit.m == -1 and units["Pa"].baseUnit.s == -2
+    assert md["hsv_closed_loop"].defaultExperiment.stepSize == "0.001"
+
+
+def test_command_file_gives_the_simulation_commands_at_every_sample(exports):
+    """FMPy's own interpolation of the CSV, at the samples around each step, equals command_steps."""
+    sig = _inputs(exports())
+    table = np.stack([sig[n] for n in ("V_cmd", "gamma_cmd", "kappa_cmd")])
+    scenario = _scenario(DURATION)
+    k = np.concatenate([np.arange(kk - 3, kk + 4) for kk in (0, 100000, 120000)])
+    k = k[(k >= 0) & (k <= 120000)]
+    t = k * 1e-3
+    V_c, gamma_c = command_steps(t, scenario.reference)
+    kappa_c = scenario.runs[0].value(t)
+    md = fmpy.read_model_description(str(exports() / "hsv_closed_loop.fmu"))
+    assert {v.name for v in md.modelVariables if v.variability == "discrete" and v.causality == "input"} == {
+        "V_cmd", "gamma_cmd", "kappa_cmd"}  # so FMPy holds them, as below
+    got = np.stack([Input.interpolate(ti, sig["time"], table, discrete=True, after_event=True)[0] for ti in t],
+                   axis=1)
+    np.testing.assert_array_equal(got, np.vstack([V_c, gamma_c, kappa_c]))
+    assert np.count_nonzero(sig["time"] == 100.0) == 2  # the step as a repeated time row
+
+
+def test_closed_loop_reproduces_hsv_simulate_nominal(exports):
+    """Default FMPy run (its own output interval), final running maxima = the simulation's metrics."""
+    res = _simulate(exports() / "hsv_closed_loop.fmu", input=_inputs(exports()), stop_time=DURATION)
+    m = simulate_scenario(_scenario(DURATION), SimulationOptions(nominal=True), progress=False).metrics[0]
+    assert res["time"][-1] == pytest.approx(DURATION)
+    assert res["max_abs_V_error"][-1] == pytest.approx(m["max_abs_V_error_mps"], rel=1e-6)
+    assert math.degrees(res["max_abs_gamma_error"][-1]) == pytest.approx(m["max_abs_gamma_error_deg"], rel=1e-6)
+    assert m["max_abs_V_error_mps"] > 0.1  # the step happened: the comparison is not of two zeros
+
+
+def test_closed_loop_reproduces_a_seeded_run_at_the_controller_rate(exports):
+    """Time-varying multipliers (inputs on their 0.1-s grid, interpolated by FMPy), communicating every 1 ms."""
+    folder = exports(duration=8.0, nominal=False)
+    res = _simulate(folder / "hsv_closed_loop.fmu", input=_inputs(folder), stop_time=8.0, output_interval=1e-3)
+    sim = simulate_scenario(_scenario(8.0), SimulationOptions(nominal=False, seed=3), progress=False)
+    m, hist = sim.metrics[0], sim.runs[0].history
+    assert res["max_abs_V_error"][-1] == pytest.approx(m["max_abs_V_error_mps"], rel=1e-6)
+    assert math.degrees(res["max_abs_gamma_error"][-1]) == pytest.approx(m["max_abs_gamma_error_deg"], rel=1e-6)
+    # the samples themselves, on the simulation's 20-Hz history grid
+    idx = np.round(hist["t"] / 1e-3).astype(int)
+    for name in ("V", "gamma", "alpha", "q", "delta_e", "phi", "beta_c"):
+        np.testing.assert_allclose(res[name][idx], hist[name], rtol=1e-9, atol=1e-12, err_msg=name)
+
+
+def test_closed_loop_with_the_baseline_controller(exports):
+    folder = exports(duration=5.0, controller="baseline")
+    res = _simulate(folder / "hsv_closed_loop.fmu", input=_inputs(folder), stop_time=5.0, output_interval=1e-3)
+    hist = simulate_scenario(_scenario(5.0), SimulationOptions(nominal=True, controller_kind="baseline"),
+                             progress=False).runs[0].history
+    idx = np.round(hist["t"] / 1e-3).astype(int)
+    for name in ("V", "alpha", "delta_e", "V_r"):
+        np.testing.assert_allclose(res[name][idx], hist[name], rtol=1e-9, atol=1e-12, err_msg=name)
+
+
+def test_plant_alone_holds_trim_and_steps_like_plant_step_function(exports):
+    path = exports() / "hsv_plant.fmu"
+    point = trim(4590.28, 33528.0, 0.0, 0.2)
+    held = _simulate(path, stop_time=1.0)  # no input file: the inputs keep their start values, the trim input
+    for i, name in enumerate(STATE_NAMES[:5]):
+        np.testing.assert_allclose(held[name], point.x[i], rtol=1e-9, atol=1e-9, err_msg=name)
+    # An elevator doublet against the RK4 step the simulations use, and the force outputs against the model.
+    dtype = [("time", float), ("beta_c", float), ("delta_e", float), ("phi", float)]
+    u0 = point.u
+    sig = np.array([(0.0, u0[0], u0[1], u0[2]), (0.2, u0[0], u0[1], u0[2]), (0.2, u0[0], u0[1] + 0.01, u0[2]),
+                    (0.5, u0[0], u0[1] + 0.01, u0[2]), (0.5, u0[0], u0[1] - 0.01, u0[2]),
+                    (1.0, u0[0], u0[1] - 0.01, u0[2])], dtype=dtype)
+    res = _simulate(path, input=sig, stop_time=1.0, output_interval=1e-3)
+    step = plant_step_function(SimulationOptions().params, SimulationOptions().aero, 1e-3, 1)
+    forces = vehicle_model().forces
+    x = np.array(point.x, float)
+    ones = np.ones(5)
+    for k in range(1000):
+        t = k * 1e-3
+        u = np.array([u0[0], u0[1] + (0.01 if 0.2 <= t < 0.5 else (-0.01 if t >= 0.5 else 0.0)), u0[2]])
+        if k % 100 == 0:
+            assert res["V"][k] == pytest.approx(x[0], rel=1e-12) and res["alpha"][k] == pytest.approx(x[2], rel=1e-10)
+            f = forces(x, u, ones)
+            assert res["dynamic_pressure"][k] == pytest.approx(float(f[5]), rel=1e-12)
+        x = np.asarray(step(x, u, ones)).ravel()
+    assert res["alpha"][-1] == pytest.approx(x[2], rel=1e-9)
+    assert abs(res["q"][-1] - point.x[4]) > 1e-4  # the doublet moved the vehicle
+
+
+def test_controller_alone_responds_to_a_command_like_its_step_function(exports):
+    path = exports() / "hsv_controller.fmu"
+    point = trim(4590.28, 33528.0, 0.0, 0.2)
+    names = ("V", "h", "alpha", "gamma", "q", "V_cmd", "gamma_cmd", "kappa_cmd")
+    base = (*point.x[:5], 4590.28, 0.0, 0.2)
+    stepped = (*point.x[:5], 4690.28, 0.0, 0.2)
+    sig = np.array([(0.0, *base), (0.5, *base), (0.5, *stepped), (2.0, *stepped)],
+                   dtype=[("time", float)] + [(n, float) for n in names])
+    res = _simulate(path, input=sig, stop_time=2.0, output_interval=1e-3)
+    ctrl = controller_for(point, SimulationOptions())
+    c = ctrl.initial_state(point.x, point.u, 0.2, 4590.28, 0.0)
+    x = np.array(point.x, float)
+    for k in range(2000):
+        V_c = 4690.28 if k >= 500 else 4590.28
+        c_next, u, aux = ctrl.step(c, x, V_c, 0.0, 0.2)
+        if k % 50 == 0 or k == 1999:
+            np.testing.assert_allclose([res["beta_c"][k], res["delta_e"][k], res["phi"][k]], np.ravel(u), rtol=1e-9)  # C vs VM
+            assert res["V_r"][k] == pytest.approx(float(aux[0]), rel=1e-12)
+        c = np.ravel(c_next)
+    assert res["beta_c"][0] == pytest.approx(point.u[0], rel=1e-9)  # at rest on the trim
+    assert res["V_r"][-1] > 4590.28 + 1e-3 and res["beta_c"][-1] > res["beta_c"][499] + 1e-4  # it responds
+
+
+def test_step_size_not_a_multiple_of_the_period_is_rejected(exports):
+    with pytest.raises(Exception, match="fmi2DoStep|Error|status"):
+        _simulate(exports() / "hsv_plant.fmu", stop_time=0.01, output_interval=1.5e-3)
+
+
+_DRIVER = r"""
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include "fmi2Functions.h"
+static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c, fmi2String m, ...) {
+    (void)e; (void)n; (void)s; (void)c; (void)m;
+}
+#define GET(name) name##TYPE *name = (name##TYPE *)dlsym(lib, #name); if (!name) return 10;
+int main(int argc, char **argv) {
+    void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    if (!lib) return 9;
+    GET(fmi2Instantiate) GET(fmi2FreeInstance) GET(fmi2SetupExperiment) GET(fmi2EnterInitializationMode)
+    GET(fmi2ExitInitializationMode) GET(fmi2DoStep) GET(fmi2GetReal) GET(fmi2SetReal) GET(fmi2Reset)
+    GET(fmi2Terminate)
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    unsigned n = (unsigned)atoi(argv[3]);
+    fmi2ValueReference vr[512];
+    double y[512];
+    for (unsigned i = 0; i < n; ++i) vr[i] = i;
+    for (int round = 0; round < 2; ++round) {
+        fmi2Component c = fmi2Instantiate("leak", fmi2CoSimulation, argv[2], "", &cb, fmi2False, fmi2False);
+        if (!c) return 1;
+        for (int r = 0; r < 2; ++r) {
+            if (fmi2SetupExperiment(c, fmi2False, 0, 0, fmi2False, 0) != fmi2OK) return 2;
+            if (fmi2EnterInitializationMode(c) != fmi2OK || fmi2ExitInitializationMode(c) != fmi2OK) return 3;
+            for (int k = 0; k < 3; ++k)
+                if (fmi2DoStep(c, k * 0.002, 0.002, fmi2True) != fmi2OK) return 4;
+            if (fmi2DoStep(c, 0.006, 0.0015, fmi2True) == fmi2OK) return 5; /* not a whole period */
+            if (fmi2GetReal(c, vr, n, y) != fmi2OK) return 6;
+            if (fmi2Reset(c) != fmi2OK) return 7;
+        }
+        fmi2Terminate(c);
+        fmi2FreeInstance(c);
+    }
+    dlclose(lib);
+    return 0;
+}
+"""
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
+def test_instantiate_reset_free_leak_nothing(exports, tmp_path):
+    (tmp_path / "driver.c").write_text(_DRIVER)
+    subprocess.run(["gcc", "-std=c99", "-O0", "-g", "-I", str(TEMPLATES / "fmi2"), str(tmp_path / "driver.c"), "-o",
+                    str(tmp_path / "driver"), "-ldl"], check=True)
+    for name in NAMES:
+        fmu = exports() / f"{name}.fmu"
+        with zipfile.ZipFile(fmu) as z:
+            z.extract(f"binaries/linux64/{name}.so", tmp_path)
+        md = fmpy.read_model_description(str(fmu))
+        res = subprocess.run(["valgrind", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect,possible",
+                              "--error-exitcode=99", str(tmp_path / "driver"),
+                              str(tmp_path / "binaries" / "linux64" / f"{name}.so"), md.guid,
+                              str(len(md.modelVariables))], capture_output=True, text=True)
+        assert res.returncode == 0, f"{name}: exit {res.returncode}\n{res.stderr[-3000:]}"
+        assert "definitely lost: 0 bytes" in res.stderr or "no leaks are possible" in res.stderr
+
+
+def test_cli_writes_then_refuses_to_overwrite(tmp_path, capsys):
+    assert main(["export-fmu", "--out", str(tmp_path), "--nominal", "--duration", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert f"fmpy simulate {tmp_path / 'hsv_closed_loop.fmu'} --input-file" in printed
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert set(before) == {"hsv_plant.fmu", "hsv_controller.fmu", "hsv_closed_loop.fmu", "paper-case2_inputs.csv"}
+    assert main(["export-fmu", "--out", str(tmp_path), "--nominal", "--duration", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0] and "hsv_plant.fmu" in err[0]
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--duration", "0"], "--duration"),
+    (["--duration", "1e9"], "--duration"),
+    (["--seed", "-1"], "--seed"),
+    (["--set", "nozzle_armm=2"], "nozzle_armm"),
+])
+def test_cli_bad_inputs_are_one_line_exit_2(tmp_path, capsys, argv, needle):
+    assert main(["export-fmu", "--out", str(tmp_path / "new"), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
+    assert not (tmp_path / "new").exists()
+
+
+def test_cli_out_is_a_file(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("mine")
+    assert main(["export-fmu", "--out", str(f), "--duration", "1"]) == 2
+    assert "--out" in capsys.readouterr().err and f.read_text() == "mine"
