@@ -287,3 +287,30 @@ def test_cli_out_is_a_file(tmp_path, capsys):
     f.write_text("mine")
     assert main(["export-fmu", "--out", str(f), "--duration", "1"]) == 2
     assert "--out" in capsys.readouterr().err and f.read_text() == "mine"
+
+
+def test_other_runs_of_a_scenario_fly_from_their_start_values(tmp_path):
+    """paper-case1 run 3 (kappa = 0.6): its command file and its own trim as FMPy start values."""
+    sc = dataclasses.replace(SCENARIOS["paper-case1"], duration=2.0)
+    export_fmus(tmp_path, sc, SimulationOptions(nominal=True))
+    words = (tmp_path / "paper-case1_run3_start_values.txt").read_text().split()
+    start = {n: float(v) for n, v in zip(words[::2], words[1::2])}
+    res = _simulate(tmp_path / "hsv_closed_loop.fmu", input=fmpy.read_csv(str(tmp_path / "paper-case1_run3_inputs.csv")),
+                    start_values=start, stop_time=2.0, output_interval=1e-3)
+    hist = simulate_scenario(sc, SimulationOptions(nominal=True), progress=False).runs[2].history
+    idx = np.round(hist["t"] / 1e-3).astype(int)
+    assert start["kappa_0"] == 0.6 and abs(start["alpha_0"] - hist["alpha"][0]) < 1e-12
+    for name in ("alpha", "delta_e", "phi", "kappa_f"):
+        np.testing.assert_allclose(res[name][idx], hist[name], rtol=1e-9, atol=1e-12, err_msg=name)
+
+
+def test_public_functions_of_the_fmu_module_document_their_arguments():
+    import inspect
+
+    import hsv_casadi.export.fmu as module
+    for name in module.__all__:
+        fn = getattr(module, name)
+        if inspect.isfunction(fn):
+            doc = inspect.getdoc(fn) or ""
+            assert doc, name
+            assert all(a in doc for a in inspect.signature(fn).parameters), name

@@ -127,7 +127,15 @@ def _controller_init(ctrl: Controller, q):
 
 
 def plant_fmu(options: SimulationOptions, point) -> FmuModel:
-    """``hsv_plant``: eqs. (1)-(5) integrated by RK4 over each controller period, inputs held."""
+    """``hsv_plant``: eqs. (1)-(5) integrated by RK4 over each controller period, inputs held.
+
+    Parameters
+    ----------
+    options : SimulationOptions
+        Vehicle (``params``, ``aero``), period (``controller.dt``) and RK4 ``substeps``.
+    point : trim.TrimPoint
+        Start values of the initial state and of the inputs.
+    """
     params, aero, dt = options.params, options.aero, options.controller.dt
     model = vehicle_model(params, aero)
     rk4 = plant_step_function(params, aero, dt, options.substeps)
@@ -165,7 +173,19 @@ _CONTROLLER_OUTPUTS = (
 
 def controller_fmu(options: SimulationOptions, point, ctrl: Controller, kappa0: float, V0: float,
                    gamma0: float) -> FmuModel:
-    """``hsv_controller``: the sampled-data controller; measured V, h, alpha, gamma, q and the commands in."""
+    """``hsv_controller``: the sampled-data controller; measured V, h, alpha, gamma, q and the commands in.
+
+    Parameters
+    ----------
+    options : SimulationOptions
+        Unused beyond the controller it built (kept for a uniform signature).
+    point : trim.TrimPoint
+        The trim the controller starts at rest on (start values of the parameters).
+    ctrl : Controller
+        The L1 or baseline controller (its ``step`` and ``init``).
+    kappa0, V0, gamma0 : float
+        Initial nozzle share, speed command (m/s) and flight-path command (rad).
+    """
     # The step must not read the engine states it is not given (beta, beta_dot).
     xs = ca.SX.sym("x", NX)
     outs = ctrl.step(ca.SX.sym("c", ctrl.n_state), xs, 0.0, 0.0, 0.0)
@@ -203,7 +223,19 @@ _CLOSED_LOOP_OUTPUTS = (
 
 def closed_loop_fmu(options: SimulationOptions, point, ctrl: Controller, kappa0: float, V0: float,
                     gamma0: float) -> FmuModel:
-    """``hsv_closed_loop``: plant and controller as ``hsv simulate`` steps them; commands and multipliers in."""
+    """``hsv_closed_loop``: plant and controller as ``hsv simulate`` steps them; commands and multipliers in.
+
+    Parameters
+    ----------
+    options : SimulationOptions
+        RK4 ``substeps`` of the plant.
+    point : trim.TrimPoint
+        Initial trim (start values of the parameters).
+    ctrl : Controller
+        The L1 or baseline controller.
+    kappa0, V0, gamma0 : float
+        Initial nozzle share, speed command (m/s) and flight-path command (rad).
+    """
     params = _trim_parameters(point, kappa0, V0, gamma0)
     eps = tuple(Variable(n, "input", "continuous", None, "Table 1 uncertainty multiplier (1 = nominal)", 1.0)
                 for n in UNCERTAINTY_NAMES)
@@ -270,7 +302,17 @@ def _units_xml(model: FmuModel) -> str:
 
 
 def model_description(model: FmuModel, guid: str, stop_time: float, dt: float) -> str:
-    """The modelDescription.xml of ``model`` (outputs are 1-based indices in <ModelStructure>)."""
+    """The modelDescription.xml of ``model`` (outputs are 1-based indices in <ModelStructure>).
+
+    Parameters
+    ----------
+    model : FmuModel
+        Variables and identifier.
+    guid : str
+        The GUID the binary checks at fmi2Instantiate.
+    stop_time, dt : float
+        DefaultExperiment stop time and step size (the controller period), s.
+    """
     n_known = len(model.parameters) + len(model.inputs)
     outputs = "\n".join(f'      <Unknown index="{n_known + i + 1}"/>' for i in range(len(model.outputs)))
     sources = "\n".join(f'      <File name="{n}"/>' for n in (WRAPPER_SOURCE, "hsv_fmu_generated.c"))
@@ -335,7 +377,19 @@ def platform_folder() -> str:
 
 
 def build_fmu(model: FmuModel, path: Path, stop_time: float, dt: float, compiler: Optional[str] = None) -> Path:
-    """Generate, compile and zip ``model`` into the FMU file ``path``."""
+    """Generate, compile and zip ``model`` into the FMU file ``path``; return ``path``.
+
+    Parameters
+    ----------
+    model : FmuModel
+        What to build.
+    path : Path
+        The .fmu file (written aside, then renamed).
+    stop_time, dt : float
+        DefaultExperiment stop time and the controller period, s.
+    compiler : str, optional
+        C compiler (default ``$CC`` or ``gcc``).
+    """
     generated = _generated_sources(model)
     wrapper = (TEMPLATES / WRAPPER_SOURCE).read_text()
     draft = model_description(model, "", stop_time, dt)
@@ -375,6 +429,15 @@ def command_table(scenario: Scenario, options: SimulationOptions, run: int = 0):
     A command step appears as two rows at the time of the first controller sample that sees it
     (FMPy takes the value after the event there, and holds it between rows); the multipliers
     appear on their own grid, where FMPy's linear interpolation equals the simulation's.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Commands and duration.
+    options : SimulationOptions
+        ``nominal``, ``seed`` and uncertainty statistics of the multipliers; the controller period.
+    run : int
+        Which kappa schedule of the scenario.
     """
     dt = options.controller.dt
     n = int(round(scenario.duration / dt))
@@ -408,6 +471,15 @@ def command_table(scenario: Scenario, options: SimulationOptions, run: int = 0):
 
 
 def write_command_file(path: Path, scenario: Scenario, options: SimulationOptions, run: int = 0) -> Path:
+    """Write :func:`command_table` as FMPy's input CSV (shortest round-trip decimals) to ``path``.
+
+    Parameters
+    ----------
+    path : Path
+        The CSV file.
+    scenario, options, run :
+        As for :func:`command_table`.
+    """
     names, rows = command_table(scenario, options, run)
     lines = [",".join(names)] + [",".join(_fmt(x) for x in r) for r in rows]
     path.write_text("\n".join(lines) + "\n")
@@ -429,13 +501,18 @@ def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = Simula
     Returns
     -------
     list of Path
-        The files written.
+        The files written.  A scenario with several runs gets one command file per run, and for
+        runs after the first the start values (their own trim) to pass to ``fmpy simulate
+        --start-values``; with the baseline controller (gains designed at the first run's trim)
+        only the first run's.
     """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} is a file; valid: a folder (created if missing)")
-    targets = [out / f"{n}.fmu" for n in FMU_NAMES] + [out / _command_name(scenario, i)
-                                                       for i in range(len(scenario.runs))]
+    # The baseline's gains are designed at one trim, so only the run the FMUs start from is reproducible.
+    runs = range(1 if options.controller_kind == "baseline" else len(scenario.runs))
+    targets = [out / f"{n}.fmu" for n in FMU_NAMES] + [out / _command_name(scenario, i) for i in runs] + [
+        out / _start_values_name(scenario, i) for i in runs if i > 0]
     existing = [p.name for p in targets if p.exists()]
     if existing:
         raise UsageError(f"--out {out} already holds {', '.join(existing)}; nothing was written "
@@ -450,18 +527,22 @@ def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = Simula
               closed_loop_fmu(options, point, ctrl, kappa0, ref.V0, ref.gamma0)]
     out.mkdir(parents=True, exist_ok=True)
     written = [build_fmu(m, out / f"{m.identifier}.fmu", scenario.duration, dt) for m in models]
-    for i in range(len(scenario.runs)):
+    for i in runs:
         written.append(write_command_file(out / _command_name(scenario, i), scenario, options, i))
         if i > 0:  # other runs start from their own trim: the start values to pass to FMPy
             p = trim(ref.V0, scenario.altitude, ref.gamma0, scenario.runs[i].initial, params=options.params,
                      aero=options.aero)
             pairs = [(v.name, v.start) for v in _trim_parameters(p, float(scenario.runs[i].initial), ref.V0, ref.gamma0)]
-            written.append(_write_start_values(out / f"{scenario.name}_run{i + 1}_start_values.txt", pairs))
+            written.append(_write_start_values(out / _start_values_name(scenario, i), pairs))
     return written
 
 
 def _command_name(scenario: Scenario, run: int) -> str:
     return f"{scenario.name}_inputs.csv" if run == 0 else f"{scenario.name}_run{run + 1}_inputs.csv"
+
+
+def _start_values_name(scenario: Scenario, run: int) -> str:
+    return f"{scenario.name}_run{run + 1}_start_values.txt"
 
 
 def _write_start_values(path: Path, pairs) -> Path:
@@ -470,7 +551,15 @@ def _write_start_values(path: Path, pairs) -> Path:
 
 
 def fmpy_command(out_dir, scenario: Scenario) -> str:
-    """The FMPy command line that flies the exported closed loop through the scenario's first run."""
+    """The FMPy command line that flies the exported closed loop through the scenario's first run.
+
+    Parameters
+    ----------
+    out_dir : path
+        The export folder.
+    scenario : Scenario
+        Names the command file; its duration is the stop time.
+    """
     out = Path(out_dir)
     return (f"fmpy simulate {out / 'hsv_closed_loop.fmu'} --input-file {out / _command_name(scenario, 0)} "
             f"--stop-time {scenario.duration:g}")
