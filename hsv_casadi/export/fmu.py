@@ -163,6 +163,8 @@ def plant_fmu(options: SimulationOptions, point) -> FmuModel:
                     eps + x0, inputs, outputs, init, step)
 
 
+_KIND_TEXT = {"l1": "L1 adaptive", "baseline": "fixed-gain baseline"}
+
 _CONTROLLER_OUTPUTS = (
     ("beta_c", None, "throttle command"), ("delta_e", "rad", "elevator command"),
     ("phi", "rad", "nozzle deflection command"), ("V_r", "m/s", "speed reference (38)"),
@@ -204,7 +206,8 @@ def controller_fmu(options: SimulationOptions, point, ctrl: Controller, kappa0: 
     c_next, u, aux = ctrl.step(s, x, v[npar + 5], v[npar + 6], v[npar + 7])
     y = ca.vertcat(u, *[aux[AUX_NAMES.index(n)] for n, _, _ in _CONTROLLER_OUTPUTS[3:]])
     step = ca.Function("hsv_fmu_step", [s, v], [c_next, y], ["s", "v"], ["s_next", "y"])
-    return FmuModel("hsv_controller", f"{ctrl.kind} controller of hsv-casadi, sampled every {ctrl.settings.dt:g} s",
+    kind = _KIND_TEXT.get(ctrl.kind, ctrl.kind)
+    return FmuModel("hsv_controller", f"hsv-casadi {kind} controller, sampled every {ctrl.settings.dt:g} s",
                     params, inputs, outputs, init, step)
 
 
@@ -267,7 +270,8 @@ def closed_loop_fmu(options: SimulationOptions, point, ctrl: Controller, kappa0:
 
     y = ca.vertcat(*[sig(n) for n, _, _ in _CLOSED_LOOP_OUTPUTS])
     step = ca.Function("hsv_fmu_step", [s, v], [s_next, y], ["s", "v"], ["s_next", "y"])
-    return FmuModel("hsv_closed_loop", f"hsv-casadi closed loop: winged-cone plant and {ctrl.kind} controller, "
+    kind = _KIND_TEXT.get(ctrl.kind, ctrl.kind)
+    return FmuModel("hsv_closed_loop", f"hsv-casadi closed loop: winged-cone plant and {kind} controller, "
                     f"sampled every {ctrl.settings.dt:g} s", params, inputs, outputs, init, step)
 
 
