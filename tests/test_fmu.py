@@ -18,6 +18,7 @@ from sims.scenarios import controller_for
 from trim import trim
 
 fmpy = pytest.importorskip("fmpy")
+from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.simulation import Input  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
@@ -185,16 +186,22 @@ def test_controller_alone_responds_to_a_command_like_its_step_function(exports):
         V_c = 4690.28 if k >= 500 else 4590.28
         c_next, u, aux = ctrl.step(c, x, V_c, 0.0, 0.2)
         if k % 50 == 0 or k == 1999:
-            np.testing.assert_allclose([res["beta_c"][k], res["delta_e"][k], res["phi"][k]], np.ravel(u), rtol=1e-9)  # C vs VM
+            np.testing.assert_allclose([res["beta_c"][k], res["delta_e"][k], res["phi"][k]], np.asarray(u).ravel(),
+                                       rtol=1e-9)  # compiled C against the VM
             assert res["V_r"][k] == pytest.approx(float(aux[0]), rel=1e-12)
-        c = np.ravel(c_next)
+        c = np.asarray(c_next).ravel()
     assert res["beta_c"][0] == pytest.approx(point.u[0], rel=1e-9)  # at rest on the trim
     assert res["V_r"][-1] > 4590.28 + 1e-3 and res["beta_c"][-1] > res["beta_c"][499] + 1e-4  # it responds
 
 
 def test_step_size_not_a_multiple_of_the_period_is_rejected(exports):
-    with pytest.raises(Exception, match="fmi2DoStep|Error|status"):
-        _simulate(exports() / "hsv_plant.fmu", stop_time=0.01, output_interval=1.5e-3)
+    messages = []
+    with pytest.raises(FMICallException, match="fmi2DoStep"):
+        _simulate(exports() / "hsv_plant.fmu", stop_time=0.01, output_interval=1.5e-3,
+                  logger=lambda *a: messages.append(a[-1].decode()))
+    assert any("0.0015 s is not a whole multiple of the controller period 0.001 s" in m for m in messages)
+    ok = _simulate(exports() / "hsv_plant.fmu", stop_time=0.01, output_interval=2e-3)  # whole periods are fine
+    assert ok["time"][-1] == pytest.approx(0.01)
 
 
 _DRIVER = r"""
