@@ -225,6 +225,7 @@ int main(int argc, char **argv) {
     fmi2ValueReference vr[512];
     double y[512];
     for (unsigned i = 0; i < n; ++i) vr[i] = i;
+    if (fmi2Instantiate("bad", fmi2CoSimulation, "{not-the-guid}", "", &cb, fmi2False, fmi2False)) return 8;
     for (int round = 0; round < 2; ++round) {
         fmi2Component c = fmi2Instantiate("leak", fmi2CoSimulation, argv[2], "", &cb, fmi2False, fmi2False);
         if (!c) return 1;
@@ -280,6 +281,7 @@ def test_cli_writes_then_refuses_to_overwrite(tmp_path, capsys):
     (["--duration", "0"], "--duration"),
     (["--duration", "1e9"], "--duration"),
     (["--seed", "-1"], "--seed"),
+    (["--duration", "1.0005"], "--duration"),
     (["--set", "nozzle_armm=2"], "nozzle_armm"),
 ])
 def test_cli_bad_inputs_are_one_line_exit_2(tmp_path, capsys, argv, needle):

@@ -522,6 +522,10 @@ def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = Simula
         raise UsageError(f"--out {out} already holds {', '.join(existing)}; nothing was written "
                          "(valid: a folder without them)")
     dt = options.controller.dt
+    periods = scenario.duration / dt
+    if abs(periods - round(periods)) > 1e-9 * max(1.0, periods) or round(periods) < 1:
+        raise UsageError(f"--duration = {scenario.duration:g} s must be a whole number (>= 1) of controller periods "
+                         f"of {dt:g} s: doStep advances whole periods")
     ref = scenario.reference
     kappa0 = float(scenario.runs[0].initial)
     point = trim(ref.V0, scenario.altitude, ref.gamma0, kappa0, params=options.params, aero=options.aero)
