@@ -265,16 +265,25 @@ def test_instantiate_reset_free_leak_nothing(exports, tmp_path):
         assert "definitely lost: 0 bytes" in res.stderr or "no leaks are possible" in res.stderr
 
 
-def test_cli_writes_then_refuses_to_overwrite(tmp_path, capsys):
+def test_cli_writes_refuses_a_users_file_and_reexports_over_its_own(tmp_path, capsys):
+    """export-fmu follows export-c's folder rules: its own earlier export is replaced, a user's file never."""
     assert main(["export-fmu", "--out", str(tmp_path), "--nominal", "--duration", "1"]) == 0
     printed = capsys.readouterr().out
     assert f"fmpy simulate {tmp_path / 'hsv_closed_loop.fmu'} --input-file" in printed
-    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
-    assert set(before) == {"hsv_plant.fmu", "hsv_controller.fmu", "hsv_closed_loop.fmu", "paper-case2_inputs.csv"}
-    assert main(["export-fmu", "--out", str(tmp_path), "--nominal", "--duration", "1"]) == 2
+    names = {p.name for p in tmp_path.iterdir()}
+    assert names == {"hsv_plant.fmu", "hsv_controller.fmu", "hsv_closed_loop.fmu", "paper-case2_inputs.csv",
+                     "hsv-export.json"}
+    assert main(["export-fmu", "--out", str(tmp_path), "--nominal", "--duration", "1"]) == 0  # over its own export
+    assert {p.name for p in tmp_path.iterdir()} == names
+    mine = tmp_path / "new"
+    mine.mkdir()
+    (mine / "hsv_plant.fmu").write_bytes(b"mine")
+    before = {p.name: p.read_bytes() for p in mine.iterdir()}
+    capsys.readouterr()
+    assert main(["export-fmu", "--out", str(mine), "--nominal", "--duration", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--out" in err[0] and "hsv_plant.fmu" in err[0]
-    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+    assert len(err) == 1 and "--out" in err[0]
+    assert {p.name: p.read_bytes() for p in mine.iterdir()} == before
 
 
 @pytest.mark.parametrize("argv, needle", [

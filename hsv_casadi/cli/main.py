@@ -15,7 +15,7 @@ from hsv_casadi.core.errors import HsvError, UsageError
 from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, CONTROLLERS, DESCRIPTIONS, NORMS,
                                      VELOCITY_REFERENCES)
 from hsv_casadi.core.params import parse_assignments
-from .flags import add_choice, add_vehicle_flags
+from .flags import add_choice, add_export_folder_flags, add_vehicle_flags
 from .montecarlo import add_montecarlo_parser
 
 NOMINAL_V = 4590.28  # m/s, paper Section 2 / 4.1 trim condition
@@ -227,8 +227,13 @@ def cmd_export_fmu(args) -> int:
         scenario = dataclasses.replace(scenario, duration=args.duration)
     options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=ControllerSettings(),
                                 params=parse_assignments(args.set), controller_kind=args.controller)
-    for f in export_fmus(args.out, scenario, options):
+    report = export_fmus(args.out, scenario, options, force=args.force)
+    for f in report.written:
         print(f"wrote {f}")
+    for f in report.removed:
+        print(f"removed {f} (written by an earlier export, no longer part of it)")
+    if report.kept:
+        print(f"left {len(report.kept)} other file(s) in {args.out} untouched")
     print(f"run: {fmpy_command(args.out, scenario)}")
     return 0
 
@@ -330,16 +335,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("export-c", help="write plant, controller and allocator as a standalone C99 library")
-    p.add_argument("--out", required=True, metavar="DIR",
-                   help="output folder: new, empty, or an earlier export (it holds hsv-export.json)")
-    p.add_argument("--force", action="store_true",
-                   help="also write into a non-empty folder that is not an export, and replace edited files of "
-                        "an earlier export; files hsv did not write are never overwritten")
+    add_export_folder_flags(p)
     add_vehicle_flags(p)
     p.set_defaults(func=cmd_export_c)
 
     p = sub.add_parser("export-fmu", help="write plant, controller and closed loop as FMI 2.0 co-simulation FMUs")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (existing FMUs are not overwritten)")
+    add_export_folder_flags(p)
     p.add_argument("--scenario", choices=("paper-case1", "paper-case2"), default="paper-case2",
                    help="initial trim, command file and stop time (default paper-case2)")
     p.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1 in the command file")

@@ -19,6 +19,7 @@ simulation does).
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import importlib.metadata
 import math
@@ -42,6 +43,7 @@ from hsv_casadi.control.references import command_steps
 from hsv_casadi.core.codegen import CompilationError
 from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.model import NX, STATE_NAMES, vehicle_model
+from hsv_casadi.core.output_folder import ExportReport, prepare_export
 from hsv_casadi.core.params import UNCERTAINTY_NAMES
 from sims.closed_loop import OUTPUT_NAMES, closed_loop_function, plant_step_function
 from sims.scenarios import Scenario, SimulationOptions, controller_for, uncertainty_realization
@@ -490,42 +492,57 @@ def write_command_file(path: Path, scenario: Scenario, options: SimulationOption
     return path
 
 
-def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = SimulationOptions()) -> list[Path]:
+def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = SimulationOptions(),
+                force: bool = False) -> ExportReport:
     """Write ``hsv_plant.fmu``, ``hsv_controller.fmu``, ``hsv_closed_loop.fmu`` and the command file(s).
+
+    The folder is written like ``export-c``'s (:mod:`hsv_casadi.core.output_folder`): checked before
+    any work, staged aside and moved into place only when everything succeeded, with a manifest;
+    a folder holding files this tool did not write is refused unless ``force``, and even then only
+    the tool's own files are replaced.
 
     Parameters
     ----------
     out_dir : path
-        Output folder (created); files already there are not overwritten.
+        Output folder (created).
     scenario : Scenario
         Initial trim (its first run's kappa), commands and duration (the DefaultExperiment stop time).
     options : SimulationOptions
         Controller kind and settings, vehicle, ``nominal`` / ``seed`` of the multipliers in the command file.
+    force : bool
+        Accept a non-empty folder that is not an export, and replace edited owned files.
 
     Returns
     -------
-    list of Path
-        The files written.  A scenario with several runs gets one command file per run, and for
-        runs after the first the start values (their own trim) to pass to ``fmpy simulate
+    ExportReport
+        ``written``: the files written (a scenario with several runs gets one command file per run,
+        and for runs after the first the start values (their own trim) to pass to ``fmpy simulate
         --start-values``; with the baseline controller (gains designed at the first run's trim)
-        only the first run's.
+        only the first run's).
     """
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} is a file; valid: a folder (created if missing)")
     # The baseline's gains are designed at one trim, so only the run the FMUs start from is reproducible.
     runs = range(1 if options.controller_kind == "baseline" else len(scenario.runs))
-    targets = [out / f"{n}.fmu" for n in FMU_NAMES] + [out / _command_name(scenario, i) for i in runs] + [
-        out / _start_values_name(scenario, i) for i in runs if i > 0]
-    existing = [p.name for p in targets if p.exists()]
-    if existing:
-        raise UsageError(f"--out {out} already holds {', '.join(existing)}; nothing was written "
-                         "(valid: a folder without them)")
+    names = [f"{n}.fmu" for n in FMU_NAMES] + [_command_name(scenario, i) for i in runs] + [
+        _start_values_name(scenario, i) for i in runs if i > 0]
     dt = options.controller.dt
     periods = scenario.duration / dt
     if abs(periods - round(periods)) > 1e-9 * max(1.0, periods) or round(periods) < 1:
         raise UsageError(f"--duration = {scenario.duration:g} s must be a whole number (>= 1) of controller periods "
                          f"of {dt:g} s: doStep advances whole periods")
+    stage = prepare_export(out_dir, names, force)
+    try:
+        _write_fmus(stage.path, scenario, options, runs)
+    except BaseException:
+        stage.discard()
+        raise
+    return stage.commit({"tool": "hsv-casadi", "version": importlib.metadata.version("hsv-casadi"),
+                         "command": "export-fmu", "scenario": scenario.name, "duration_s": scenario.duration,
+                         "controller": options.controller_kind, "nominal": options.nominal, "seed": options.seed,
+                         "vehicle_params": dataclasses.asdict(options.params)})
+
+
+def _write_fmus(out: Path, scenario: Scenario, options: SimulationOptions, runs) -> None:
+    dt = options.controller.dt
     ref = scenario.reference
     kappa0 = float(scenario.runs[0].initial)
     point = trim(ref.V0, scenario.altitude, ref.gamma0, kappa0, params=options.params, aero=options.aero)
@@ -533,16 +550,15 @@ def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = Simula
     models = [plant_fmu(options, point),
               controller_fmu(options, point, ctrl, kappa0, ref.V0, ref.gamma0),
               closed_loop_fmu(options, point, ctrl, kappa0, ref.V0, ref.gamma0)]
-    out.mkdir(parents=True, exist_ok=True)
-    written = [build_fmu(m, out / f"{m.identifier}.fmu", scenario.duration, dt) for m in models]
+    for m in models:
+        build_fmu(m, out / f"{m.identifier}.fmu", scenario.duration, dt)
     for i in runs:
-        written.append(write_command_file(out / _command_name(scenario, i), scenario, options, i))
+        write_command_file(out / _command_name(scenario, i), scenario, options, i)
         if i > 0:  # other runs start from their own trim: the start values to pass to FMPy
             p = trim(ref.V0, scenario.altitude, ref.gamma0, scenario.runs[i].initial, params=options.params,
                      aero=options.aero)
             pairs = [(v.name, v.start) for v in _trim_parameters(p, float(scenario.runs[i].initial), ref.V0, ref.gamma0)]
-            written.append(_write_start_values(out / _start_values_name(scenario, i), pairs))
-    return written
+            _write_start_values(out / _start_values_name(scenario, i), pairs)
 
 
 def _command_name(scenario: Scenario, run: int) -> str:
