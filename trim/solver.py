@@ -11,8 +11,10 @@ equation fixes how the control moment Delta M of eq. (2) is shared:
 The equations are solved by a CasADi Newton rootfinder with exact Jacobians,
 built once per vehicle and mode.  A result is returned only if its relative
 residual (each equation's residual over the sum of the magnitudes of its terms)
-is below :data:`RESIDUAL_TOLERANCE` and every input is within its limits;
-anything else raises :class:`~hsv_casadi.core.errors.TrimInfeasibleError` with the cause.
+is below :data:`RESIDUAL_TOLERANCE`, its angle of attack is within the model's domain
+(:data:`ALPHA_LIMIT`) and every input is within its limits; anything else raises
+:class:`~hsv_casadi.core.errors.TrimInfeasibleError` with the cause, evaluated on the physical
+branch (|alpha| <= ALPHA_LIMIT) by :mod:`trim.diagnosis`, never on a far root of the equations.
 """
 from __future__ import annotations
 
@@ -27,8 +29,10 @@ import numpy as np
 from hsv_casadi.core.effectiveness import dynamic_pressure
 from hsv_casadi.core.errors import InputRangeError, TrimInfeasibleError
 from hsv_casadi.core.model import NP, VehicleModel, vehicle_model
-from hsv_casadi.core.params import NOMINAL_UNCERTAINTY, AeroCoefficients, VehicleParams
+from hsv_casadi.core.params import NOMINAL_UNCERTAINTY, AeroCoefficients, VehicleParams, check_uncertainty
 from hsv_casadi.core.validation import check_finite_array, check_flight_condition, check_kappa, check_scalar
+
+from .diagnosis import ALPHA_LIMIT, diagnose, physical_estimate, throttle_error, where
 
 #: Largest accepted relative residual of a trim solution.
 RESIDUAL_TOLERANCE = 1e-9
@@ -117,10 +121,17 @@ def _trim_functions(model: VehicleModel, mode: str):
 
 
 def _initial_guess(model: VehicleModel, V, h, gamma, kappa, p) -> np.ndarray:
-    """Closed-form approximate trim: lift balances effective gravity, thrust balances drag."""
+    """Closed-form approximate trim: lift balances effective gravity, thrust balances drag (NaN if q_bar S = 0)."""
+    with np.errstate(all="ignore"):  # extreme constants: let inf/NaN through to the finiteness test
+        return _closed_form_guess(model, np.float64(V), np.float64(h), gamma, kappa, p)
+
+
+def _closed_form_guess(model: VehicleModel, V, h, gamma, kappa, p) -> np.ndarray:
     P, A = model.params, model.aero
     r = h + P.earth_radius
-    qS = float(dynamic_pressure(V, h, P)) * P.reference_area
+    qS = np.float64(dynamic_pressure(V, h, P)) * P.reference_area
+    if not (np.isfinite(qS) and qS > 0):
+        return np.full(4, np.nan)
     g_eff = P.gravitational_parameter / r**2 - V**2 / r
     alpha = P.mass * g_eff * math.cos(gamma) / (qS * A.lift_alpha * p[0])
     C_D = p[1] * (A.drag_alpha2 * alpha**2 + A.drag_alpha * alpha + A.drag_zero)
@@ -130,8 +141,8 @@ def _initial_guess(model: VehicleModel, V, h, gamma, kappa, p) -> np.ndarray:
     C_M = p[2] * (A.moment_alpha2 * alpha**2 + A.moment_alpha * alpha + A.moment_zero) - c_e * alpha
     dM = -qS * P.mean_chord * C_M
     delta_e = (1 - kappa) * dM / (qS * P.mean_chord * c_e)
-    phi = math.asin(max(-0.99, min(0.99, kappa * dM / (qS * C_T * P.nozzle_arm))))
-    return np.array([alpha, beta, delta_e, phi])
+    phi = np.arcsin(np.clip(kappa * dM / (qS * C_T * P.nozzle_arm), -0.99, 0.99))
+    return np.array([alpha, beta, delta_e, phi], dtype=float)
 
 
 def trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
@@ -181,8 +192,7 @@ def trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
     model = vehicle_model(params, aero)
     V, h, gamma = check_flight_condition(V, h, gamma)
     p = check_finite_array("uncertainty", NOMINAL_UNCERTAINTY if uncertainty is None else uncertainty, (NP,))
-    if np.any(p <= 0):
-        raise InputRangeError(f"uncertainty multipliers must be > 0, got {p.tolist()}")
+    p = np.array(check_uncertainty(p))
     if fix_elevator is not None and fix_nozzle is not None:
         raise InputRangeError("give at most one of fix_elevator and fix_nozzle")
     if fix_elevator is not None:
@@ -207,16 +217,20 @@ def trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
         guess[3] = share
     starts.append(guess)
 
-    z = None
-    for z0 in starts:
-        cand = np.asarray(solver(z0, par)).ravel()
-        iterations = int(solver.stats().get("iter_count", -1))
-        if np.all(np.isfinite(cand)) and float(np.max(np.asarray(relative_fn(cand, par)))) <= RESIDUAL_TOLERANCE:
-            z = cand
-            break
+    z = _solve(solver, relative_fn, starts, par)
+    if z is None:  # no root on the physical branch from the usual starts: try from the physical estimate
+        estimate = physical_estimate(model, V, h, gamma, kappa if mode == "kappa" else 0.0, p)
+        if estimate is not None:
+            if mode == "fixed_elevator":
+                estimate[2] = share
+            elif mode == "fixed_nozzle":
+                estimate[3] = share
+            z = _solve(solver, relative_fn, [estimate], par)
     if z is None:
-        _diagnose_failure(model, V, h, gamma, kappa, mode, p)
-
+        diagnose(model, V, h, gamma, kappa, mode, share, p)  # raises, with numbers from the physical branch
+        raise TrimInfeasibleError("no_convergence", f"trim did not converge to a relative residual <= "
+                                  f"{RESIDUAL_TOLERANCE:g} at {where(V, h, gamma)} (mode {mode})")
+    iterations = int(solver.stats().get("iter_count", -1))
     residual = float(np.max(np.asarray(relative_fn(z, par))))
     alpha, beta, delta_e, phi = (float(v) for v in z)
     phi = math.remainder(phi, 2 * math.pi) + 0.0  # + 0.0 turns -0.0 into 0.0
@@ -224,7 +238,7 @@ def trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
         # A far branch (e.g. alpha moved to where the aerodynamic moment vanishes) may exist even
         # when the nozzle cannot supply kappa of the moment near the elevator-only trim: say so.
         _raise_if_no_nozzle_authority(model, V, h, gamma, kappa, p)
-    _check_limits(params, beta, delta_e, phi, V, h, gamma)
+    _check_limits(params, alpha, beta, delta_e, phi, V, h, gamma)
     x = np.array([V, h, alpha, gamma, 0.0, beta, 0.0])
     u = np.array([beta, delta_e, phi])
     lift, drag, thrust, _, control_moment, dynamic_pressure = (float(v) for v in model.forces(x, u, p))
@@ -237,20 +251,28 @@ def trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
                      x=tuple(x.tolist()), u=tuple(u.tolist()), p=tuple(p.tolist()))
 
 
-def _where(V, h, gamma) -> str:
-    return f"V = {V:g} m/s, h = {h:g} m, gamma = {math.degrees(gamma):g} deg"
+def _solve(solver, relative_fn, starts, par) -> Optional[np.ndarray]:
+    """The first Newton solution from ``starts`` that meets the tolerance with |alpha| <= ALPHA_LIMIT, or None."""
+    for z0 in starts:
+        if not np.all(np.isfinite(z0)):
+            continue
+        with np.errstate(all="ignore"):
+            cand = np.asarray(solver(z0, par)).ravel()
+            ok = np.all(np.isfinite(cand)) and float(np.max(np.asarray(relative_fn(cand, par)))) <= RESIDUAL_TOLERANCE
+        if ok and abs(cand[0]) <= ALPHA_LIMIT:
+            return cand
+    return None
 
 
-def _check_limits(params: VehicleParams, beta, delta_e, phi, V, h, gamma) -> None:
+def _check_limits(params: VehicleParams, alpha, beta, delta_e, phi, V, h, gamma) -> None:
     if not params.throttle_min <= beta <= params.throttle_max:
-        raise TrimInfeasibleError("throttle", f"trim throttle beta = {beta:.4g} is outside the range of the C_T fit "
-                                  f"[{params.throttle_min:g}, {params.throttle_max:g}] at {_where(V, h, gamma)}")
+        raise throttle_error(beta, alpha, params, V, h, gamma)
     if abs(delta_e) > params.elevator_limit:
         raise TrimInfeasibleError("elevator_limit", f"trim elevator delta_e = {math.degrees(delta_e):.3f} deg exceeds "
-                                  f"its limit +-{math.degrees(params.elevator_limit):g} deg at {_where(V, h, gamma)}")
+                                  f"its limit +-{math.degrees(params.elevator_limit):g} deg at {where(V, h, gamma)}")
     if abs(phi) > params.nozzle_limit:
         raise TrimInfeasibleError("nozzle_limit", f"trim nozzle phi = {math.degrees(phi):.3f} deg exceeds its limit "
-                                  f"+-{math.degrees(params.nozzle_limit):g} deg at {_where(V, h, gamma)}")
+                                  f"+-{math.degrees(params.nozzle_limit):g} deg at {where(V, h, gamma)}")
 
 
 def _raise_if_no_nozzle_authority(model, V, h, gamma, kappa, p) -> None:
@@ -259,21 +281,17 @@ def _raise_if_no_nozzle_authority(model, V, h, gamma, kappa, p) -> None:
         return
     solver, relative_fn = _trim_functions(model, "kappa")
     par0 = np.concatenate([[V, h, gamma, 0.0], p])
-    z0 = np.asarray(solver(_initial_guess(model, V, h, gamma, 0.0, p), par0)).ravel()
-    if not (np.all(np.isfinite(z0)) and float(np.max(np.asarray(relative_fn(z0, par0)))) <= 1e-6):
+    guess = _initial_guess(model, V, h, gamma, 0.0, p)
+    if not np.all(np.isfinite(guess)):
+        return
+    z0 = np.asarray(solver(guess, par0)).ravel()
+    if not (np.all(np.isfinite(z0)) and float(np.max(np.asarray(relative_fn(z0, par0)))) <= 1e-6
+            and abs(z0[0]) <= ALPHA_LIMIT):
         return
     x, u = np.array([V, h, z0[0], gamma, 0, z0[1], 0]), np.array([z0[1], z0[2], 0.0])
     _, _, thrust, _, dM, _ = (float(v) for v in model.forces(x, u, p))
     ratio = kappa * dM / (thrust * model.params.nozzle_arm)
     if abs(ratio) >= 1:
         raise TrimInfeasibleError(
-            "nozzle_authority", f"|kappa Delta M / (T l)| = {abs(ratio):.3g} > 1 at {_where(V, h, gamma)}: "
+            "nozzle_authority", f"|kappa Delta M / (T l)| = {abs(ratio):.3g} > 1 at {where(V, h, gamma)}: "
             f"the nozzle cannot supply kappa = {kappa:g} of the trim moment (arcsin of eq. (35) undefined)")
-
-
-def _diagnose_failure(model, V, h, gamma, kappa, mode, p) -> None:
-    """Explain why Newton failed: the arcsin domain of eq. (35), or plain non-convergence."""
-    if mode == "kappa":
-        _raise_if_no_nozzle_authority(model, V, h, gamma, kappa, p)
-    raise TrimInfeasibleError("no_convergence", f"trim did not converge to a relative residual <= "
-                              f"{RESIDUAL_TOLERANCE:g} at {_where(V, h, gamma)} (mode {mode})")

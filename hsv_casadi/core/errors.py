@@ -21,10 +21,12 @@ class TrimInfeasibleError(HsvError, RuntimeError):
     ----------
     reason : str
         Machine-readable cause: ``"throttle"``, ``"elevator_limit"``, ``"nozzle_limit"``,
-        ``"nozzle_authority"`` (|kappa dM / (T l)| > 1) or ``"no_convergence"``.
+        ``"nozzle_authority"`` (|kappa dM / (T l)| > 1), ``"no_convergence"`` or ``"alpha_limit"`` (lift
+        cannot carry the weight within the model's angle-of-attack range, e.g. no dynamic pressure).
     """
 
-    REASONS = ("throttle", "elevator_limit", "nozzle_limit", "nozzle_authority", "no_convergence")
+    # New reasons go last: trim maps store the index into ("trimmed",) + REASONS.
+    REASONS = ("throttle", "elevator_limit", "nozzle_limit", "nozzle_authority", "no_convergence", "alpha_limit")
 
     def __init__(self, reason: str, message: str):
         if reason not in self.REASONS:

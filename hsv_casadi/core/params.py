@@ -21,8 +21,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field, fields
+from typing import Optional
 
-from .errors import UsageError
+from .errors import InputRangeError, UsageError
 from .units import DEG
 
 # Exact conversion factors (NIST SP 811).
@@ -30,49 +31,106 @@ FOOT = 0.3048  # m
 SLUG = 14.593902937206364  # kg  (= lbf s^2/ft = 0.45359237 * 9.80665 / 0.3048)
 
 
-def sourced(value, unit: str, source: str):
-    """A dataclass field with a default and its ``unit`` and ``source`` metadata (see :func:`describe`)."""
-    return field(default=value, metadata={"unit": unit, "source": source})
+@dataclass(frozen=True)
+class Interval:
+    """A valid range ``lo .. hi`` whose ends are open or closed as ``ends`` says ("(]", "()", "[]", "[)")."""
+
+    lo: float
+    hi: float
+    ends: str = "(]"
+
+    def __post_init__(self) -> None:
+        if self.ends not in ("(]", "()", "[]", "[)") or not self.lo < self.hi:
+            raise ValueError(f"bad interval {self.ends[0]}{self.lo}, {self.hi}{self.ends[1]}")
+
+    def contains(self, v: float) -> bool:
+        above = v > self.lo if self.ends[0] == "(" else v >= self.lo
+        below = v < self.hi if self.ends[1] == ")" else v <= self.hi
+        return bool(above and below)
+
+    def __str__(self) -> str:
+        return f"{self.ends[0]}{self.lo:.6g}, {self.hi:.6g}{self.ends[1]}"
+
+
+def sourced(value, unit: str, source: str, valid: Optional[Interval] = None):
+    """A dataclass field with a default and its ``unit``, ``source`` and ``valid`` range metadata (see :func:`describe`).
+
+    ``valid`` is required for the vehicle and aerodynamic constants (a test checks it); settings classes
+    elsewhere check their ranges in their own ``__post_init__``.
+    """
+    return field(default=value, metadata={"unit": unit, "source": source, "valid": valid})
+
+
+def check_field(owner: str, name: str, value, valid: Interval, unit: str = "") -> float:
+    """``float(value)``, or :class:`InputRangeError` naming ``owner name``, the value and ``valid``."""
+    u = f" {unit}" if unit and unit != "-" else ""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputRangeError(f"{owner} {name} must be a number, got {value!r}; valid range {valid}{u}")
+    v = float(value)
+    if not (math.isfinite(v) and valid.contains(v)):
+        raise InputRangeError(f"{owner} {name} = {v:g}{u} is outside its valid range {valid}{u}")
+    return v
+
+
+def _check_fields(obj, owner: str) -> None:
+    for f in fields(obj):
+        check_field(owner, f.name, getattr(obj, f.name), f.metadata["valid"], f.metadata["unit"])
 
 
 _f = sourced
+_ANGLE = Interval(0.0, math.pi / 2, "()")  # a deflection limit: some authority, less than a right angle
+
+
+def _band(value: float, factor: float = 10.0) -> Interval:
+    """Generous band around a fit coefficient of eq. (5): |c| <= factor |c_paper|, either sign."""
+    return Interval(-factor * abs(value), factor * abs(value), "[]")
+
+
+def _positive_band(value: float, factor: float = 10.0) -> Interval:
+    """(0, factor c_paper]: a coefficient whose sign sets the direction of an effect (lift, thrust per throttle)."""
+    return Interval(0.0, factor * value)
 
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """Mass, geometry, environment, engine and actuator constants (SI)."""
+    """Mass, geometry, environment, engine and actuator constants (SI).
 
-    mass: float = _f(9375.0 * SLUG, "kg", "[WS2000]: m = 9375 slug")
-    pitch_inertia: float = _f(7.0e6 * SLUG * FOOT**2, "kg m^2", "[WS2000]: I_yy = 7.0e6 slug ft^2")
-    reference_area: float = _f(3603.0 * FOOT**2, "m^2", "[WS2000], [TM] Table I: S = 3603 ft^2")
-    mean_chord: float = _f(80.0 * FOOT, "m", "[WS2000], [TM] Table I: c_bar = 80 ft")
-    elevator_coefficient: float = _f(0.0292, "1/rad", "[WS2000]: c_e in C_M(delta_e) = c_e (delta_e - alpha); paper eq. (2), (5)")
-    gravitational_parameter: float = _f(1.39e16 * FOOT**3, "m^3/s^2", "[WS2000]: mu = 1.39e16 ft^3/s^2 (1.3 % below Earth's GM; the fits assume it)")
-    earth_radius: float = _f(20_903_500.0 * FOOT, "m", "[WS2000]: R_E = 20,903,500 ft")
-    sea_level_density: float = _f(1.2266, "kg/m^3", "paper eq. (3)")
-    density_scale_height: float = _f(7315.2, "m", "paper eq. (3) (= 24,000 ft)")
-    engine_natural_frequency: float = _f(20.0, "rad/s", "assumption: paper eq. (4) gives no value; common choice in implementations of [WS2000]")
-    engine_damping: float = _f(0.7, "-", "assumption: paper eq. (4) gives no value; common choice in implementations of [WS2000]")
-    nozzle_arm: float = _f(23.16, "m", "assumption: [TM] Table I, 200-ft body with moment reference 124 ft aft of nose -> 76 ft to the tail")
-    elevator_limit: float = _f(20.0 * DEG, "rad", "range of the elevator aerodynamic data of [WS2000]/[TM] (+-20 deg)")
-    nozzle_limit: float = _f(15.0 * DEG, "rad", "assumption: no value in the paper")
-    throttle_min: float = _f(0.0, "-", "C_T fit of eq. (5): negative throttle would give negative thrust")
-    throttle_max: float = _f(2.0, "-", "assumption: eq. (5) gives no upper end; the rich branch (beta > 1) is not extrapolated past twice stoichiometric")
+    Each field's ``valid`` range (field metadata, see :func:`describe`) is checked on construction
+    and by :meth:`replace`; the ranges are physical (positive sizes, deflection limits below a right
+    angle) with upper ends far beyond any vehicle, to keep the arithmetic finite (docs/FIDELITY.md).
+    """
+
+    mass: float = _f(9375.0 * SLUG, "kg", "[WS2000]: m = 9375 slug", Interval(0.0, 1e9))
+    pitch_inertia: float = _f(7.0e6 * SLUG * FOOT**2, "kg m^2", "[WS2000]: I_yy = 7.0e6 slug ft^2", Interval(0.0, 1e13))
+    reference_area: float = _f(3603.0 * FOOT**2, "m^2", "[WS2000], [TM] Table I: S = 3603 ft^2", Interval(0.0, 1e5))
+    mean_chord: float = _f(80.0 * FOOT, "m", "[WS2000], [TM] Table I: c_bar = 80 ft", Interval(0.0, 1e3))
+    elevator_coefficient: float = _f(0.0292, "1/rad", "[WS2000]: c_e in C_M(delta_e) = c_e (delta_e - alpha); "
+                                     "paper eq. (2), (5)", Interval(0.0, 1.0))
+    gravitational_parameter: float = _f(1.39e16 * FOOT**3, "m^3/s^2", "[WS2000]: mu = 1.39e16 ft^3/s^2 (1.3 % below "
+                                        "Earth's GM; the fits assume it)", Interval(0.0, 1e18))
+    earth_radius: float = _f(20_903_500.0 * FOOT, "m", "[WS2000]: R_E = 20,903,500 ft",
+                             Interval(1e3, 1e9, "[]"))
+    sea_level_density: float = _f(1.2266, "kg/m^3", "paper eq. (3)", Interval(0.0, 100.0))
+    density_scale_height: float = _f(7315.2, "m", "paper eq. (3) (= 24,000 ft)", Interval(0.0, 1e6))
+    engine_natural_frequency: float = _f(20.0, "rad/s", "assumption: paper eq. (4) gives no value; common choice in "
+                                         "implementations of [WS2000]", Interval(0.0, 1e4))
+    engine_damping: float = _f(0.7, "-", "assumption: paper eq. (4) gives no value; common choice in implementations "
+                               "of [WS2000]", Interval(0.0, 100.0))
+    nozzle_arm: float = _f(23.16, "m", "assumption: [TM] Table I, 200-ft body with moment reference 124 ft aft of "
+                           "nose -> 76 ft to the tail", Interval(0.0, 1e3))
+    elevator_limit: float = _f(20.0 * DEG, "rad", "range of the elevator aerodynamic data of [WS2000]/[TM] (+-20 deg)",
+                               _ANGLE)
+    nozzle_limit: float = _f(15.0 * DEG, "rad", "assumption: no value in the paper", _ANGLE)
+    throttle_min: float = _f(0.0, "-", "C_T fit of eq. (5): negative throttle would give negative thrust",
+                             Interval(0.0, 100.0, "[)"))
+    throttle_max: float = _f(2.0, "-", "assumption: eq. (5) gives no upper end; the rich branch (beta > 1) is not "
+                             "extrapolated past twice stoichiometric", Interval(0.0, 100.0))
 
     def __post_init__(self) -> None:
-        positive = ("mass", "pitch_inertia", "reference_area", "mean_chord", "elevator_coefficient",
-                    "gravitational_parameter", "earth_radius", "sea_level_density", "density_scale_height",
-                    "engine_natural_frequency", "engine_damping", "nozzle_arm", "elevator_limit", "nozzle_limit")
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"vehicle parameter {f.name} must be a finite number, got {v!r}")
-            if f.name in positive and v <= 0:
-                raise ValueError(f"vehicle parameter {f.name} must be > 0, got {v!r}")
-        if self.elevator_limit >= math.pi / 2 or self.nozzle_limit >= math.pi / 2:
-            raise ValueError("elevator_limit and nozzle_limit must be in (0, pi/2) rad")
+        _check_fields(self, "vehicle parameter")
         if not self.throttle_min < self.throttle_max:
-            raise ValueError(f"throttle_min ({self.throttle_min}) must be < throttle_max ({self.throttle_max})")
+            raise InputRangeError(f"vehicle parameters throttle_min = {self.throttle_min:g} and throttle_max = "
+                                  f"{self.throttle_max:g}: throttle_min must be < throttle_max")
 
     def replace(self, **changes: float) -> "VehicleParams":
         """Return a copy with fields changed; unknown names raise ``KeyError`` listing the valid ones."""
@@ -85,21 +143,30 @@ class VehicleParams:
 
 @dataclass(frozen=True)
 class AeroCoefficients:
-    """Constant-coefficient aerodynamic and propulsive fits at Mach 15 (paper eq. (5))."""
+    """Constant-coefficient aerodynamic and propulsive fits at Mach 15 (paper eq. (5)).
 
-    lift_alpha: float = _f(0.6203, "1/rad", "eq. (5): C_L = 0.6203 alpha")
-    drag_alpha2: float = _f(0.6450, "1/rad^2", "eq. (5): C_D quadratic term")
-    drag_alpha: float = _f(0.0043378, "1/rad", "eq. (5): C_D linear term")
-    drag_zero: float = _f(0.003772, "-", "eq. (5): C_D constant term")
-    thrust_lean_slope: float = _f(0.02576, "-", "eq. (5): C_T = 0.02576 beta for beta < 1")
-    thrust_rich_offset: float = _f(0.0224, "-", "eq. (5): C_T = 0.0224 + 0.00336 beta for beta > 1")
-    thrust_rich_slope: float = _f(0.00336, "-", "eq. (5)")
-    moment_alpha2: float = _f(-0.035, "1/rad^2", "eq. (5): C_M(alpha) quadratic term")
-    moment_alpha: float = _f(0.036617, "1/rad", "eq. (5): C_M(alpha) linear term")
-    moment_zero: float = _f(5.3261e-6, "-", "eq. (5): C_M(alpha) constant term")
-    pitch_damping_alpha2: float = _f(-6.796, "1/rad^2", "eq. (5): C_M(q) = q c/(2V) (-6.796 a^2 + 0.3015 a - 0.2289)")
-    pitch_damping_alpha: float = _f(0.3015, "1/rad", "eq. (5)")
-    pitch_damping_zero: float = _f(-0.2289, "-", "eq. (5)")
+    Valid ranges: within ten times each paper value in magnitude, either sign (so the sign variants
+    that circulate, e.g. of ``moment_zero``, stay allowed), except that lift and lean-thrust slopes
+    stay positive (their sign sets the direction of the effect).
+    """
+
+    lift_alpha: float = _f(0.6203, "1/rad", "eq. (5): C_L = 0.6203 alpha", _positive_band(0.6203))
+    drag_alpha2: float = _f(0.6450, "1/rad^2", "eq. (5): C_D quadratic term", _band(0.6450))
+    drag_alpha: float = _f(0.0043378, "1/rad", "eq. (5): C_D linear term", _band(0.0043378))
+    drag_zero: float = _f(0.003772, "-", "eq. (5): C_D constant term", _band(0.003772))
+    thrust_lean_slope: float = _f(0.02576, "-", "eq. (5): C_T = 0.02576 beta for beta < 1", _positive_band(0.02576))
+    thrust_rich_offset: float = _f(0.0224, "-", "eq. (5): C_T = 0.0224 + 0.00336 beta for beta > 1", _band(0.0224))
+    thrust_rich_slope: float = _f(0.00336, "-", "eq. (5)", _band(0.00336))
+    moment_alpha2: float = _f(-0.035, "1/rad^2", "eq. (5): C_M(alpha) quadratic term", _band(-0.035))
+    moment_alpha: float = _f(0.036617, "1/rad", "eq. (5): C_M(alpha) linear term", _band(0.036617))
+    moment_zero: float = _f(5.3261e-6, "-", "eq. (5): C_M(alpha) constant term", _band(5.3261e-6))
+    pitch_damping_alpha2: float = _f(-6.796, "1/rad^2", "eq. (5): C_M(q) = q c/(2V) (-6.796 a^2 + 0.3015 a - 0.2289)",
+                                     _band(-6.796))
+    pitch_damping_alpha: float = _f(0.3015, "1/rad", "eq. (5)", _band(0.3015))
+    pitch_damping_zero: float = _f(-0.2289, "-", "eq. (5)", _band(-0.2289))
+
+    def __post_init__(self) -> None:
+        _check_fields(self, "aerodynamic coefficient")
 
 
 #: Names of the multiplicative aerodynamic uncertainties, in the order of eq. (42).
@@ -117,6 +184,20 @@ UNCERTAINTY_BOUNDS: tuple[tuple[float, float], ...] = (
 #: Nominal value of every uncertainty multiplier.
 NOMINAL_UNCERTAINTY: tuple[float, ...] = (1.0,) * len(UNCERTAINTY_NAMES)
 
+#: Valid range of each multiplier given by hand (``--uncertainty``, ``trim(uncertainty=...)``): a
+#: coefficient may shrink towards zero or grow tenfold, far beyond Table 1's 3-sigma box, but keep its sign.
+UNCERTAINTY_RANGE = Interval(0.0, 10.0)
+
+
+def check_uncertainty(values) -> tuple[float, ...]:
+    """The five Table 1 multipliers as floats; :class:`InputRangeError` names the first outside :data:`UNCERTAINTY_RANGE`."""
+    values = tuple(values)
+    if len(values) != len(UNCERTAINTY_NAMES):
+        raise InputRangeError(f"uncertainty must have {len(UNCERTAINTY_NAMES)} multipliers "
+                              f"({', '.join(UNCERTAINTY_NAMES)}), got {len(values)}")
+    return tuple(check_field("uncertainty multiplier", name, float(v) if hasattr(v, "__float__") else v,
+                             UNCERTAINTY_RANGE) for name, v in zip(UNCERTAINTY_NAMES, values))
+
 
 def field_names(cls) -> list[str]:
     """Names of the fields of a parameter dataclass, in declaration order."""
@@ -124,9 +205,9 @@ def field_names(cls) -> list[str]:
 
 
 def describe(obj) -> list[dict]:
-    """Rows ``{name, value, unit, source}`` for a parameter dataclass instance."""
+    """Rows ``{name, value, unit, source, valid}`` for a parameter dataclass instance (``valid`` as text)."""
     return [{"name": f.name, "value": getattr(obj, f.name), "unit": f.metadata.get("unit", ""),
-             "source": f.metadata.get("source", "")} for f in fields(obj)]
+             "source": f.metadata.get("source", ""), "valid": str(f.metadata.get("valid", ""))} for f in fields(obj)]
 
 
 def parse_assignments(pairs) -> VehicleParams:
@@ -136,6 +217,8 @@ def parse_assignments(pairs) -> VehicleParams:
     ------
     UsageError
         A pair without ``=``, an unknown name (the message lists the valid ones) or a value that is not a number.
+    InputRangeError
+        A value outside the field's valid range, or throttle_min >= throttle_max.
     """
     changes = {}
     names = field_names(VehicleParams)
