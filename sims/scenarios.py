@@ -111,6 +111,8 @@ class SimulationOptions:
         if self.uncertainty_corner is not None and not (isinstance(self.uncertainty_corner, int)
                                                         and 0 <= self.uncertainty_corner < 32):
             raise InputRangeError(f"uncertainty_corner must be an integer in [0, 31], got {self.uncertainty_corner!r}")
+        if self.nominal and self.uncertainty_corner is not None:  # the record would name a corner that did not run
+            raise InputRangeError(f"nominal and uncertainty_corner = {self.uncertainty_corner} are mutually exclusive")
     uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
     uncertainty_interval: float = 0.1  # s; the realization is sampled on this grid and interpolated,
     # so it is the same continuous process whatever the controller step

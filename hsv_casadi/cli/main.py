@@ -5,20 +5,23 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
 
-from hsv_casadi.core.errors import HsvError, UsageError
+from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, CONTROLLERS, DESCRIPTIONS, NORMS,
                                      VELOCITY_REFERENCES)
 from hsv_casadi.core.params import parse_assignments
+from hsv_casadi.core.validation import check_flight_condition, check_output_dir, check_output_file
+
+from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
+from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, check_grid_size, check_run_size,
+                     check_seed)
 
 NOMINAL_V = 4590.28  # m/s, paper Section 2 / 4.1 trim condition
 NOMINAL_H = 33528.0  # m
-
-
+LINEARIZATION_SUFFIXES = (".npz", ".mat", ".json")  # what LinearModel.save writes
 
 
 def add_choice(p: argparse.ArgumentParser, flag: str, choices: tuple[str, ...]) -> None:
@@ -85,6 +88,8 @@ def cmd_trim(args) -> int:
 def cmd_linearize(args) -> int:
     from hsv_casadi.core.linearize import linearize_trim
     from hsv_casadi.core.model import vehicle_model
+    for path in args.out or ():
+        check_output_file(path, "--out", LINEARIZATION_SUFFIXES)
     point, params = _trim_from_args(args)
     lin = linearize_trim(point, vehicle_model(params))
     for path in args.out or ():
@@ -115,9 +120,10 @@ def cmd_trim_map(args) -> int:
     from trim.trim_map import plot_trim_map, trim_map
     from hsv_casadi.core.progress import text_progress
     params = parse_assignments(args.set)
-    for name in ("nV", "nh"):
-        if getattr(args, name) < 2:
-            raise UsageError(f"--{name} must be >= 2, got {getattr(args, name)}")
+    check_grid_size(args.nV, args.nh, args.allow_large)
+    for lo, hi in ((args.V_min, args.h_min), (args.V_max, args.h_max)):
+        check_flight_condition(lo, hi, math.radians(args.gamma_deg))
+    check_output_dir(args.out)
     V = np.linspace(args.V_min, args.V_max, args.nV)
     h = np.linspace(args.h_min, args.h_max, args.nh)
     tmap = trim_map(V, h, math.radians(args.gamma_deg), args.kappa, params=params,
@@ -143,6 +149,7 @@ def cmd_simulate(args) -> int:
 
     params = parse_assignments(args.set)
     scenario = SCENARIOS[args.scenario]
+    check_seed(args.seed)
     if not (1 <= args.substeps <= 100):
         raise UsageError(f"--substeps must be in [1, 100], got {args.substeps}")
     if args.duration is not None:
@@ -154,7 +161,8 @@ def cmd_simulate(args) -> int:
     options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings, substeps=args.substeps,
                                 params=params, backend=args.backend, controller_kind=args.controller,
                                 uncertainty_corner=args.corner)
-    out = Path(args.out or f"results/{scenario.name}")
+    check_run_size(scenario.duration, settings.dt, args.substeps, args.allow_long)
+    out = check_output_dir(args.out or f"results/{scenario.name}")
     print(f"hsv simulate: {scenario.name} ({scenario.description}), "
           f"{'nominal' if args.nominal else (f'corner {args.corner}' if args.corner is not None else f'seed {args.seed}')}"
           f", dt = {args.dt:g} s, controller {args.controller}, allocator {args.allocator}, backend: {args.backend} "
@@ -164,9 +172,12 @@ def cmd_simulate(args) -> int:
     if not args.no_plots:
         from sims.plots import plot_scenario
         paths.update(plot_scenario(result, out))
+    diverged = sum(m["status"] != "ok" for m in result.metrics)
+    if diverged:
+        print(f"hsv simulate: {diverged} of {len(result.metrics)} runs diverged (exit code 1)", file=sys.stderr)
     if args.json:
         print(json.dumps(result.to_json()))
-        return 0
+        return EXIT_CHECK_FAILED if diverged else EXIT_OK
     print(f"backend: {options.backend} ({DESCRIPTIONS[options.backend]})")
     head = f"  {'run':<36} {'max|V-Vr| m/s':>14} {'max|g-gr| deg':>14} {'% of step':>9} {'rms V':>8} " \
            f"{'rms g deg':>10} {'sat (thr/elev/noz)':>19} {'wall s':>7}"
@@ -181,7 +192,7 @@ def cmd_simulate(args) -> int:
             print(f"  DIVERGED ({m['label']}): {m['diverged']}")
     for p in paths.values():
         print(f"wrote {p}")
-    return 0
+    return EXIT_CHECK_FAILED if diverged else EXIT_OK
 
 
 def cmd_l1_check(args) -> int:
@@ -202,7 +213,7 @@ def cmd_l1_check(args) -> int:
         print(f"  L_chi          = {L_chi:g}   ({out['L_chi_source']})")
         print(f"  product        = {out['product']:.4f}  -> (18) {'holds' if cond.holds else 'FAILS'}")
         print(f"  largest admissible L_chi = {cond.max_L_chi:.4f}")
-    return 0
+    return EXIT_OK if cond.holds else EXIT_CHECK_FAILED
 
 
 def cmd_export_c(args) -> int:
@@ -216,6 +227,9 @@ def cmd_export_c(args) -> int:
 
 def cmd_bench(args) -> int:
     from .bench import print_report, run_benchmark, save_report
+    check_count("repeats", args.repeats, 1, MAX_BENCH_REPEATS)
+    check_count("campaign-runs", args.campaign_runs, 0, MAX_BENCH_CAMPAIGN_RUNS)
+    check_output_file(args.out)
     report = run_benchmark(repeats=args.repeats, process=not args.no_process, campaign_runs=args.campaign_runs)
     print_report(report)
     print(f"wrote {save_report(report, args.out)}")
@@ -223,11 +237,15 @@ def cmd_bench(args) -> int:
 
 
 def cmd_compare_allocation(args) -> int:
+    from hsv_casadi.control.controller import ControllerSettings
     from sims.compare_allocation import run_comparison
     if not 0 < args.elevator_limit_deg <= 20:
         raise UsageError(f"--elevator-limit-deg must be in (0, 20] deg, got {args.elevator_limit_deg:g}")
     if not 1.0 <= args.duration <= 1e5:
         raise UsageError(f"--duration must be in [1, 1e5] s, got {args.duration:g}")
+    check_seed(args.seed)
+    check_run_size(args.duration, ControllerSettings().dt, 1, args.allow_long)
+    check_output_dir(args.out)
     res = run_comparison(args.out, args.elevator_limit_deg, args.seed, args.duration, progress=not args.quiet)
     doc = res["document"]
     if args.json:
@@ -257,8 +275,11 @@ def cmd_compare_allocation(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hsv", description="Winged-cone hypersonic vehicle: trim, linearization "
-                                     "and flight-control design on CasADi.")
+    parser = ArgumentParser(prog="hsv", description="Winged-cone hypersonic vehicle: trim, linearization "
+                            "and flight-control design on CasADi.", epilog="Exit codes: 0 success, 1 the command ran "
+                            "and its check failed (L1 condition (18), a diverged run), 2 bad input or environment, "
+                            "3 internal error, 130 interrupted.")
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of an internal error")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("trim", help="trim at a flight condition")
@@ -279,6 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--h-min", type=float, default=20000.0, help="m (default 20000)")
     p.add_argument("--h-max", type=float, default=60000.0, help="m (default 60000)")
     p.add_argument("--nh", type=int, default=21, help="grid points in h (default 21)")
+    p.add_argument("--allow-large", action="store_true", help="allow more than 40,000 grid points")
     p.add_argument("--gamma-deg", type=float, default=0.0, help="flight-path angle, deg (default 0)")
     p.add_argument("--kappa", type=float, default=0.0, help="nozzle share, [0, 1] (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -290,14 +312,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", choices=("paper-case1", "paper-case2"), default="paper-case2",
                    help="paper-case1: kappa = 0, 0.3, 0.6, 1; paper-case2: mode transitions (default)")
     p.add_argument("--seed", type=int, default=1, help="seed of the Table 1 uncertainty realization (default 1)")
-    p.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1")
-    p.add_argument("--corner", type=int, metavar="K", help="constant Table 1 corner K in [0, 31] instead of the "
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1")
+    which.add_argument("--corner", type=int, metavar="K", help="constant Table 1 corner K in [0, 31] instead of the "
                    "random process (order of itertools.product over the bounds, first multiplier slowest)")
     add_choice(p, "--allocator", ALLOCATORS)
     add_choice(p, "--controller", CONTROLLERS)
     p.add_argument("--duration", type=float, help="simulated time, s (default: the scenario's 800 s)")
     p.add_argument("--dt", type=float, default=1e-3, help="controller period and integration step, s (default 1e-3)")
     p.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per controller period")
+    p.add_argument("--allow-long", action="store_true",
+                   help="allow runs above 2e7 integration steps (duration / dt x substeps)")
     add_choice(p, "--norm", NORMS)
     add_choice(p, "--velocity-reference", VELOCITY_REFERENCES)
     add_choice(p, "--adaptation-input", ADAPTATION_INPUTS)
@@ -328,6 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="thermally reduced elevator limit, deg (default 0.5)")
     p.add_argument("--seed", type=int, default=1, help="uncertainty seed of both closed-loop runs (default 1)")
     p.add_argument("--duration", type=float, default=800.0, help="closed-loop simulated time, s (default 800)")
+    p.add_argument("--allow-long", action="store_true", help="allow runs above 2e7 integration steps")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="print comparison.json to stdout")
     p.set_defaults(func=cmd_compare_allocation)
@@ -343,12 +369,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (UsageError, HsvError, ValueError, KeyError, OSError) as err:
-        msg = err.args[0] if isinstance(err, KeyError) and err.args else err
-        print(f"hsv {args.command}: error: {msg}", file=sys.stderr)
-        return 2
+    """Run the ``hsv`` command line (``argv`` defaults to ``sys.argv[1:]``); return the exit code.
 
+    Every failure goes through one boundary (:mod:`hsv_casadi.cli.boundary`): bad input or
+    environment is one line on stderr and exit 2; a failed check (the L1 condition, a diverged run)
+    exits 1; Ctrl-C exits 130; an internal error is one line, its traceback written to a file.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    return run_guarded(lambda: parser.parse_args(argv), debug="--debug" in argv)

@@ -14,6 +14,10 @@ class InputRangeError(HsvError, ValueError):
     """An input is NaN, infinite or outside its documented range."""
 
 
+class OutputLocationError(HsvError, OSError):
+    """An output path cannot be written (missing permission, a file where a folder is needed, ...)."""
+
+
 class TrimInfeasibleError(HsvError, RuntimeError):
     """No trim exists for the request, or the solver did not find one.
 

@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import math
+import tempfile
 from numbers import Real
+from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
-from .errors import InputRangeError
+from .errors import InputRangeError, OutputLocationError
 
 #: Valid flight-condition ranges accepted by trim and linearization.  The
 #: aerodynamic fits of eq. (5) are local to Mach 15 cruise; these ranges only
@@ -160,3 +162,52 @@ def check_array(name: str, value, lo: float, hi: float, unit: str = "") -> np.nd
         raise InputRangeError(f"{name} = {a.flat[i]:g}{u} (flat index {i}, {bad.size} entries) is outside "
                               f"the valid range [{lo:g}, {hi:g}]{u}")
     return a
+
+
+def _check_writable_folder(path: Path, flag: str, given) -> None:
+    """Raise unless the nearest existing folder on ``path``'s way up accepts a new file (probed, then removed)."""
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise OutputLocationError(f"{flag} {given}: {probe} is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as err:
+        raise OutputLocationError(f"{flag} {given}: cannot write in {probe} ({err.strerror or err})") from None
+
+
+def check_output_dir(path, flag: str = "--out") -> Path:
+    """Check, before any work, that ``path`` is or can become a writable folder; nothing is created.
+
+    Raises
+    ------
+    OutputLocationError
+        ``path`` is a file, or the nearest existing folder on its way up cannot be written.
+    """
+    p = Path(path)
+    if str(path) == "":
+        raise OutputLocationError(f"{flag}: an empty path is not a folder")
+    if p.exists() and not p.is_dir():
+        raise OutputLocationError(f"{flag} {path}: exists and is not a folder")
+    _check_writable_folder(p, flag, path)
+    return p
+
+
+def check_output_file(path, flag: str = "--out", suffixes: Optional[tuple[str, ...]] = None) -> Path:
+    """Check, before any work, that the file ``path`` can be written (its folder may not exist yet).
+
+    Raises
+    ------
+    OutputLocationError
+        ``path`` is a folder, has a suffix not in ``suffixes``, or its folder cannot be written.
+    """
+    p = Path(path)
+    if str(path) == "" or p.is_dir() or str(path).endswith(("/", "\\")):
+        raise OutputLocationError(f"{flag} {path!s}: is a folder, not a file")
+    if suffixes is not None and p.suffix not in suffixes:
+        choices = ", ".join(suffixes[:-1]) + " or " + suffixes[-1] if len(suffixes) > 1 else suffixes[0]
+        raise OutputLocationError(f"{flag}: unknown file type {p.suffix!r} for {path}; use {choices}")
+    _check_writable_folder(p.parent, flag, path)
+    return p
