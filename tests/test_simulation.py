@@ -145,5 +145,5 @@ def test_l1_check_cli(capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["G_theta_L1_norm"] == pytest.approx(0.48635, abs=1e-4)
     assert d["condition_18_holds"] is True and d["L_chi"] == 1.9
-    assert main(["l1-check", "--json", "--L-chi", "2.5"]) == 0
+    assert main(["l1-check", "--json", "--L-chi", "2.5"]) == 1  # issue 13: a failed check exits 1
     assert json.loads(capsys.readouterr().out)["condition_18_holds"] is False

@@ -26,6 +26,7 @@ ALPHA_LIMIT = 0.35
 
 
 def where(V, h, gamma) -> str:
+    """The flight condition as text for messages (gamma shown in degrees)."""
     return f"V = {V:g} m/s, h = {h:g} m, gamma = {math.degrees(gamma):g} deg"
 
 
@@ -48,9 +49,8 @@ class _Branch:
         self.g_local = P.gravitational_parameter / r**2
         self.weight = P.mass * (self.g_local - V**2 / r) * math.cos(gamma)  # N, for lift + T sin(alpha)
         self.along = P.mass * self.g_local * math.sin(gamma)  # N, thrust must cover drag plus this
-        lift, drag, _, _, _, qbar = self._forces(0.0, 0.0)
-        self.qbar = qbar
-        self.qS = qbar * P.reference_area
+        self.qbar = self._forces(0.0, 0.0)[5]
+        self.qS = self.qbar * P.reference_area
 
     def _forces(self, alpha, beta, delta_e=0.0, phi=0.0):
         x = [self.V, self.h, alpha, self.gamma, 0.0, beta, 0.0]
@@ -65,9 +65,8 @@ class _Branch:
 
     def at(self, alpha: float) -> tuple[float, float, float]:
         """(beta, thrust, normal force lift + T sin alpha) with V_dot = 0 at ``alpha``."""
-        _, drag, _, _, _, _ = self._forces(alpha, 0.0)
+        lift, drag = self._forces(alpha, 0.0)[:2]
         thrust = (drag + self.along) / math.cos(alpha)
-        lift = self._forces(alpha, 0.0)[0]
         return self.throttle(thrust / self.qS), thrust, lift + thrust * math.sin(alpha)
 
     def alpha_needed(self) -> tuple[float, bool]:
@@ -87,7 +86,7 @@ class _Branch:
         return 0.5 * (lo + hi), True
 
     def control_moment_needed(self, alpha: float, beta: float) -> float:
-        """Delta M that zeroes q_dot at ``alpha`` with q = 0 (minus the aerodynamic moment at zero deflections)."""
+        """Delta M that zeroes q_dot at ``alpha`` with q = 0: minus the pitching moment at zero deflections."""
         return -self._forces(alpha, beta)[3]
 
 
@@ -101,14 +100,11 @@ def physical_estimate(model: VehicleModel, V, h, gamma, kappa, p) -> Optional[np
             alpha, reached = branch.alpha_needed()
             beta, thrust, _ = branch.at(alpha)
             dM = branch.control_moment_needed(alpha, beta)
+            E = branch.qS * model.params.mean_chord * model.params.elevator_coefficient * branch.p[4]
+            ratio = kappa * dM / (thrust * model.params.nozzle_arm) if thrust else 0.0
         except (ArithmeticError, ValueError):
             return None
-    if not reached or not all(math.isfinite(v) for v in (alpha, beta, dM, thrust)):
-        return None
-    P = model.params
-    E = branch.qS * P.mean_chord * P.elevator_coefficient * float(branch.p[4])
-    ratio = kappa * dM / (thrust * P.nozzle_arm) if thrust else 0.0
-    if not (math.isfinite(E) and E > 0):
+    if not reached or not all(math.isfinite(v) for v in (alpha, beta, dM, ratio)) or not (math.isfinite(E) and E > 0):
         return None
     return np.array([alpha, beta, (1 - kappa) * dM / E, math.asin(max(-0.99, min(0.99, ratio)))])
 

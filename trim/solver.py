@@ -121,28 +121,28 @@ def _trim_functions(model: VehicleModel, mode: str):
 
 
 def _initial_guess(model: VehicleModel, V, h, gamma, kappa, p) -> np.ndarray:
-    """Closed-form approximate trim: lift balances effective gravity, thrust balances drag (NaN if q_bar S = 0)."""
-    with np.errstate(all="ignore"):  # extreme constants: let inf/NaN through to the finiteness test
-        return _closed_form_guess(model, np.float64(V), np.float64(h), gamma, kappa, p)
-
-
-def _closed_form_guess(model: VehicleModel, V, h, gamma, kappa, p) -> np.ndarray:
+    """Closed-form approximate trim: lift balances effective gravity, thrust balances drag (NaN if it has none)."""
     P, A = model.params, model.aero
     r = h + P.earth_radius
-    qS = np.float64(dynamic_pressure(V, h, P)) * P.reference_area
-    if not (np.isfinite(qS) and qS > 0):
+    qS = float(dynamic_pressure(V, h, P)) * P.reference_area
+    if not (math.isfinite(qS) and qS > 0):  # no dynamic pressure (e.g. a density scale height in km)
         return np.full(4, np.nan)
-    g_eff = P.gravitational_parameter / r**2 - V**2 / r
-    alpha = P.mass * g_eff * math.cos(gamma) / (qS * A.lift_alpha * p[0])
-    C_D = p[1] * (A.drag_alpha2 * alpha**2 + A.drag_alpha * alpha + A.drag_zero)
-    C_T = C_D + P.mass * P.gravitational_parameter * math.sin(gamma) / (r**2 * qS)
-    beta = C_T / A.thrust_lean_slope if C_T < A.thrust_lean_slope else (C_T - A.thrust_rich_offset) / A.thrust_rich_slope
-    c_e = p[4] * P.elevator_coefficient
-    C_M = p[2] * (A.moment_alpha2 * alpha**2 + A.moment_alpha * alpha + A.moment_zero) - c_e * alpha
-    dM = -qS * P.mean_chord * C_M
-    delta_e = (1 - kappa) * dM / (qS * P.mean_chord * c_e)
-    phi = np.arcsin(np.clip(kappa * dM / (qS * C_T * P.nozzle_arm), -0.99, 0.99))
-    return np.array([alpha, beta, delta_e, phi], dtype=float)
+    try:
+        with np.errstate(all="ignore"):  # extreme constants: inf/NaN go on to the finiteness test
+            g_eff = P.gravitational_parameter / r**2 - V**2 / r
+            alpha = P.mass * g_eff * math.cos(gamma) / (qS * A.lift_alpha * p[0])
+            C_D = p[1] * (A.drag_alpha2 * alpha**2 + A.drag_alpha * alpha + A.drag_zero)
+            C_T = C_D + P.mass * P.gravitational_parameter * math.sin(gamma) / (r**2 * qS)
+            beta = (C_T / A.thrust_lean_slope if C_T < A.thrust_lean_slope
+                    else (C_T - A.thrust_rich_offset) / A.thrust_rich_slope)
+            c_e = p[4] * P.elevator_coefficient
+            C_M = p[2] * (A.moment_alpha2 * alpha**2 + A.moment_alpha * alpha + A.moment_zero) - c_e * alpha
+            dM = -qS * P.mean_chord * C_M
+            delta_e = (1 - kappa) * dM / (qS * P.mean_chord * c_e)
+            phi = math.asin(max(-0.99, min(0.99, kappa * dM / (qS * C_T * P.nozzle_arm))))
+    except (ArithmeticError, ValueError):  # ZeroDivisionError, OverflowError, asin(nan)
+        return np.full(4, np.nan)
+    return np.array([alpha, beta, delta_e, phi])
 
 
 def trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
