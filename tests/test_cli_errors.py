@@ -61,6 +61,7 @@ def test_issue_cases_are_one_line_exit_2(capsys, argv, text):
     (["simulate", "--dt", "1e-6", "--duration", "100"], "pass --allow-long"),
     (["simulate", "--substeps", "100", "--duration", "800"], "8e+07 integration steps"),
     (["simulate", "--nominal", "--corner", "3"], "not allowed with argument --nominal"),
+    (["simulate", "--set", "density_scale_height=7.3152"], "q_bar = 0 Pa"),  # the initial trims come first
     (["simulate", "--seed", "-1"], "--seed = -1 is outside the valid range"),
     (["simulate", "--out", "a_file"], "exists and is not a folder"),
     (["simulate", "--out", "a_file/sub"], "is a file, not a folder"),
