@@ -18,7 +18,8 @@ import numpy as np
 from hsv_casadi.params import VehicleParams
 
 from .closed_form import allocate
-from .qp import QPAllocator, QPAllocatorSettings, exact_allocation
+from .osqp_allocator import QPAllocator
+from .qp import QPAllocatorSettings, exact_allocation
 
 DEG = math.pi / 180.0
 OPEN_LOOP_ALTITUDES = (28000.0, 33528.0, 38000.0, 42000.0)  # m: q_bar from ~280 to ~40 kPa at V = 4590 m/s, all trimmable

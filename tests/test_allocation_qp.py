@@ -8,9 +8,10 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from allocation import qp
+from allocation import osqp_allocator, qp
 from allocation.closed_form import allocate
-from allocation.qp import (QPAllocator, QPAllocatorSettings, exact_allocation, exact_allocation_function)
+from allocation.osqp_allocator import QPAllocator
+from allocation.qp import QPAllocatorSettings, exact_allocation, exact_allocation_function
 from hsv_casadi.errors import InputRangeError
 from hsv_casadi.params import DEG, VehicleParams
 
@@ -512,8 +513,8 @@ def test_settings_fields_carry_unit_and_source():
     assert DEFAULT.nozzle_rate_limit == pytest.approx(math.radians(40))
 
 
-@pytest.mark.parametrize("fn", [qp.exact_allocation, qp.exact_allocation_function, qp.QPAllocator.allocate,
-                                qp.QPAllocator])
+@pytest.mark.parametrize("fn", [qp.exact_allocation, qp.exact_allocation_function, osqp_allocator.QPAllocator.allocate,
+                                osqp_allocator.QPAllocator])
 def test_public_api_documents_every_argument(fn):
     doc = inspect.getdoc(fn) or ""
     assert doc
