@@ -10,7 +10,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .errors import HsvError
+from .errors import HsvError, UsageError
 from .params import VehicleParams, field_names
 
 NOMINAL_V = 4590.28  # m/s, paper Section 2 / 4.1 trim condition
@@ -21,8 +21,7 @@ BACKEND_TEXT = {"compiled": "CasADi-generated C compiled with -O3, mapaccum chun
                 "vm": "CasADi SX virtual machine, mapaccum chunks"}
 
 
-class CliError(Exception):
-    """A usage error reported as one line with exit code 2."""
+CliError = UsageError  # one class whether this module runs as __main__ or is imported (errors.py)
 
 
 def _parse_set(pairs: Sequence[str]) -> VehicleParams:

@@ -6,6 +6,14 @@ class HsvError(Exception):
     """Base class of the errors this package raises on purpose."""
 
 
+class UsageError(HsvError):
+    """A command-line usage error, reported as one line with exit code 2.
+
+    Defined here, not in the CLI module, so that ``python -m hsv_casadi.cli`` (where that module
+    is ``__main__``) and modules importing the CLI's helpers raise and catch one class.
+    """
+
+
 class InputRangeError(HsvError, ValueError):
     """An input is NaN, infinite or outside its documented range."""
 
