@@ -30,3 +30,10 @@ def xdot(x, u, p=(1, 1, 1, 1, 1)):
     Vd = (T * math.cos(a + phi) - D) / m - mu * math.sin(g) / r**2
     gd = (L + T * math.sin(a + phi)) / (m * V) - (mu - V * V * r) * math.cos(g) / (V * r * r)
     return [Vd, V * math.sin(g), q - gd, gd, M / Iyy, bd, -2 * zeta * wn * bd - wn**2 * b + wn**2 * bc]
+
+
+def thrust(x):
+    """T = q_bar S C_T(beta), N, eqs. (2), (3), (5) (same constants as :func:`xdot`)."""
+    V, h, b = x[0], x[1], x[5]
+    qbar = 0.5 * 1.2266 * math.exp(-h / 7315.2) * V * V
+    return qbar * S * (0.02576 * b if b < 1 else 0.0224 + 0.00336 * b)
