@@ -71,13 +71,18 @@ Solvers
 -------
 * :class:`allocation.osqp_allocator.QPAllocator`: OSQP, one problem set up once (A = I_2, P upper-triangular dense
   2 x 2), each call only ``update`` + warm-started ``solve``.  A non-"solved" status gives the
-  safe command (clipped eq. (35), then clipped to the rate box) and counts a fallback.  OSQP's
-  polishing makes the solution exact once a bound is active; with no active bound OSQP skips it,
-  so the allocator does the empty-active-set polish itself (solves P v = -q and keeps it if
-  inside the box).  The result is clipped into the box: OSQP meets bounds only to eps.  On
-  3 x 10^4 random problems (flight values and zero authorities, 1/5/20 deg elevator limits,
-  previous deflections up to twice the limits) OSQP reached ``max_iter`` on 2 (fallback) and
-  agreed with the exact solution to <= 1e-9 rad on all others.
+  safe command (clipped eq. (35), then clipped to the rate box) and counts a fallback.  A
+  "solved" answer is snapped to its bounds (within 1e-9 of the limit), polished on that active set
+  in closed form and accepted only if it passes the KKT check (free variables inside the box, held
+  ones with no descent into it); otherwise the exact active-set solution below is returned and
+  counted (``repair_count``).  Why: OSQP's own polish is skipped with no active bound, may fail,
+  and may start from a wrong active set -- one warm-started allocator over 3 x 10^4 random
+  problems returned "solved" answers up to 3.8e-7 rad (5.6e-5 rad with a 5 deg elevator limit)
+  from the exact solution without the check.  With it, on 3 x 10^4 problems of one warm-started
+  allocator (flight values and zero authorities, thrust down to 1e3 N, previous deflections up to
+  twice the limits) OSQP reached ``max_iter`` on 1 (fallback), 1 answer was repaired, and all
+  non-fallback answers agree with the exact solution to <= 1e-9 rad (measured 2e-11;
+  ``tests/test_allocation_qp.py``).
 * :func:`exact_allocation` (NumPy, vectorized) and :func:`exact_allocation_function` (CasADi
   SX, code-generatable): the same QP solved exactly by enumerating active sets (unconstrained
   minimizer if inside; else the 4 edge minimizers, corners included, selected by the KKT sign

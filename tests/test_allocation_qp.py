@@ -522,3 +522,31 @@ def test_public_api_documents_every_argument(fn):
     for arg in inspect.signature(target).parameters:
         if arg != "self":
             assert arg in doc, f"{fn.__qualname__}: {arg!r} undocumented"
+
+
+def test_one_warm_started_allocator_meets_the_documented_accuracy_over_30000_problems():
+    """The module's claim: every non-fallback answer agrees with the exact solution to <= 1e-9 rad.
+
+    One allocator, so OSQP is warm-started from the previous (unrelated) problem every time; 5 % of
+    the problems have q_bar = 0, 5 % T = 0, thrust down to 1e3 N.  Before the KKT check this seed
+    gave 3.8e-7 rad (5.6e-5 rad with a 5 deg limit) on answers OSQP reported as solved.
+    """
+    n = 30_000
+    rng = np.random.default_rng(7)
+    qbar = np.where(rng.uniform(size=n) < 0.05, 0.0, 10 ** rng.uniform(2, 5.5, n))
+    thrust = np.where(rng.uniform(size=n) < 0.05, 0.0, 10 ** rng.uniform(3, 6, n))
+    m_ref = np.maximum(qbar * SC * P.elevator_limit + thrust * P.nozzle_arm * math.sin(P.nozzle_limit), 1.0)
+    dM, kappa = rng.uniform(-2, 2, n) * m_ref, rng.uniform(0, 1, n)
+    de0 = rng.uniform(-2, 2, n) * P.elevator_limit
+    phi0 = rng.uniform(-2, 2, n) * P.nozzle_limit
+    dt = rng.choice([0.001, 0.01, 0.05, 0.5], n)
+    alloc = QPAllocator(P, DEFAULT)
+    res = [alloc.allocate(*a) for a in zip(dM, kappa, qbar, thrust, de0, phi0, dt)]
+    e = exact_allocation(dM, kappa, qbar, thrust, de0, phi0, dt, P, DEFAULT)
+    fallback = np.array([r.fallback for r in res])
+    err = np.maximum(np.abs([r.delta_e for r in res] - e.delta_e), np.abs([r.phi for r in res] - e.phi))
+    assert alloc.solve_count == n and alloc.fallback_count == fallback.sum() <= 3
+    assert alloc.repair_count == sum(r.repaired for r in res) <= 3
+    assert err[~fallback].max() <= 1e-9
+    zero = ~fallback & ((qbar == 0) | (thrust == 0))
+    assert zero.sum() > 2000 and err[zero].max() <= 1e-9
