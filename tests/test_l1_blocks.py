@@ -97,6 +97,46 @@ def test_projection_scales_outward_update_in_boundary_layer():
     assert l1.projection(3.5, 1.0, lo, hi, eps) < 0
 
 
+@st.composite
+def layer_points(draw):
+    """(lo, hi, eps, theta, f): theta in the boundary layer (or on its edges), f = f(theta) computed exactly.
+
+    Intervals well conditioned (width >= 1e-2 of scale 1e3) so that the rounding of theta, not the
+    law, is negligible; f is evaluated in rational arithmetic from the float inputs.
+    """
+    from fractions import Fraction
+    lo = draw(st.floats(min_value=-1e3, max_value=1e3))
+    hi = lo + draw(st.floats(min_value=1e-2, max_value=1e3))
+    eps = draw(st.floats(min_value=1e-3, max_value=10.0))
+    side = draw(st.sampled_from([-1.0, 1.0]))
+    level = draw(st.one_of(st.floats(min_value=0.0, max_value=1.0), st.just(1.0)))  # target f in [0, 1]
+    centre, half = _centre_half(lo, hi)
+    theta = centre + side * half * math.sqrt((1.0 + level * eps) / (1.0 + eps))
+    theta = min(max(theta, lo), hi)
+    c, d = (Fraction(hi) + Fraction(lo)) / 2, (Fraction(hi) - Fraction(lo)) / 2
+    f = ((1 + Fraction(eps)) * (Fraction(theta) - c) ** 2 - d * d) / (Fraction(eps) * d * d)
+    return lo, hi, eps, theta, float(f)
+
+
+@PROPERTY
+@given(point=layer_points(), magnitude=st.floats(min_value=1e-6, max_value=1e6))
+def test_projection_scales_the_outward_update_linearly_across_the_layer(point, magnitude):
+    """In the layer 0 < f <= 1: Proj = (1 - f) y for an outward y, Proj = y for an inward y."""
+    lo, hi, eps, theta, f = point
+    centre, half = _centre_half(lo, hi)
+    outward = math.copysign(magnitude, theta - centre)
+    # Rounding of centre, z and f: ~1e-16 relative, amplified by (1 + eps) / eps and by |theta| / half.
+    tol = magnitude * 1e-11 * (1.0 + 1.0 / eps) * (1.0 + max(abs(lo), abs(hi)) / half)
+    # f <= 0 only where theta rounded onto the inner set's edge: the plain gradient law, scale 1.
+    assert l1.projection(theta, outward, lo, hi, eps) == pytest.approx((1.0 - max(f, 0.0)) * outward, abs=tol)
+    assert -tol / magnitude <= l1.projection(theta, outward, lo, hi, eps) / outward <= 1.0 + tol / magnitude
+    assert l1.projection(theta, -outward, lo, hi, eps) == -outward  # inward: unchanged
+    # At the outer edge (theta on a bound, f = 1) outward motion stops.
+    edge = hi if theta > centre else lo
+    assert abs(l1.projection(edge, outward, lo, hi, eps)) <= tol
+    assert l1.projection(edge, -outward, lo, hi, eps) == -outward
+
+
 def test_saturation_is_the_discrete_time_safeguard():
     lo, hi, eps = 0.0, 1.0, 0.1
     theta, y, gain, dt = 0.95, 1.0, 1.5e5, 1e-3  # Gamma_theta of eq. (20)
