@@ -18,7 +18,8 @@ from hsv_casadi.errors import InputRangeError
 from hsv_casadi.params import VehicleParams
 
 from .closed_form import closed_form_allocation_function
-from .qp import _BOUND_TOL, _PY, QPAllocatorSettings, _command, _constants, _problem, _saturation_flags
+from .qp import (_BOUND_TOL, _PY, QPAllocatorSettings, _command, _constants, _enumerate, _line_minimizers, _problem,
+                 _saturation_flags)
 
 __all__ = ["QPAllocationResult", "QPAllocator"]
 
@@ -44,6 +45,8 @@ class QPAllocationResult:
         OSQP ADMM iterations.
     saturated_elevator, saturated_nozzle : bool
         On a binding bound (module docstring); for the fallback: eq. (35) was clipped.
+    repaired : bool
+        OSQP said "solved" but its answer failed the KKT check; the exact solution was returned.
     """
 
     delta_e: float
@@ -55,6 +58,7 @@ class QPAllocationResult:
     iterations: int
     saturated_elevator: bool
     saturated_nozzle: bool
+    repaired: bool = False
 
 
 class _NullWriter:
@@ -69,7 +73,39 @@ class _NullWriter:
 
 _NULL = _NullWriter()
 _OSQP_SOLVED = osqp.SolverStatus.OSQP_SOLVED
-_POLISH_SUCCESS = 1  # OSQP_POLISH_SUCCESS in osqp 1.x (2: no active set found, -1: failed, 0: not performed)
+
+
+def _polish_and_verify(C, p, de: float, s: float, P_q) -> tuple:
+    """(delta_e, s, verified): the minimizer on the active set of (de, s), and whether it satisfies KKT.
+
+    A variable equal to a bound of its box is held there, the others minimize J exactly
+    (closed form).  The result is the unique minimizer of the strictly convex J iff every free
+    variable lies inside its box and, for every held one, the minimizer of J in that variable
+    (the other held) lies on or beyond its bound (no descent into the box), both to 1e-9 of the
+    position limit.
+    """
+    P00, P01, P11, q0, q1 = P_q
+    e_held = de == p.de_lo or de == p.de_hi
+    s_held = s == p.s_lo or s == p.s_hi
+    if not (e_held or s_held):
+        det = P00 * P11 - P01 * P01  # P v = -q: the empty-active-set polish
+        de, s = (-q0 * P11 + q1 * P01) / det, (-q1 * P00 + q0 * P01) / det
+    elif e_held and not s_held:
+        s = _line_minimizers(C, p, de, s)[1]
+    elif s_held and not e_held:
+        de = _line_minimizers(C, p, de, s)[0]
+    tol_e, tol_s = _BOUND_TOL * C.de_max, _BOUND_TOL * C.s_max
+    de_free, s_free = _line_minimizers(C, p, de, s)
+
+    def kkt(v, free, lo, hi, held, tol):
+        if lo == hi:
+            return v == lo
+        if not held:
+            return lo - tol <= v <= hi + tol
+        return free >= hi - tol if v == hi else free <= lo + tol
+
+    verified = kkt(de, de_free, p.de_lo, p.de_hi, e_held, tol_e) and kkt(s, s_free, p.s_lo, p.s_hi, s_held, tol_s)
+    return de, s, verified
 
 
 def _scalar(name: str, value, lo: float, hi: float, unit: str, lo_open: bool = False) -> float:
@@ -101,6 +137,9 @@ class QPAllocator:
         Calls of :meth:`allocate` (each one OSQP solve).
     fallback_count : int
         Calls that returned the safe fallback command.
+    repair_count : int
+        Calls where OSQP reported "solved" but its point, polished on its active set, failed the KKT
+        check; the exact active-set solution (:mod:`allocation.qp`) was returned instead.
     solver : osqp.OSQP
         The one OSQP problem (set up in the constructor, only updated afterwards).
 
@@ -126,6 +165,7 @@ class QPAllocator:
             params.replace(elevator_limit=self._C.de_max, nozzle_limit=self._C.phi_max), settings.guards)
         self.solve_count = 0
         self.fallback_count = 0
+        self.repair_count = 0
         # P upper triangle, CSC order [P00, P01, P11]; dense pattern fixed so that update(Px=...) fits.
         P = sp.csc_matrix((np.array([1.0, 0.5, 1.0]), np.array([0, 0, 1]), np.array([0, 1, 3])), shape=(2, 2))
         A = sp.csc_matrix((np.ones(2), np.array([0, 1]), np.array([0, 1, 2])), shape=(2, 2))
@@ -197,20 +237,22 @@ class QPAllocator:
         info = res.info
         x = res.x
         ok = info.status_val == _OSQP_SOLVED and x is not None and math.isfinite(x[0]) and math.isfinite(x[1])
+        repaired = False
         if ok:
             de, s = float(x[0]), float(x[1])
-            if info.status_polish != _POLISH_SUCCESS:
-                # OSQP skips polishing when it finds no active bound (and polishing may fail), leaving ADMM's
-                # ~eps * cond(P) error in the weak direction.  Polishing with the empty active set is solving
-                # P v = -q; when that point is inside the box it is the exact minimizer (J strictly convex).
-                det = P00 * P11 - P01 * P01
-                de_u, s_u = (-q0 * P11 + q1 * P01) / det, (-q1 * P00 + q0 * P01) / det
-                if p.de_lo <= de_u <= p.de_hi and p.s_lo <= s_u <= p.s_hi:
-                    de, s = de_u, s_u
-            # Snap to bounds within the tolerance so that the flags see OSQP's active set.
+            # Snap to bounds within the tolerance: that is OSQP's active set.
             tol_e, tol_s = _BOUND_TOL * C.de_max, _BOUND_TOL * C.s_max
             de = p.de_lo if de <= p.de_lo + tol_e else p.de_hi if de >= p.de_hi - tol_e else de
             s = p.s_lo if s <= p.s_lo + tol_s else p.s_hi if s >= p.s_hi - tol_s else s
+            # ADMM leaves ~eps * cond(P) in the weak direction, and OSQP's own polish may be skipped, fail,
+            # or start from a wrong active set: polish on that active set here and accept the point only if
+            # it passes the KKT check (then it is the unique minimizer); otherwise return the exact
+            # active-set solution and count it.
+            de, s, verified = _polish_and_verify(C, p, de, s, (P00, P01, P11, q0, q1))
+            if not verified:
+                repaired = True
+                self.repair_count += 1
+                de, s = _enumerate(_PY, C, p)
             sat_e, sat_n = _saturation_flags(_PY, C, p, de, s)
             de, phi, achieved = _command(_PY, C, p, de, s, qbar, T)
         else:
@@ -226,4 +268,4 @@ class QPAllocator:
             raise AssertionError(f"allocation outside its box: delta_e = {de!r} not in [{p.de_lo!r}, {p.de_hi!r}] "
                                  f"or phi = {phi!r} not in [{p.phi_lo!r}, {p.phi_hi!r}]")
         return QPAllocationResult(de, phi, achieved, achieved - dM, str(info.status), not ok, int(info.iter),
-                                  bool(sat_e), bool(sat_n))
+                                  bool(sat_e), bool(sat_n), repaired)
