@@ -53,3 +53,17 @@ def test_console_script_and_python_m_agree(case, tmp_path):
         last = [r.stderr.strip().splitlines()[-1] for r in (script, module)]
         assert last[0] == last[1] and last[0].startswith(stderr_start)
         assert not list(tmp_path.iterdir())  # a usage error writes nothing
+
+
+def test_trim_flags_reach_the_solver_in_si_units(capsys):
+    """--gamma-deg is converted to radians and --V, --h, --kappa are passed as given."""
+    import math
+
+    from hsv_casadi.cli import main
+    from trim import trim
+    assert main(["trim", "--json", "--V", "4200", "--h", "31000", "--gamma-deg", "1.5", "--kappa", "0.4"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    want = trim(4200.0, 31000.0, math.radians(1.5), 0.4).to_dict()
+    for key in ("alpha", "beta", "delta_e", "phi", "theta"):
+        assert got[key] == pytest.approx(want[key], rel=1e-12, abs=1e-15), key
+    assert got["theta"] - got["alpha"] == pytest.approx(math.radians(1.5), abs=1e-12)

@@ -176,3 +176,50 @@ def test_simulate_rejects_a_bad_duration_with_one_line(value, tmp_path, capsys):
     assert code == 2
     assert err[-1].startswith("hsv simulate: error: --duration must be in (0, 1e5] s, got ")
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("value", ["0", "101"])
+def test_simulate_rejects_bad_substeps_naming_the_flag(value, tmp_path, capsys):
+    code = main(["simulate", "--substeps", value, "--duration", "1", "--no-plots", "--quiet",
+                 "--out", str(tmp_path / "x")])
+    assert code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == \
+        f"hsv simulate: error: --substeps must be in [1, 100], got {value}"
+    assert not (tmp_path / "x").exists()
+
+
+def test_substeps_reach_the_plant_integrator():
+    """With substeps = 3 the logged states are 3 RK4 substeps apart, not 1."""
+    options = SimulationOptions(seed=5, substeps=3, log_interval=SimulationOptions().controller.dt)
+    run = simulate_scenario(short(0.5), options, progress=False).runs[0]
+    assert_plant_saw_the_recorded_multipliers(run, options)
+    h = run.history
+    X = np.array([h[n] for n in STATE_NAMES])
+    U = np.array([h[n] for n in ("beta_c", "delta_e", "phi")])
+    P = np.array([h[f"p{j}"] for j in range(len(UNCERTAINTY_NAMES))])
+    one = plant_step_function(options.params, options.aero, options.controller.dt, 1)
+    X1 = np.asarray(one.map(X.shape[1] - 1)(X[:, :-1], U[:, :-1], P[:, :-1]))
+    scale = np.max(np.abs(X), axis=1, keepdims=True) + 1e-3
+    assert np.max(np.abs(X1 - X[:, 1:]) / scale) > 1e-12  # measured 1.7e-11; exact agreement above is 0
+
+
+@pytest.mark.parametrize("dV", [-3000.0, 3000.0])
+def test_the_plant_gets_the_throttle_clipped_to_its_range(dV):
+    """A 3000 m/s speed command drives the velocity loop's throttle beyond [throttle_min, throttle_max]."""
+    from hsv_casadi.controller import build_controller
+    from sims.closed_loop import run_closed_loop
+    from trim import trim
+    point = trim(4590.28, 33528.0)
+    ctrl = build_controller()
+    X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.0, point.V, 0.0)]
+
+    def exogenous(a, b):
+        return np.tile(np.r_[point.V + dV, 0.0, 0.0, np.ones(5)][:, None], (1, b - a))
+
+    h = run_closed_loop(ctrl, X0, exogenous, 20_000, log_every=1, on_divergence="stop").history
+    P = ctrl.params
+    raw = h["beta_c_unclipped"]
+    outside = (raw < P.throttle_min) | (raw > P.throttle_max)
+    assert outside.sum() > 1000  # the command does leave the range
+    np.testing.assert_array_equal(h["beta_c"], np.clip(raw, P.throttle_min, P.throttle_max))
+    np.testing.assert_array_equal(h["sat_throttle"] > 0.5, outside)

@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # Fast test subsets per area (seconds each, not the whole suite).
 T_MODEL = ("tests/test_model.py", "tests/test_partials.py", "tests/test_linearize.py")
 T_L1 = ("tests/test_l1_blocks.py", "tests/test_controller.py")
+T_CTRL = ("tests/test_controller.py", "tests/test_wiring.py", "tests/test_simulation.py")  # + closed-loop goldens
 T_ALLOC = ("tests/test_allocation_closed_form.py", "tests/test_allocation_qp.py")
 T_UNC = ("tests/test_uncertainty.py", "tests/test_wiring.py")
 T_SIM = ("tests/test_wiring.py", "tests/test_simulation.py")
@@ -60,8 +61,8 @@ M = Mutant
 MUTANTS: tuple[Mutant, ...] = (
     # --- model: eqs. (1)-(11), (27)-(28)
     M("model-ct-branch-le", "hsv_casadi/model.py", "return ca.if_else(beta < 1, aero.thrust_lean_slope * beta,",
-      "return ca.if_else(beta <= 1, aero.thrust_lean_slope * beta,", "C_T fit: rich branch from beta > 1", T_MODEL,
-      equivalent="the fit is continuous at beta = 1 (0.02576 = 0.0224 + 0.00336), so both branches give C_T(1)"),
+      "return ca.if_else(beta <= 1, aero.thrust_lean_slope * beta,", "C_T fit: rich branch from beta > 1 "
+      "(same value, continuous fit; its derivative at beta = 1 is not the documented rich slope)", T_MODEL),
     M("model-slope-branch-flip", "hsv_casadi/model.py",
       "return ca.if_else(beta < 1, aero.thrust_lean_slope, aero.thrust_rich_slope)",
       "return ca.if_else(beta > 1, aero.thrust_lean_slope, aero.thrust_rich_slope)", "dC_T/dbeta branches swapped",
@@ -111,18 +112,18 @@ MUTANTS: tuple[Mutant, ...] = (
       "projected update without the saturation safeguard", T_L1),
     M("l1-ffgain-sign", "hsv_casadi/l1.py", "return -1.0 / dc", "return 1.0 / dc", "k_g sign", T_L1),
     M("ctrl-y-sign", "hsv_casadi/controller.py", "y = -ca.mtimes((s[\"x_hat\"] - xm).T, Pb)",
-      "y = ca.mtimes((s[\"x_hat\"] - xm).T, Pb)", "adaptation direction sign", T_L1),
+      "y = ca.mtimes((s[\"x_hat\"] - xm).T, Pb)", "adaptation direction sign", T_CTRL),
     M("ctrl-chi-input", "hsv_casadi/controller.py", 'chi = l1.projected_update(s["chi"], y * nrm,',
-      'chi = l1.projected_update(s["chi"], y * u_applied,', "chi law regresses on u, not ||x||", T_L1),
+      'chi = l1.projected_update(s["chi"], y * u_applied,', "chi law regresses on u, not ||x||", T_CTRL),
     M("ctrl-norm-fmin", "hsv_casadi/controller.py", 'nrm = ca.fmax(s["norm"], xnorm)', 'nrm = ca.fmin(s["norm"], xnorm)',
-      "truncated norm: running min instead of max", T_L1),
+      "truncated norm: running min instead of max", T_CTRL),
     M("ctrl-eta-sigma-sign", "hsv_casadi/controller.py", "eta = omega * u_applied + chi * nrm + sigma",
-      "eta = omega * u_applied + chi * nrm - sigma", "eta: sigma subtracted", T_L1),
+      "eta = omega * u_applied + chi * nrm - sigma", "eta: sigma subtracted", T_CTRL),
     M("ctrl-kg-sign", "hsv_casadi/controller.py", "ca.mtimes(Bd_D, eta - k_g * r)", "ca.mtimes(Bd_D, eta + k_g * r)",
-      "reference enters D(s) with the wrong sign", T_L1),
+      "reference enters D(s) with the wrong sign", T_CTRL),
     M("ctrl-throttle-clip", "hsv_casadi/controller.py",
       "beta_c = ca.fmin(ca.fmax(beta_c_raw, params.throttle_min), params.throttle_max)", "beta_c = beta_c_raw",
-      "throttle command not clipped", T_L1),
+      "throttle command not clipped", T_CTRL),
     # --- allocation
     M("alloc-cf-share", "allocation/closed_form.py", "elevator_share = (1 - kappa) * dM", "elevator_share = kappa * dM",
       "eq. (35): elevator gets kappa", T_ALLOC),
@@ -272,7 +273,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--only", action="append", default=[], metavar="ID[,ID...]", help="run only these mutants")
-    ap.add_argument("--rerun", action="store_true", help="ignore (and overwrite) the existing report")
+    ap.add_argument("--rerun", action="store_true", help="run again even if in the report (all, or the --only ones)")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per pytest run (default 600)")
     ap.add_argument("--tests", nargs="+", help="pytest arguments replacing every mutant's own subset")
     ap.add_argument("--report", help="JSON report (default results/mutation/report.json)")
@@ -294,7 +295,9 @@ def main(argv=None) -> int:
         return 0
 
     report = _report_path(args.report)
-    results = {} if args.rerun or not report.exists() else json.loads(report.read_text())
+    results = {} if not report.exists() else json.loads(report.read_text())
+    if args.rerun:  # all, or only the selected ones
+        results = {} if not ids else {k: v for k, v in results.items() if k not in ids}
     if args.markdown:
         print(markdown(results))
         return 0
