@@ -4,8 +4,9 @@
 Each mutant replaces one exact, unique snippet of one source file (an operator swap, an
 off-by-one, swapped arguments, a changed constant, a removed check).  For each mutant the script
 writes the mutated file, runs its pytest subset (``-x -q``, with a timeout), restores the file and
-records "killed" (the subset failed or timed out), "survived" (it passed) or "invalid" (the
-snippet is not found exactly once: the list needs updating after a code change).
+records "killed" (a test failed or the subset timed out), "survived" (it passed), "error" (pytest
+could not collect or set up the tests: looked at by hand, not scored) or "invalid" (the snippet is
+not found exactly once: the list needs updating after a code change).
 
 Usage (from the repository root, with the project's venv active)::
 
@@ -37,8 +38,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # Fast test subsets per area (seconds each, not the whole suite).
 T_MODEL = ("tests/test_model.py", "tests/test_partials.py", "tests/test_linearize.py")
-T_L1 = ("tests/test_l1_blocks.py", "tests/test_controller.py")
-T_CTRL = ("tests/test_controller.py", "tests/test_wiring.py", "tests/test_simulation.py")  # + closed-loop goldens
+T_L1 = ("tests/test_l1_blocks.py", "tests/test_loop_step.py", "tests/test_controller.py")
+T_CTRL = ("tests/test_loop_step.py", "tests/test_controller.py", "tests/test_wiring.py", "tests/test_simulation.py")  # + closed-loop goldens
 T_ALLOC = ("tests/test_allocation_closed_form.py", "tests/test_allocation_qp.py")
 T_UNC = ("tests/test_uncertainty.py", "tests/test_wiring.py")
 T_SIM = ("tests/test_wiring.py", "tests/test_simulation.py")
@@ -234,6 +235,9 @@ def run_mutant(m: Mutant, timeout: float, tests) -> dict:
             status = "survived" if r.returncode == 0 else "killed"
             lines = [ln for ln in r.stdout.splitlines() if ln.startswith("FAILED") or ln.startswith("ERROR")]
             detail = lines[0] if lines else (r.stdout.strip().splitlines() or [""])[-1]
+            if lines and lines[0].startswith("ERROR"):  # a collection/setup error: keep why
+                status = "error"
+                detail += " | " + " / ".join((r.stdout + r.stderr).strip().splitlines()[-6:])
         except subprocess.TimeoutExpired:
             status, detail = "killed", f"timeout after {timeout:g} s"
     finally:
@@ -244,7 +248,7 @@ def run_mutant(m: Mutant, timeout: float, tests) -> dict:
 
 def summary(results: dict) -> dict:
     by_id = {m.id: m for m in MUTANTS}
-    done = [(by_id[i], r) for i, r in results.items() if i in by_id and r["status"] != "invalid"]
+    done = [(by_id[i], r) for i, r in results.items() if i in by_id and r["status"] in ("killed", "survived")]
     killed = sum(r["status"] == "killed" for _, r in done)
     survived = [m.id for m, r in done if r["status"] == "survived" and not m.equivalent]
     equivalent = [m.id for m, r in done if r["status"] == "survived" and m.equivalent]
