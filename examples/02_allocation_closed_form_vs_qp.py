@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from allocation import QPAllocator, QPAllocatorSettings, allocate, exact_allocation
+from allocation import QPAllocatorSettings, allocate, exact_allocation
+from allocation.osqp_allocator import QPAllocator
 from hsv_casadi.core.effectiveness import elevator_effectiveness, nozzle_authority
 from hsv_casadi.core.params import VehicleParams
 from trim import trim

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from allocation.closed_form import allocate
-from allocation.qp import QPAllocator, QPAllocatorSettings, exact_allocation
+from allocation.osqp_allocator import QPAllocator
+from allocation.qp import QPAllocatorSettings, exact_allocation
 from hsv_casadi.control.controller import ControllerSettings
 from hsv_casadi.core.effectiveness import elevator_effectiveness, nozzle_authority
 from hsv_casadi.core.params import VehicleParams

@@ -7,7 +7,11 @@ class HsvError(Exception):
 
 
 class UsageError(HsvError, ValueError):
-    """A command-line usage error (a malformed flag value): one line on stderr, exit code 2."""
+    """A command-line usage error (a malformed flag value): one line on stderr, exit code 2.
+
+    Defined in the model core, not in the CLI module, so that ``python -m hsv_casadi.cli`` and every
+    module raising it share one class.
+    """
 
 
 class InputRangeError(HsvError, ValueError):
