@@ -1,7 +1,6 @@
 """QP allocation with position and rate limits: OSQP, exact enumeration (NumPy) and the CasADi Function."""
 import inspect
 import math
-import shutil
 
 import numpy as np
 import pytest
