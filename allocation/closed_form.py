@@ -32,6 +32,7 @@ from hsv_casadi.core.effectiveness import delivered_moment, elevator_effectivene
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.params import VehicleParams
 from hsv_casadi.core.params import sourced as _f
+from hsv_casadi.core.validation import POSITIVE, check_fields
 from hsv_casadi.core.validation import check_array as _check_array
 
 
@@ -55,14 +56,11 @@ class AllocationGuards:
     or to within rounding.
     """
 
-    min_nozzle_authority: float = _f(1e-6, "N m", "numerical guard, not in the paper: T l at or below this -> nozzle gives no moment")
-    min_elevator_effectiveness: float = _f(1e-6, "N m/rad", "numerical guard, not in the paper: q_bar S c_bar c_e at or below this -> elevator gives no moment")
+    min_nozzle_authority: float = _f(1e-6, "N m", "numerical guard, not in the paper: T l at or below this -> nozzle gives no moment", POSITIVE)
+    min_elevator_effectiveness: float = _f(1e-6, "N m/rad", "numerical guard, not in the paper: q_bar S c_bar c_e at or below this -> elevator gives no moment", POSITIVE)
 
     def __post_init__(self) -> None:
-        for name in ("min_nozzle_authority", "min_elevator_effectiveness"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"allocation guard {name} must be a finite number > 0, got {v!r}")
+        check_fields(self, "allocation guard")
 
 
 def closed_form_allocation_function(params: VehicleParams = VehicleParams(),

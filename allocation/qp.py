@@ -107,7 +107,10 @@ from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.params import VehicleParams
 from hsv_casadi.core.params import sourced as _f
 from hsv_casadi.core.units import DEG
+from hsv_casadi.core.validation import POSITIVE, Interval, check_fields
 from hsv_casadi.core.validation import check_array as _check_array
+
+RATE = Interval(0.0, math.inf, "(]")  # rad/s; math.inf disables the rate limit
 
 from .closed_form import AllocationGuards
 
@@ -125,14 +128,14 @@ class QPAllocatorSettings:
     thermally reduced elevator limit); raise the vehicle limit to widen them.
     """
 
-    elevator_rate_limit: float = _f(60.0 * DEG, "rad/s", "assumption: 60 deg/s, no value in the paper or [WS2000]; set the real actuator's rate. math.inf disables")
-    nozzle_rate_limit: float = _f(40.0 * DEG, "rad/s", "assumption: 40 deg/s, no value in the paper; set the real actuator's rate. math.inf disables")
+    elevator_rate_limit: float = _f(60.0 * DEG, "rad/s", "assumption: 60 deg/s, no value in the paper or [WS2000]; set the real actuator's rate. math.inf disables", RATE)
+    nozzle_rate_limit: float = _f(40.0 * DEG, "rad/s", "assumption: 40 deg/s, no value in the paper; set the real actuator's rate. math.inf disables", RATE)
     elevator_limit: Optional[float] = _f(None, "rad", "None -> VehicleParams.elevator_limit; a smaller value models e.g. a thermally reduced limit")
     nozzle_limit: Optional[float] = _f(None, "rad", "None -> VehicleParams.nozzle_limit")
-    moment_weight: float = _f(1e6, "-", "design choice: w_M / w_p = 1e6 keeps the moment shortfall ~1e-6..1e-5 of Delta M and the Hessian solvable by OSQP (module docstring)")
-    preference_weight: float = _f(1.0, "-", "design choice: only the ratio to moment_weight matters")
-    eps_abs: float = _f(1e-9, "-", "OSQP absolute tolerance; tight so that the active set is found before polishing")
-    eps_rel: float = _f(1e-9, "-", "OSQP relative tolerance")
+    moment_weight: float = _f(1e6, "-", "design choice: w_M / w_p = 1e6 keeps the moment shortfall ~1e-6..1e-5 of Delta M and the Hessian solvable by OSQP (module docstring)", POSITIVE)
+    preference_weight: float = _f(1.0, "-", "design choice: only the ratio to moment_weight matters", POSITIVE)
+    eps_abs: float = _f(1e-9, "-", "OSQP absolute tolerance; tight so that the active set is found before polishing", POSITIVE)
+    eps_rel: float = _f(1e-9, "-", "OSQP relative tolerance", POSITIVE)
     max_iter: int = _f(10_000, "-", "OSQP iteration limit; reaching it gives the fallback command")
     polish: bool = _f(True, "-", "OSQP solution polishing: exact solution once the active set is known")
     scaled_termination: bool = _f(True, "-", "OSQP checks eps on the equilibrated problem: with unscaled checks the residual of the stiff (moment) direction sets the tolerance of the other variable, which stopped OSQP 1e-4 rad off with a 1 deg elevator limit and T = 0")
@@ -140,18 +143,11 @@ class QPAllocatorSettings:
     guards: AllocationGuards = _f(AllocationGuards(), "-", "zero-authority thresholds shared with allocation.closed_form")
 
     def __post_init__(self) -> None:
-        for name in ("elevator_rate_limit", "nozzle_rate_limit"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) or v <= 0:
-                raise ValueError(f"QP allocator setting {name} must be a number > 0 rad/s (math.inf allowed), got {v!r}")
+        check_fields(self, "QP allocator setting")  # rates (inf allowed), weights, tolerances
         for name in ("elevator_limit", "nozzle_limit"):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < math.pi / 2):
                 raise ValueError(f"QP allocator setting {name} must be None or in (0, pi/2) rad, got {v!r}")
-        for name in ("moment_weight", "preference_weight", "eps_abs", "eps_rel"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"QP allocator setting {name} must be a finite number > 0, got {v!r}")
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
             raise ValueError(f"QP allocator setting max_iter must be an integer >= 1, got {self.max_iter!r}")
         for name in ("polish", "scaled_termination", "suppress_solver_output"):

@@ -96,3 +96,30 @@ def test_uncertainty_multipliers_are_in_their_range(values, name):
     with pytest.raises(InputRangeError, match=name):
         trim(4590.28, 33528.0, uncertainty=values)
     assert check_uncertainty((10, 1, 1, 1, 0.01)) == (10.0, 1.0, 1.0, 1.0, 0.01)
+
+
+def _settings_classes():
+    from allocation.closed_form import AllocationGuards
+    from allocation.qp import QPAllocatorSettings
+    from hsv_casadi.control.baseline import BaselineSettings
+    from hsv_casadi.control.kappa_filter import KappaFilterSettings
+    from hsv_casadi.control.references import ReferenceFilterSettings
+    return [AllocationGuards, QPAllocatorSettings, BaselineSettings, KappaFilterSettings, ReferenceFilterSettings]
+
+
+@pytest.mark.parametrize("cls", _settings_classes(), ids=lambda c: c.__name__)
+def test_every_numeric_setting_declares_and_enforces_its_range(cls):
+    """One validation mechanism: each float field of a settings class declares ``valid`` and is checked by it."""
+    import dataclasses
+    import math
+    for f in dataclasses.fields(cls):
+        if not (isinstance(f.default, float) and not isinstance(f.default, bool)):
+            continue
+        valid = f.metadata.get("valid")
+        assert isinstance(valid, Interval), f"{cls.__name__}.{f.name} declares no valid range"
+        assert valid.contains(f.default)
+        for bad in [math.nan, *(v for v in (valid.lo - 1.0 if valid.ends[0] == "[" else valid.lo,
+                                            valid.hi + 1.0 if valid.ends[1] == "]" else valid.hi)
+                               if math.isfinite(v) or valid.ends[1] == ")")]:
+            with pytest.raises(InputRangeError, match=f.name):
+                cls(**{f.name: bad})

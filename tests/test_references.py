@@ -161,6 +161,6 @@ def test_scenario_and_argument_validation():
         reference_trajectory(-0.1, 10.0, SC)
     with pytest.raises(InputRangeError, match="^duration"):
         reference_trajectory(0.1, float("nan"), SC)
-    with pytest.raises(InputRangeError, match="omega_second"):
+    with pytest.raises(InputRangeError, match="omega_c2 = 0 rad/s is outside its valid range"):  # names the field set
         ReferenceFilterSettings(omega_c2=0.0)
     assert ReferenceScenario(V_step_times=[100.0]).V_step_times == (100.0,)  # lists normalized, hashable

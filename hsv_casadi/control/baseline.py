@@ -32,6 +32,7 @@ from hsv_casadi.core.linearize import jacobian_function
 from hsv_casadi.core.model import vehicle_model
 from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.params import sourced as _f
+from hsv_casadi.core.validation import POSITIVE, check_fields
 
 from .design import E1_THETA, E2_THETA
 from .controller import Controller, ControllerSettings, actuate, assemble, front_end
@@ -43,11 +44,14 @@ from .controller import Controller, ControllerSettings, actuate, assemble, front
 class BaselineSettings:
     """Closed-loop targets of the three PI loops (design choices, see the module docstring)."""
 
-    pitch_integrator_pole: float = _f(0.5, "1/s", "design choice: integrator pole beside the L1 pitch reference model (13)")
-    flight_path_bandwidth: float = _f(0.4, "rad/s", "design choice: a third of the pitch loop's natural frequency")
-    flight_path_damping: float = _f(0.8, "-", "design choice")
-    velocity_bandwidth: float = _f(0.3, "rad/s", "design choice")
-    velocity_damping: float = _f(0.8, "-", "design choice")
+    pitch_integrator_pole: float = _f(0.5, "1/s", "design choice: integrator pole beside the L1 pitch reference model (13)", POSITIVE)
+    flight_path_bandwidth: float = _f(0.4, "rad/s", "design choice: a third of the pitch loop's natural frequency", POSITIVE)
+    flight_path_damping: float = _f(0.8, "-", "design choice", POSITIVE)
+    velocity_bandwidth: float = _f(0.3, "rad/s", "design choice", POSITIVE)
+    velocity_damping: float = _f(0.8, "-", "design choice", POSITIVE)
+
+    def __post_init__(self) -> None:
+        check_fields(self, "baseline setting")
 
 
 @dataclass(frozen=True)

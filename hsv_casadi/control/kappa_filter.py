@@ -16,7 +16,7 @@ from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.lti import cascade_filter_state_space, simulate_zoh, zoh_discretize
 from hsv_casadi.core.params import sourced as _f
 from hsv_casadi.core.validation import check_array as _check_array
-from hsv_casadi.core.validation import check_dt
+from hsv_casadi.core.validation import POSITIVE, check_dt, check_fields
 
 
 
@@ -32,12 +32,12 @@ class KappaFilterSettings:
     step function clips to [0, 1] anyway, against rounding and damping < 1.
     """
 
-    omega_first: float = _f(1.0, "rad/s", "eq. (37): omega_p1 = 1")
-    omega_second: float = _f(0.2, "rad/s", "eq. (37): omega_p2 = 0.2")
-    damping: float = _f(1.0, "-", "eq. (37): epsilon_p = 1 (critically damped)")
+    omega_first: float = _f(1.0, "rad/s", "eq. (37): omega_p1 = 1", POSITIVE)
+    omega_second: float = _f(0.2, "rad/s", "eq. (37): omega_p2 = 0.2", POSITIVE)
+    damping: float = _f(1.0, "-", "eq. (37): epsilon_p = 1 (critically damped)", POSITIVE)
 
     def __post_init__(self) -> None:
-        cascade_filter_state_space(self.omega_first, self.omega_second, self.damping)  # validates
+        check_fields(self, "kappa filter setting")
 
 
 def kappa_filter_state_space(settings: KappaFilterSettings = KappaFilterSettings()):

@@ -22,7 +22,7 @@ import numpy as np
 from hsv_casadi.core.lti import cascade_filter_state_space, simulate_zoh, zoh_discretize
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.units import DEG
-from hsv_casadi.core.validation import FLIGHT_PATH_RANGE, SPEED_RANGE, check_dt, check_scalar
+from hsv_casadi.core.validation import FLIGHT_PATH_RANGE, POSITIVE, SPEED_RANGE, check_dt, check_fields, check_scalar
 from hsv_casadi.core.params import sourced as _f
 
 
@@ -32,17 +32,15 @@ from hsv_casadi.core.params import sourced as _f
 class ReferenceFilterSettings:
     """Constants of the command filters F_V (eq. (38)) and F_gamma (eq. (39))."""
 
-    omega_c1: float = _f(0.1, "rad/s", "eq. (40): omega_c1 = 0.1 (F_V first-order factor)")
-    omega_c2: float = _f(0.02, "rad/s", "eq. (40): omega_c2 = 0.02 (F_V second-order factor)")
-    epsilon_c1: float = _f(0.8, "-", "eq. (40): epsilon_c1 = 0.8")
-    omega_c3: float = _f(0.2, "rad/s", "eq. (41): omega_c3 = 0.2 (F_gamma first-order factor)")
-    omega_c4: float = _f(0.03, "rad/s", "eq. (41): omega_c4 = 0.03 (F_gamma second-order factor)")
-    epsilon_c2: float = _f(0.9, "-", "eq. (41): epsilon_c2 = 0.9")
+    omega_c1: float = _f(0.1, "rad/s", "eq. (40): omega_c1 = 0.1 (F_V first-order factor)", POSITIVE)
+    omega_c2: float = _f(0.02, "rad/s", "eq. (40): omega_c2 = 0.02 (F_V second-order factor)", POSITIVE)
+    epsilon_c1: float = _f(0.8, "-", "eq. (40): epsilon_c1 = 0.8", POSITIVE)
+    omega_c3: float = _f(0.2, "rad/s", "eq. (41): omega_c3 = 0.2 (F_gamma first-order factor)", POSITIVE)
+    omega_c4: float = _f(0.03, "rad/s", "eq. (41): omega_c4 = 0.03 (F_gamma second-order factor)", POSITIVE)
+    epsilon_c2: float = _f(0.9, "-", "eq. (41): epsilon_c2 = 0.9", POSITIVE)
 
     def __post_init__(self) -> None:
-        # validates: every constant finite and > 0
-        cascade_filter_state_space(self.omega_c1, self.omega_c2, self.epsilon_c1)
-        cascade_filter_state_space(self.omega_c3, self.omega_c4, self.epsilon_c2)
+        check_fields(self, "reference filter setting")
 
 
 def velocity_filter_state_space(settings: ReferenceFilterSettings = ReferenceFilterSettings()):

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, fields
 from typing import Optional
 
 from .errors import InputRangeError, UsageError
+from .validation import Interval, check_field, check_fields
 from .units import DEG
 
 # Exact conversion factors (NIST SP 811).
@@ -31,50 +32,13 @@ FOOT = 0.3048  # m
 SLUG = 14.593902937206364  # kg  (= lbf s^2/ft = 0.45359237 * 9.80665 / 0.3048)
 
 
-@dataclass(frozen=True)
-class Interval:
-    """A valid range ``lo .. hi`` whose ends are open or closed as ``ends`` says ("(]", "()", "[]", "[)")."""
-
-    lo: float
-    hi: float
-    ends: str = "(]"
-
-    def __post_init__(self) -> None:
-        if self.ends not in ("(]", "()", "[]", "[)") or not self.lo < self.hi:
-            raise ValueError(f"bad interval {self.ends[0]}{self.lo}, {self.hi}{self.ends[1]}")
-
-    def contains(self, v: float) -> bool:
-        above = v > self.lo if self.ends[0] == "(" else v >= self.lo
-        below = v < self.hi if self.ends[1] == ")" else v <= self.hi
-        return bool(above and below)
-
-    def __str__(self) -> str:
-        return f"{self.ends[0]}{self.lo:.6g}, {self.hi:.6g}{self.ends[1]}"
-
-
 def sourced(value, unit: str, source: str, valid: Optional[Interval] = None):
     """A dataclass field with a default and its ``unit``, ``source`` and ``valid`` range metadata (see :func:`describe`).
 
-    ``valid`` is required for the vehicle and aerodynamic constants (a test checks it); settings classes
-    elsewhere check their ranges in their own ``__post_init__``.
+    ``valid`` is required for the vehicle and aerodynamic constants (a test checks it); every settings
+    class declares it for its numeric fields and checks them with :func:`~hsv_casadi.core.validation.check_fields`.
     """
     return field(default=value, metadata={"unit": unit, "source": source, "valid": valid})
-
-
-def check_field(owner: str, name: str, value, valid: Interval, unit: str = "") -> float:
-    """``float(value)``, or :class:`InputRangeError` naming ``owner name``, the value and ``valid``."""
-    u = f" {unit}" if unit and unit != "-" else ""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputRangeError(f"{owner} {name} must be a number, got {value!r}; valid range {valid}{u}")
-    v = float(value)
-    if not (math.isfinite(v) and valid.contains(v)):
-        raise InputRangeError(f"{owner} {name} = {v:g}{u} is outside its valid range {valid}{u}")
-    return v
-
-
-def _check_fields(obj, owner: str) -> None:
-    for f in fields(obj):
-        check_field(owner, f.name, getattr(obj, f.name), f.metadata["valid"], f.metadata["unit"])
 
 
 _f = sourced
@@ -127,7 +91,7 @@ class VehicleParams:
                              "extrapolated past twice stoichiometric", Interval(0.0, 100.0))
 
     def __post_init__(self) -> None:
-        _check_fields(self, "vehicle parameter")
+        check_fields(self, "vehicle parameter")
         if not self.throttle_min < self.throttle_max:
             raise InputRangeError(f"vehicle parameters throttle_min = {self.throttle_min:g} and throttle_max = "
                                   f"{self.throttle_max:g}: throttle_min must be < throttle_max")
@@ -166,7 +130,7 @@ class AeroCoefficients:
     pitch_damping_zero: float = _f(-0.2289, "-", "eq. (5)", _band(-0.2289))
 
     def __post_init__(self) -> None:
-        _check_fields(self, "aerodynamic coefficient")
+        check_fields(self, "aerodynamic coefficient")
 
 
 #: Names of the multiplicative aerodynamic uncertainties, in the order of eq. (42).

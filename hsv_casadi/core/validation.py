@@ -1,7 +1,9 @@
 """Range checks for user-facing inputs (SI units)."""
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass
 import tempfile
 from numbers import Real
 from pathlib import Path
@@ -17,6 +19,58 @@ from .errors import InputRangeError, OutputLocationError
 SPEED_RANGE = (1.0, 10_000.0)  # m/s
 ALTITUDE_RANGE = (0.0, 100_000.0)  # m
 FLIGHT_PATH_RANGE = (-math.radians(89.0), math.radians(89.0))  # rad
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A valid range ``lo .. hi`` whose ends are open or closed as ``ends`` says ("(]", "()", "[]", "[)")."""
+
+    lo: float
+    hi: float
+    ends: str = "(]"
+
+    def __post_init__(self) -> None:
+        if self.ends not in ("(]", "()", "[]", "[)") or not self.lo < self.hi:
+            raise ValueError(f"bad interval {self.ends[0]}{self.lo}, {self.hi}{self.ends[1]}")
+
+    def contains(self, v: float) -> bool:
+        above = v > self.lo if self.ends[0] == "(" else v >= self.lo
+        below = v < self.hi if self.ends[1] == ")" else v <= self.hi
+        return bool(above and below)
+
+    def __str__(self) -> str:
+        return f"{self.ends[0]}{self.lo:.6g}, {self.hi:.6g}{self.ends[1]}"
+
+
+#: (0, inf): a finite positive number.
+POSITIVE = Interval(0.0, math.inf, "()")
+
+
+def check_field(owner: str, name: str, value, valid: Interval, unit: str = "") -> float:
+    """``float(value)``, or :class:`InputRangeError` naming ``owner name``, the value and ``valid``."""
+    u = f" {unit}" if unit and unit != "-" else ""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputRangeError(f"{owner} {name} must be a number, got {value!r}; valid range {valid}{u}")
+    v = float(value)
+    if math.isnan(v) or not valid.contains(v):  # inf only where the range's closed end is inf
+        raise InputRangeError(f"{owner} {name} = {v:g}{u} is outside its valid range {valid}{u}")
+    return v
+
+
+def check_fields(obj, owner: str) -> None:
+    """Check every field of the dataclass ``obj`` that declares a ``valid`` range in its metadata.
+
+    Parameters
+    ----------
+    obj : dataclass instance
+        Fields made with :func:`hsv_casadi.core.params.sourced`.
+    owner : str
+        How messages name the fields' owner, e.g. ``"vehicle parameter"``.
+    """
+    for f in dataclasses.fields(obj):
+        valid = f.metadata.get("valid")
+        if valid is not None:
+            check_field(owner, f.name, getattr(obj, f.name), valid, f.metadata.get("unit", ""))
 
 
 def check_scalar(name: str, value: float, lo: float, hi: float, unit: str = "") -> float:
