@@ -63,8 +63,8 @@ def test_02_allocation_matches_the_comparison_study(tmp_path):
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None, reason="needs gcc and make")
-def test_03_export_and_run_c(tmp_path):
-    out_text, out = run_example("03_export_and_run_c.py", tmp_path, "--duration", "3")
+def test_03_export_c_and_fmu(tmp_path):
+    out_text, out = run_example("03_export_c_and_fmu.py", tmp_path, "--duration", "3")
     assert "C example: 16000 rows" in out_text
     assert number(r"compared (\d+) samples", out_text) == 60  # 3 s at the 50 ms log interval
     assert "times equal: True" in out_text
@@ -72,6 +72,10 @@ def test_03_export_and_run_c(tmp_path):
     c_alpha, py_alpha = re.search(r"C ([\d.]+) deg, Python ([\d.]+) deg", out_text).groups()
     assert c_alpha == py_alpha
     assert (out / "c" / "hsv_example").is_file() and (out / "c_run.csv").stat().st_size > 0
+    fmu_V, py_V = re.search(r"FMU \(FMPy\) max \|V - V_r\| = ([\d.e+-]+) m/s, Python ([\d.e+-]+)", out_text).groups()
+    assert float(py_V) > 0 and abs(float(fmu_V) / float(py_V) - 1) <= 1e-6
+    assert number(r"largest relative difference FMU vs Python: ([\d.e+-]+)", out_text) <= 1e-6
+    assert (out / "fmu" / "hsv_closed_loop.fmu").is_file()
 
 
 def test_readme_python_control_snippet_runs_and_prints_the_table_numbers(capsys):

@@ -1,12 +1,15 @@
-"""Export the plant, L1 controller and allocators as standalone C, build it, fly it, and compare with Python.
+"""Export the plant, L1 controller and allocators as standalone C and as FMUs, fly both, and compare with Python.
 
-    python examples/03_export_and_run_c.py [--out DIR] [--duration 20]
+    python examples/03_export_c_and_fmu.py [--out DIR] [--duration 20]
 
 ``export_c`` writes C99 sources, a Makefile and an example ``main.c`` (nominal paper-case2 from the
 trim at 4590.28 m/s, 33.5 km, CSV every 50 steps) into DIR/c (default ``$HSV_EXAMPLE_OUT``, else a
 temporary folder); ``make`` builds ``hsv_example``.  The example then flies the first ``duration``
 seconds of the same scenario in Python (compiled backend) and prints the largest difference.
-Needs gcc and make.  Compiled simulation code goes to the project's code cache (``$HSV_CACHE_DIR``).
+Then ``export_fmus`` writes the plant, controller and closed loop as FMI 2.0 co-simulation FMUs into
+DIR/fmu with the scenario's commands as an FMPy input file, and FMPy (``pip install fmpy``) flies the
+closed-loop FMU through the whole 800-s scenario: its running maxima of the tracking errors are
+compared with the Python run's (``hsv simulate --nominal``).  Needs gcc and make.  Compiled simulation code goes to the project's code cache (``$HSV_CACHE_DIR``).
 """
 import argparse
 import dataclasses
@@ -19,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hsv_casadi.core.model import INPUT_NAMES, STATE_NAMES
-from hsv_casadi.export import export_c
+from hsv_casadi.export import export_c, export_fmus
 from sims import SCENARIOS, SimulationOptions, simulate_scenario
 
 
@@ -63,6 +66,23 @@ def main():
     print(f"alpha at t = {py['t'][-1]:g} s: C {np.degrees(c_csv['alpha'][n - 1]):.12f} deg, "
           f"Python {np.degrees(py['alpha'][-1]):.12f} deg")
     print(f"wrote {c_dir} and {out / 'c_run.csv'}")
+
+    # The same flight as an FMU, driven by FMPy from the exported command file.
+    import fmpy  # optional: pip install fmpy
+
+    fmu_dir = out / "fmu"
+    full = SCENARIOS["paper-case2"]
+    export_fmus(fmu_dir, full, SimulationOptions(nominal=True))
+    inputs = fmpy.read_csv(str(fmu_dir / "paper-case2_inputs.csv"))
+    res = fmpy.simulate_fmu(str(fmu_dir / "hsv_closed_loop.fmu"), input=inputs, stop_time=full.duration,
+                            output=["max_abs_V_error", "max_abs_gamma_error"])
+    metrics = simulate_scenario(full, SimulationOptions(nominal=True), progress=False).metrics[0]
+    fmu_V, fmu_gamma = float(res["max_abs_V_error"][-1]), float(np.degrees(res["max_abs_gamma_error"][-1]))
+    print(f"FMU (FMPy) max |V - V_r| = {fmu_V:.12g} m/s, Python {metrics['max_abs_V_error_mps']:.12g} m/s")
+    print(f"FMU (FMPy) max |gamma - gamma_r| = {fmu_gamma:.12g} deg, Python {metrics['max_abs_gamma_error_deg']:.12g} deg")
+    rel = max(abs(fmu_V / metrics["max_abs_V_error_mps"] - 1), abs(fmu_gamma / metrics["max_abs_gamma_error_deg"] - 1))
+    print(f"largest relative difference FMU vs Python: {rel:.3g}")
+    print(f"wrote {fmu_dir}")
 
 
 if __name__ == "__main__":
