@@ -212,15 +212,20 @@ def cmd_l1_check(args) -> int:
     return EXIT_OK if cond.holds else EXIT_CHECK_FAILED
 
 
-def cmd_export_c(args) -> int:
-    from hsv_casadi.export import export_c
-    report = export_c(args.out, params=parse_assignments(args.set), force=args.force)
+def _print_export_report(report, out) -> None:
+    """Exactly what an export did to its folder (written, removed, left alone)."""
     for f in report.written:
         print(f"wrote {f}")
     for f in report.removed:
         print(f"removed {f} (written by an earlier export, no longer part of it)")
     if report.kept:
-        print(f"left {len(report.kept)} other file(s) in {args.out} untouched")
+        print(f"left {len(report.kept)} other file(s) in {out} untouched")
+
+
+def cmd_export_c(args) -> int:
+    from hsv_casadi.export import export_c
+    report = export_c(args.out, params=parse_assignments(args.set), force=args.force)
+    _print_export_report(report, args.out)
     print(f"build: make -C {args.out}  (or cmake -S {args.out} -B {args.out}/build)")
     return 0
 
@@ -233,8 +238,7 @@ def cmd_export_fmu(args) -> int:
     from sims.scenarios import SCENARIOS, SimulationOptions
 
     scenario = SCENARIOS[args.scenario]
-    if not 0 <= args.seed < 2**32:
-        raise UsageError(f"--seed must be an integer in [0, 2**32 - 1], got {args.seed}")
+    check_seed(args.seed)
     if args.duration is not None:
         if not 0.001 <= args.duration <= 1e5:
             raise UsageError(f"--duration must be in [0.001, 1e5] s, got {args.duration:g}")
@@ -242,12 +246,7 @@ def cmd_export_fmu(args) -> int:
     options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=ControllerSettings(),
                                 params=parse_assignments(args.set), controller_kind=args.controller)
     report = export_fmus(args.out, scenario, options, force=args.force)
-    for f in report.written:
-        print(f"wrote {f}")
-    for f in report.removed:
-        print(f"removed {f} (written by an earlier export, no longer part of it)")
-    if report.kept:
-        print(f"left {len(report.kept)} other file(s) in {args.out} untouched")
+    _print_export_report(report, args.out)
     print(f"run: {fmpy_command(args.out, scenario)}")
     return 0
 
