@@ -41,6 +41,38 @@ def _parse_set(pairs: Sequence[str]) -> VehicleParams:
     return VehicleParams().replace(**changes)
 
 
+CONTROLLER_CHOICES = ("l1", "l1-scheduled", "baseline")
+START_CHOICES = ("nominal-trim", "uncertain-trim")
+
+
+def parse_timescale(text: Optional[str]) -> Optional[float]:
+    """``--uncertainty-timescale``: seconds in (0, 1e6], or ``constant`` (math.inf); None keeps the default."""
+    if text is None:
+        return None
+    if text.strip().lower() == "constant":
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0 < value <= 1e6):
+        raise CliError(f"--uncertainty-timescale: {text!r} is not valid; give seconds in (0, 1e6] or 'constant'")
+    return value
+
+
+def _add_run_flags(p: argparse.ArgumentParser) -> None:
+    """Flags shared by simulate and montecarlo: the controller, the start and the uncertainty's time scale."""
+    p.add_argument("--controller", choices=CONTROLLER_CHOICES, default="l1",
+                   help="l1: the paper's adaptive loops (default); l1-scheduled: the same loops with the flight-path "
+                        "gain scheduled with q_bar and gamma_r_dot feedforward (beyond the paper); baseline: "
+                        "fixed-gain PI, no adaptation")
+    p.add_argument("--start", choices=START_CHOICES, default="nominal-trim",
+                   help="nominal-trim: the nominal trim, as the paper (default); uncertain-trim: the uncertain "
+                        "plant trimmed at its t = 0 multipliers")
+    p.add_argument("--uncertainty-timescale", metavar="SECONDS|constant",
+                   help="integral time scale of the Table 1 process, s, or 'constant' (default 10)")
+
+
 def _add_vehicle_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
                    help="override a vehicle parameter (SI units) by its field name, e.g. --set nozzle_arm=20")
@@ -165,9 +197,13 @@ def cmd_simulate(args) -> int:
         scenario = dataclasses.replace(scenario, duration=args.duration)
     settings = ControllerSettings(dt=args.dt, norm=args.norm, velocity_reference=args.velocity_reference,
                                   adaptation_input=args.adaptation_input)
+    from sims.uncertainty import UncertaintySettings
+    timescale = parse_timescale(args.uncertainty_timescale)
+    uncertainty = UncertaintySettings() if timescale is None else UncertaintySettings(correlation_time=timescale)
     options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings, substeps=args.substeps,
                                 params=params, backend=args.backend, allocator=args.allocator,
-                                controller_kind=args.controller, uncertainty_corner=args.corner)
+                                controller_kind=args.controller, uncertainty_corner=args.corner, start=args.start,
+                                uncertainty=uncertainty)
     out = Path(args.out or f"results/{scenario.name}")
     print(f"hsv simulate: {scenario.name} ({scenario.description}), "
           f"{'nominal' if args.nominal else (f'corner {args.corner}' if args.corner is not None else f'seed {args.seed}')}"
@@ -310,8 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "random process (order of itertools.product over the bounds, first multiplier slowest)")
     p.add_argument("--allocator", choices=("closed-form", "qp"), default="closed-form",
                    help="closed-form: eq. (35), clipped (default); qp: constrained QP allocator")
-    p.add_argument("--controller", choices=("l1", "baseline"), default="l1",
-                   help="l1: the paper's adaptive loops (default); baseline: fixed-gain PI, no adaptation")
+    _add_run_flags(p)
     p.add_argument("--duration", type=float, help="simulated time, s (default: the scenario's 800 s)")
     p.add_argument("--dt", type=float, default=1e-3, help="controller period and integration step, s (default 1e-3)")
     p.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per controller period")

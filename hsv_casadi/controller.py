@@ -189,7 +189,7 @@ class LoopStep:
     k_g: float
 
 
-def loop_step(loop: LoopDesign, dt: float, norm: str = "truncated") -> LoopStep:
+def loop_step(loop: LoopDesign, dt: float, norm: str = "truncated", gain_input: bool = False) -> LoopStep:
     """Build one loop's sampled-data step (eqs. (14)-(16), (23)-(25) or (30)-(32)), once per arguments.
 
     Parameters
@@ -200,12 +200,15 @@ def loop_step(loop: LoopDesign, dt: float, norm: str = "truncated") -> LoopStep:
         Controller period, s.
     norm : str
         ``"truncated"`` (sup of |x| over [0, t]) or ``"instantaneous"`` (|x(t)|) for ||x_t||_Loo.
+    gain_input : bool
+        If True, ``command`` takes a second input ``gain_scale`` multiplying the feedback gain k
+        (a scheduled gain, :mod:`hsv_casadi.scheduled`); False (the paper's loops) keeps k constant.
     """
-    return _loop_step(loop, float(dt), norm)  # positional: lru_cache keys f(a) and f(a, default) apart
+    return _loop_step(loop, float(dt), norm, bool(gain_input))  # positional: lru_cache keys f(a), f(a, default) apart
 
 
 @lru_cache(maxsize=32)
-def _loop_step(loop: LoopDesign, dt: float, norm: str) -> LoopStep:
+def _loop_step(loop: LoopDesign, dt: float, norm: str, gain_input: bool = False) -> LoopStep:
     A_D, B_D, C_D, D_D = loop.filter_realization()
     if np.any(np.abs(D_D) > 0):
         raise ValueError(f"D(s) of the {loop.name} loop must be strictly proper")
@@ -221,7 +224,12 @@ def _loop_step(loop: LoopDesign, dt: float, norm: str) -> LoopStep:
     u_applied = ca.SX.sym("u_applied")
     s = layout.split(s_sym)
     u = -loop.feedback_gain * ca.mtimes(Cd_D, s["z"])  # (16)/(25)/(32); D strictly proper: no algebraic loop
-    command = ca.Function(f"l1_{loop.name}_command", [s_sym], [u], ["s"], ["u"])
+    if gain_input:
+        gain_scale = ca.SX.sym("gain_scale")
+        command = ca.Function(f"l1_{loop.name}_scheduled_command", [s_sym, gain_scale], [gain_scale * u],
+                              ["s", "gain_scale"], ["u"])
+    else:
+        command = ca.Function(f"l1_{loop.name}_command", [s_sym], [u], ["s"], ["u"])
     xnorm = ca.mmax(ca.fabs(xm))
     nrm = ca.fmax(s["norm"], xnorm) if norm == "truncated" else xnorm
     y = -ca.mtimes((s["x_hat"] - xm).T, Pb)  # -x_tilde^T P b of (15)/(24)/(31)

@@ -125,6 +125,10 @@ class CampaignSpec:
     duration: Optional[float] = None
     backend: str = "compiled"
     vehicle: tuple = ()
+    # issue 10 (l1-scheduled): sims.scenarios.SimulationOptions.start and the Table 1 time scale, s
+    # (None: UncertaintySettings' default; math.inf: constant).  Port these marked lines with the split.
+    start: str = "nominal-trim"
+    uncertainty_timescale: Optional[float] = None
 
     def __post_init__(self) -> None:
         from .scenarios import SCENARIOS
@@ -186,7 +190,10 @@ class CampaignSpec:
         try:
             params = VehicleParams().replace(**dict(self.vehicle))
             common = dict(allocator=self.allocator, controller_kind=self.controller_kind, backend=self.backend,
-                          params=params)
+                          params=params, start=self.start)  # issue 10
+            if self.uncertainty_timescale is not None:  # issue 10
+                from .uncertainty import UncertaintySettings
+                common["uncertainty"] = UncertaintySettings(correlation_time=float(self.uncertainty_timescale))
             if kind == "corner":
                 # seed 1 is hsv simulate's default; a corner replaces the random realization altogether.
                 return SimulationOptions(seed=1, uncertainty_corner=int(number), **common)
@@ -204,6 +211,11 @@ class CampaignSpec:
             words += ["--duration", repr(self.duration)]
         if self.backend != "compiled":
             words += ["--backend", self.backend]
+        if self.start != "nominal-trim":  # issue 10
+            words += ["--start", self.start]
+        if self.uncertainty_timescale is not None:  # issue 10
+            ts = self.uncertainty_timescale
+            words += ["--uncertainty-timescale", "constant" if ts == math.inf else repr(ts)]
         for name, value in self.vehicle:
             words += ["--set", f"{name}={value!r}"]
         return " ".join(shlex.quote(w) for w in words)
@@ -1111,6 +1123,12 @@ def format_summary(campaign: Campaign, max_failing: int = 20) -> str:
     return "\n".join(lines)
 
 
+def _parse_timescale(text):
+    """issue 10: ``--uncertainty-timescale`` as seconds, math.inf or None (checked like hsv simulate)."""
+    from hsv_casadi.cli import parse_timescale
+    return parse_timescale(text)
+
+
 def _parse_vehicle(pairs) -> tuple:
     """``--set`` pairs as sorted (name, value) overrides, checked like ``hsv simulate --set``."""
     from hsv_casadi.cli import _parse_set  # one parser for every command (validates names and values)
@@ -1139,7 +1157,8 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="base seed S: realization i uses seed S+i (default 1)")
     p.add_argument("--corners", action="store_true", help="also run the 32 constant corners of the Table 1 box")
     p.add_argument("--allocator", choices=("closed-form", "qp"), default="closed-form", help="allocator (default closed-form)")
-    p.add_argument("--controller", choices=("l1", "baseline"), default="l1", help="controller (default l1)")
+    from hsv_casadi.cli import _add_run_flags  # issue 10: --controller, --start, --uncertainty-timescale
+    _add_run_flags(p)
     p.add_argument("--workers", type=int, help="local worker processes (default: CPU count; 1 = in-process)")
     p.add_argument("--executor", choices=("local", "dask"), default="local",
                    help="local process pool (default) or an existing dask.distributed cluster")
@@ -1176,7 +1195,8 @@ def cmd_montecarlo(args) -> int:
         th = {"max_abs_gamma_error_deg": args.max_gamma_error_deg, "max_abs_V_error_mps": args.max_V_error_mps}
         spec = CampaignSpec(scenario=args.scenario, runs=args.runs, seed=args.seed, corners=args.corners,
                             allocator=args.allocator, controller_kind=args.controller, duration=args.duration,
-                            backend=args.backend, vehicle=_parse_vehicle(args.set))
+                            backend=args.backend, vehicle=_parse_vehicle(args.set),
+                            start=args.start, uncertainty_timescale=_parse_timescale(args.uncertainty_timescale))  # issue 10
         out = Path(args.out or f"results/montecarlo-{spec.scenario}")
         _check_executor(args.executor, args.workers, args.scheduler)
         if not args.quiet:

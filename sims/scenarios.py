@@ -85,6 +85,10 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+CONTROLLER_KINDS = ("l1", "l1-scheduled", "baseline")
+START_KINDS = ("nominal-trim", "uncertain-trim")
+
+
 @dataclass(frozen=True)
 class SimulationOptions:
     """How to run a scenario."""
@@ -97,16 +101,23 @@ class SimulationOptions:
     chunk: int = 5000
     backend: str = "compiled"  # generated C; "vm" runs the same Functions in CasADi's virtual machine
     allocator: str = "closed-form"  # "closed-form" (eq. (35), clipped) or "qp" (constrained, allocation/qp.py)
-    controller_kind: str = "l1"  # "l1" (the paper's) or "baseline" (fixed-gain PI, no adaptation)
+    controller_kind: str = "l1"  # "l1" (the paper's), "l1-scheduled" (hsv_casadi/scheduled.py) or "baseline"
     uncertainty_corner: Optional[int] = None  # 0..31: constant Table 1 corner instead of the random process
+    # "nominal-trim" (default: the paper's initial condition, today's results) or "uncertain-trim": the
+    # uncertain plant starts trimmed at its t = 0 multipliers (docs/FIDELITY.md)
+    start: str = "nominal-trim"
+    schedule: Optional[object] = None  # hsv_casadi.scheduled.ScheduleSettings for l1-scheduled (None: default)
 
     def __post_init__(self) -> None:
         if self.backend not in ("compiled", "vm"):
             raise InputRangeError(f"backend must be 'compiled' or 'vm', got {self.backend!r}")
         if self.allocator not in ("closed-form", "qp"):
             raise InputRangeError(f"allocator must be 'closed-form' or 'qp', got {self.allocator!r}")
-        if self.controller_kind not in ("l1", "baseline"):
-            raise InputRangeError(f"controller_kind must be 'l1' or 'baseline', got {self.controller_kind!r}")
+        if self.controller_kind not in CONTROLLER_KINDS:
+            raise InputRangeError(f"controller_kind must be one of {', '.join(CONTROLLER_KINDS)}, "
+                                  f"got {self.controller_kind!r}")
+        if self.start not in START_KINDS:
+            raise InputRangeError(f"start must be one of {', '.join(START_KINDS)}, got {self.start!r}")
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 100):
             raise InputRangeError(f"substeps must be an integer in [1, 100], got {self.substeps!r}")
         if not (isinstance(self.chunk, int) and self.chunk >= 1):
@@ -141,6 +152,7 @@ class ScenarioResult:
                 "norm": self.options.controller.norm,
                 "velocity_reference": self.options.controller.velocity_reference,
                 "uncertainty_correlation_time_s": self.options.uncertainty.correlation_time,
+                **({"start": self.options.start} if self.options.start != "nominal-trim" else {}),
                 "runs": self.metrics}
 
 
@@ -158,6 +170,9 @@ def controller_for(point, options: SimulationOptions):
     if options.controller_kind == "baseline":
         from hsv_casadi.baseline import build_baseline
         return build_baseline(point.x, point.u, settings, params=options.params, aero=options.aero)
+    if options.controller_kind == "l1-scheduled":
+        from hsv_casadi.scheduled import ScheduleSettings, build_scheduled_controller
+        return build_scheduled_controller(settings, options.params, options.aero, options.schedule or ScheduleSettings())
     return build_controller(settings, options.params, options.aero)
 
 
@@ -193,8 +208,11 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
     t_u, p_u = uncertainty_realization(scenario.duration, options)
     ref = scenario.reference
     runs, metrics = [], []
+    # uncertain-trim: the plant is trimmed at its own t = 0 multipliers (a cruising vehicle is trimmed).
+    p_start = p_u[0] if options.start == "uncertain-trim" else None
     for i, schedule in enumerate(scenario.runs):
-        point = trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, params=options.params, aero=options.aero)
+        point = trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, uncertainty=p_start,
+                     params=options.params, aero=options.aero)
         ctrl = controller_for(point, options)
         X0 = np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)])
 
@@ -258,7 +276,39 @@ def run_metrics(run: RunResult, schedule: KappaSchedule, scenario: Scenario, opt
         "saturated_elevator_time_s": run.saturation_counts["sat_elevator"] * options.controller.dt,
         "saturated_nozzle_time_s": run.saturation_counts["sat_nozzle"] * options.controller.dt,
         "allocator": options.allocator,
+        **paper_readings(run, scenario),
         "samples": run.steps, "wall_time_s": run.wall_time_s,
+    }
+
+
+AFTER_TRANSIENT_WINDOW = 100.0  # s, "after transients": the last 100 s of each constant-command segment
+
+
+def paper_readings(run: RunResult, scenario: Scenario) -> dict:
+    """The other readings of the paper's "within 3.5 % of the magnitude of the reference" (docs/FIDELITY.md).
+
+    From the recorded (``log_interval``, 20 Hz) histories: the peak error over the peak |gamma_r|; the
+    RMS error over the RMS of gamma_r; and the peak error in the last 100 s of each segment between
+    gamma command steps (and the end of the run), over the largest step.  The peak-over-largest-step
+    reading stays ``gamma_error_pct_of_step`` (every controller step).
+    """
+    t, err, gr = (np.asarray(run.history[k], float) for k in ("t", "gamma_error", "gamma_r"))
+    ok = np.isfinite(err)
+    t, err, gr = t[ok], err[ok], gr[ok]
+    ref = scenario.reference
+    largest = max(abs(x) for x in ref.gamma_step_sizes)
+    peak_ref = float(np.max(np.abs(gr))) if gr.size else math.nan
+    rms_ref = float(np.sqrt(np.mean(gr**2))) if gr.size else math.nan
+    edges = [0.0] + [x for x in ref.gamma_step_times if 0 < x < scenario.duration] + [scenario.duration]
+    after = [np.abs(err[(t >= max(a, b - AFTER_TRANSIENT_WINDOW)) & (t <= b)]) for a, b in zip(edges, edges[1:])]
+    after_max = max((float(a.max()) for a in after if a.size), default=math.nan)
+    max_err = float(np.max(np.abs(err))) if err.size else math.nan
+    rms_err = float(np.sqrt(np.mean(err**2))) if err.size else math.nan
+    return {
+        "gamma_error_pct_of_peak_reference": 100.0 * max_err / peak_ref if peak_ref > 0 else math.nan,
+        "gamma_error_rms_pct_of_reference_rms": 100.0 * rms_err / rms_ref if rms_ref > 0 else math.nan,
+        "after_transients_max_abs_gamma_error_deg": math.degrees(after_max),
+        "after_transients_gamma_error_pct_of_step": 100.0 * after_max / largest,
     }
 
 

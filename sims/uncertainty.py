@@ -49,7 +49,9 @@ class UncertaintySettings:
     mean: float = _f(1.0, "-", "eq. (42): multiplicative uncertainties with unity nominal values")
     correlation_time: float = _f(10.0, "s", "assumption (paper: only 'time-varying'): integral time scale of "
                                              "the process; slower than the pitch loop (~1 s), faster than the "
-                                             "~100 s reference maneuvers, so the multipliers wander within every maneuver")
+                                             "~100 s reference maneuvers, so the multipliers wander within every maneuver; "
+                                             "math.inf ('constant'): each multiplier holds the value the process of "
+                                             "the same seed starts at")
 
     def __post_init__(self) -> None:
         try:
@@ -59,8 +61,10 @@ class UncertaintySettings:
         if len(b) != NP:
             raise InputRangeError(f"bounds must have {NP} pairs, one per {', '.join(UNCERTAINTY_NAMES)}; got {len(b)}")
         for name, v, lo in (("n_sigma", self.n_sigma, 0.0), ("correlation_time", self.correlation_time, 0.0)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > lo):
-                raise InputRangeError(f"{name} must be a finite number > 0, got {v!r}")
+            infinite_ok = name == "correlation_time" and v == math.inf  # a constant realization
+            if not (isinstance(v, (int, float)) and (math.isfinite(v) or infinite_ok) and v > lo):
+                extra = " or inf (constant)" if name == "correlation_time" else ""
+                raise InputRangeError(f"{name} must be a finite number > 0{extra}, got {v!r}")
         if not (isinstance(self.mean, (int, float)) and math.isfinite(self.mean)):
             raise InputRangeError(f"mean must be finite, got {self.mean!r}")
         for name, (lo, hi) in zip(UNCERTAINTY_NAMES, b):
@@ -113,6 +117,12 @@ def sample_uncertainty(duration: float, dt: float, seed, settings: UncertaintySe
     n = t.size
     rng = np.random.default_rng(seed)
     w = rng.standard_normal((n, 2, NP))
+    if settings.correlation_time == math.inf:
+        # The stationary start does not depend on tau (unit variance, fixed state correlation), so a
+        # constant realization holds exactly the t = 0 values of every finite-tau process of this seed.
+        _, _, L0 = _second_order_matrices(float(dt), 10.0)
+        x2 = np.einsum("ij,jn->in", L0, w[0])[1]
+        return t, np.clip(settings.mean + np.tile(x2, (n, 1)) * settings.sigma, settings.lower, settings.upper)
     Ad, L, L0 = _second_order_matrices(float(dt), settings.correlation_time)
     e = np.einsum("ij,kjn->kin", L, w)  # exact process noise, covariance L L^T per step
     e[0] = np.einsum("ij,jn->in", L0, w[0])  # stationary start

@@ -1,0 +1,226 @@
+"""A scheduled L1 design beyond the paper: the paper's three loops, the flight-path gain scheduled with q_bar.
+
+Why (docs/FIDELITY.md, "Beyond the paper: l1-scheduled"): the flight-path loop's real input gain,
+omega_gamma = (d gamma_dot / d alpha) / b_gamma = Z_alpha / b_gamma, is almost exactly proportional
+to q_bar / V (Z_alpha V / q_bar varies by < 3 % over the trimmable envelope).  On the paper's
++0.8 deg segment q_bar falls from 132 to 18 kPa, omega_gamma by ~7.7x, and with it the loop's
+effective bandwidth C_gamma(s) = k omega D F / (1 + k omega D F).  Two changes restore it:
+
+* **gain schedule**: k_gamma(V, q_bar) = k_gamma omega_gamma(V0, q_bar0) / omega_gamma(V, q_bar), so that
+  k omega stays at its design value; omega_gamma(V, q_bar) = g(q_bar) q_bar / V with g a B-spline in
+  log q_bar through g = Z_alpha V / q_bar of a grid of nominal trims (the project's trim and exact
+  Jacobian), computed once and evaluated inside the step (it code-generates as plain expressions);
+* **reference-rate feedforward**: the flight-path loop's reference is r = gamma_r + gamma_r_dot / |A_m,gamma|,
+  which makes the reference filter's output (38)-(41) an exact trajectory of the loop's desired
+  dynamics gamma_dot = A_m (gamma - r) (k_g b = -A_m); the paper's r = gamma_r lags it by 1/0.24 s
+  and sets a 4.8 % floor on the peak error.
+
+Everything else (predictors, adaptation laws, projection bounds, D(s), the pitch and velocity loops,
+the allocation) is the paper's, as in :mod:`hsv_casadi.controller`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from .controller import (Controller, ControllerSettings, _l1_init_function, actuate, assemble, front_end,
+                         loop_step)
+from .errors import InputRangeError, TrimInfeasibleError
+from .linearize import jacobian_function
+from .model import air_density, vehicle_model
+from .params import AeroCoefficients, VehicleParams
+from .params import sourced as _f
+
+DESIGN_V = 4590.28  # m/s, the paper's trim (Section 4.1): where the schedule equals the paper's gain
+DESIGN_H = 33528.0  # m
+
+
+@dataclass(frozen=True)
+class ScheduleSettings:
+    """How the flight-path schedule is built, and which parts of the design are on (for the ablations)."""
+
+    schedule_speed: float = _f(4840.0, "m/s", "design choice: middle of the paper-case2 speeds (4590 -> 5090 m/s); "
+                               "g = Z_alpha V / q_bar changes < 1.5 % over that range")
+    h_min: float = _f(24000.0, "m", "lowest grid altitude (q_bar ~ 460 kPa at the schedule speed)")
+    h_step: float = _f(1000.0, "m", "grid spacing in altitude; the grid stops at the last trimmable altitude")
+    h_max: float = _f(60000.0, "m", "highest altitude tried (the throttle limit ends the grid near 48 km)")
+    gain_schedule: bool = _f(True, "-", "schedule k_gamma with omega_gamma(V0, q_bar0) / omega_gamma(V, q_bar)")
+    gamma_feedforward: bool = _f(True, "-", "r = gamma_r + gamma_r_dot / |A_m,gamma| in the flight-path loop")
+    gain_factor: float = _f(1.0, "-", "k_gamma at the design trim over the paper's k_gamma = 12")
+    max_gain_scale: float = _f(20.0, "-", "upper clip of the gain scale (reached only below q_bar ~ 7 kPa)")
+
+    def __post_init__(self) -> None:
+        for name in ("schedule_speed", "h_step", "max_gain_scale", "gain_factor"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputRangeError(f"ScheduleSettings.{name} must be a finite number > 0, got {v!r}")
+        if not 0 <= self.h_min < self.h_max:
+            raise InputRangeError(f"ScheduleSettings needs 0 <= h_min < h_max, got [{self.h_min:g}, {self.h_max:g}] m")
+
+
+@dataclass(frozen=True, eq=False)
+class FlightPathSchedule:
+    """The grid of trims behind the schedule and its Functions (built once per vehicle and settings).
+
+    Attributes
+    ----------
+    h, qbar, alpha, Z_alpha, g : ndarray
+        Grid altitude (m), dynamic pressure (Pa), trim alpha (rad), Z_alpha = d gamma_dot / d alpha (1/s)
+        and g = Z_alpha V / q_bar (m/(s Pa) x s... i.e. 1/(Pa s) x m/s), ordered by increasing q_bar.
+    omega : casadi.Function
+        ``(V, qbar) -> omega_gamma``: real input gain of the flight-path loop, Z_alpha / b_gamma.
+    gain_scale : casadi.Function
+        ``(V, qbar) -> k_gamma(V, q_bar) / k_gamma``, 1 at the design trim, clipped to [1 / max, max].
+    omega_design : float
+        omega_gamma at the paper's trim (V = 4590.28 m/s, h = 33528 m).
+    """
+
+    settings: ScheduleSettings
+    V: float
+    h: np.ndarray
+    qbar: np.ndarray
+    alpha: np.ndarray
+    Z_alpha: np.ndarray
+    g: np.ndarray
+    omega: ca.Function
+    gain_scale: ca.Function
+    omega_design: float
+
+    @property
+    def qbar_range(self) -> tuple:
+        return float(self.qbar[0]), float(self.qbar[-1])
+
+
+def flight_path_schedule(settings: ScheduleSettings = ScheduleSettings(), params: VehicleParams = VehicleParams(),
+                         aero: AeroCoefficients = AeroCoefficients(), b_gamma: float = 0.03) -> FlightPathSchedule:
+    """The q_bar schedule of the flight-path loop from a grid of nominal level trims (cached).
+
+    Parameters
+    ----------
+    settings : ScheduleSettings
+        Grid speed and altitudes.
+    params, aero :
+        Nominal vehicle.
+    b_gamma : float
+        Input matrix b_gamma of eq. (21) (0.03).
+    """
+    return _flight_path_schedule(settings, params, aero, float(b_gamma))
+
+
+@lru_cache(maxsize=8)
+def _flight_path_schedule(settings: ScheduleSettings, params: VehicleParams, aero: AeroCoefficients,
+                          b_gamma: float) -> FlightPathSchedule:
+    from trim import trim
+
+    jac = jacobian_function(vehicle_model(params, aero))
+    V = float(settings.schedule_speed)
+    rows = []
+    for h in np.arange(settings.h_min, settings.h_max + 0.5 * settings.h_step, settings.h_step):
+        try:
+            p = trim(V, float(h), 0.0, 0.0, params=params, aero=aero)
+        except TrimInfeasibleError:
+            break  # the throttle limit: nothing above is trimmable either
+        A = np.array(jac(p.x, p.u, np.ones(5))[0])
+        rows.append((float(h), p.dynamic_pressure, p.alpha, A[3, 2]))
+    if len(rows) < 4:
+        raise InputRangeError(f"only {len(rows)} trimmable grid points at V = {V:g} m/s from h = {settings.h_min:g} m; "
+                              "the schedule needs >= 4")
+    h, qbar, alpha, Za = (np.array(c)[::-1] for c in zip(*rows))  # increasing q_bar
+    g = Za * V / qbar
+    log_q = np.log(qbar)
+    spline = ca.interpolant("flight_path_g", "bspline", [log_q], g)
+    Vs, qs = ca.SX.sym("V"), ca.SX.sym("qbar")
+    # Beyond the grid the spline would fall to 0: hold g at its end values instead (g changes < 3 % anyway).
+    lq = ca.fmin(ca.fmax(ca.log(ca.fmax(qs, 1.0)), float(log_q[0])), float(log_q[-1]))
+    omega_expr = spline(lq) * qs / Vs / b_gamma
+    omega = ca.Function("flight_path_omega", [Vs, qs], [omega_expr], ["V", "qbar"], ["omega"])
+    q0 = 0.5 * float(air_density(DESIGN_H, params)) * DESIGN_V**2
+    omega_design = float(omega(DESIGN_V, q0))
+    clip = float(settings.max_gain_scale)
+    scale = ca.fmin(ca.fmax(omega_design / ca.fmax(omega_expr, 1e-9), 1.0 / clip), clip)
+    gain_scale = ca.Function("flight_path_gain_scale", [Vs, qs], [scale], ["V", "qbar"], ["gain_scale"])
+    return FlightPathSchedule(settings, V, h, qbar, alpha, Za, g, omega, gain_scale, omega_design)
+
+
+def build_scheduled_controller(settings: ControllerSettings = ControllerSettings(),
+                               params: VehicleParams = VehicleParams(), aero: AeroCoefficients = AeroCoefficients(),
+                               schedule: ScheduleSettings = ScheduleSettings()) -> Controller:
+    """The ``l1-scheduled`` controller: same step signature and state layout as the paper's.
+
+    Parameters
+    ----------
+    settings : ControllerSettings
+        Period, norm, eq. (32) options, allocator and the three loop designs (the paper's).
+    params, aero :
+        Nominal vehicle (allocation model and schedule trims).
+    schedule : ScheduleSettings
+        Grid and the parts switched on.
+    """
+    return _build_scheduled(settings, params, aero, schedule)
+
+
+@lru_cache(maxsize=16)
+def _build_scheduled(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients,
+                     schedule: ScheduleSettings) -> Controller:
+    dt = settings.dt
+    sched = flight_path_schedule(schedule, params, aero, settings.flight_path.b[0])
+    loops = {"velocity": loop_step(settings.velocity, dt, settings.norm),
+             "flight_path": loop_step(settings.flight_path, dt, settings.norm, gain_input=True),
+             "pitch": loop_step(settings.pitch, dt, settings.norm)}
+    fe, layout = front_end(dt, [(name, ls.step.size1_in(0)) for name, ls in loops.items()], settings.allocator)
+    s, x = fe.parts, fe.x
+    V, h, alpha, gamma, q = x[0], x[1], x[2], x[3], x[4]
+    qbar = 0.5 * air_density(h, params) * V**2  # the allocation's measured q_bar (nominal density model)
+    k_scale = (sched.gain_scale(V, qbar) if schedule.gain_schedule else 1.0) * schedule.gain_factor
+    A_m_gamma = settings.flight_path.A_m[0][0]
+    r_gamma = fe.gamma_r + (fe.gamma_r_dot / abs(A_m_gamma) if schedule.gamma_feedforward else 0.0)
+    beta_c_raw = loops["velocity"].command(s["velocity"])
+    theta_c = loops["flight_path"].command(s["flight_path"], k_scale)
+    delta_M_c = loops["pitch"].command(s["pitch"])
+    act = actuate(fe, beta_c_raw, delta_M_c, settings, params, aero)
+    v_ref = 0.0 if settings.velocity_reference == "error" else fe.V_r
+    applied = settings.adaptation_input == "applied"
+    nxt = {}
+    nxt["velocity"], _ = loops["velocity"].step(s["velocity"], V - fe.V_r, v_ref,
+                                                act["beta_c"] if applied else beta_c_raw)
+    nxt["flight_path"], _ = loops["flight_path"].step(s["flight_path"], gamma, r_gamma, theta_c)
+    nxt["pitch"], _ = loops["pitch"].step(s["pitch"], ca.vertcat(alpha + gamma, q), theta_c,
+                                          act["allocated"] / params.pitch_inertia if applied else delta_M_c)
+    estimates = []
+    for name in ("pitch", "flight_path", "velocity"):
+        sl = loops[name].layout
+        estimates += [nxt[name][sl[k]] for k in ("omega", "chi", "sigma")]
+    step = assemble(fe, layout, nxt, act, beta_c_raw, theta_c, delta_M_c, estimates, "l1_scheduled_controller_step")
+    flat = dict(layout.slices)
+    for name, ls in loops.items():
+        base = layout.slices[name].start
+        for k, sl in ls.layout.items():
+            flat[f"{name}.{k}"] = slice(base + sl.start, base + sl.stop)
+    ctrl = Controller(settings, params, aero, step, flat, loops, kind="l1-scheduled")
+    object.__setattr__(ctrl, "init", _scheduled_init(ctrl, sched, schedule))
+    object.__setattr__(ctrl, "schedule", sched)
+    return ctrl
+
+
+def _scheduled_init(ctrl: Controller, sched: FlightPathSchedule, schedule: ScheduleSettings) -> ca.Function:
+    """The paper controller's init with the flight-path D(s) state rescaled for the scheduled gain at x0."""
+    base = _l1_init_function(ctrl)
+    x0, u0 = ca.SX.sym("x0", 7), ca.SX.sym("u0", 3)
+    kappa0, V0, gamma0 = ca.SX.sym("kappa0"), ca.SX.sym("V0"), ca.SX.sym("gamma0")
+    c0 = base(x0, u0, kappa0, V0, gamma0)
+    qbar = 0.5 * air_density(x0[1], ctrl.params) * x0[0]**2
+    k_scale = (sched.gain_scale(x0[0], qbar) if schedule.gain_schedule else 1.0) * schedule.gain_factor
+    z = ctrl.layout["flight_path.z"]
+    c0 = ca.vertcat(c0[:z.start], c0[z] / k_scale, c0[z.stop:])  # first theta_c = the trim theta
+    return ca.Function("l1_scheduled_controller_init", [x0, u0, kappa0, V0, gamma0], [c0],
+                       ["x0", "u0", "kappa0", "V0", "gamma0"], ["c0"])
+
+
+def ablation(gain_schedule: bool, gamma_feedforward: bool) -> ScheduleSettings:
+    """Schedule settings with only the named parts on (for the measured effect of each part)."""
+    return dataclasses.replace(ScheduleSettings(), gain_schedule=gain_schedule, gamma_feedforward=gamma_feedforward)
