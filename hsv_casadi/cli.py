@@ -234,7 +234,30 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_l1_check_scheduled(args) -> int:
+    from .scheduled_check import scheduled_check, summarize
+    for lo, hi, name in ((args.V_min, args.V_max, "V"), (args.h_min, args.h_max, "h")):
+        if not (0 < lo <= hi):
+            raise CliError(f"--{name}-min/--{name}-max: need 0 < min <= max, got [{lo:g}, {hi:g}]")
+    speeds = np.arange(args.V_min, args.V_max + 1e-6, 250.0)
+    altitudes = np.arange(args.h_min, args.h_max + 1e-6, 2000.0)
+    summary = summarize(scheduled_check(speeds=speeds, altitudes=altitudes))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"l1-scheduled: condition (18) and projection bounds at {summary['points']} trims "
+              f"(V {args.V_min:g}-{args.V_max:g} m/s, h {args.h_min:g}-{args.h_max:g} m, both eps_CL extremes)")
+        for name, c in sorted(summary["checks"].items(), key=lambda kv: kv[1]["margin"]):
+            print(f"  {'ok  ' if c['margin'] > 0 else 'FAIL'} {name:<58} smallest margin {c['margin']:+.3f} "
+                  f"(value {c['value']:.4g}, {c['limit']}) at V = {c['V_mps']:.0f} m/s, h = {c['h_m']:.0f} m, "
+                  f"q_bar = {c['qbar_Pa'] / 1e3:.1f} kPa")
+        print(f"  smallest margin: {summary['smallest']} -> {'holds' if summary['passed'] else 'FAILS'}")
+    return 0 if summary["passed"] else 1
+
+
 def cmd_l1_check(args) -> int:
+    if args.controller == "l1-scheduled":
+        return cmd_l1_check_scheduled(args)
     from hsv_casadi import l1
     from hsv_casadi.controller import pitch_loop
 
@@ -391,6 +414,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("l1-check", help="check the L1-norm condition (18) of the pitch loop")
     p.add_argument("--L-chi", type=float, help="L_chi to check (default: the chi_hat projection bound)")
+    p.add_argument("--controller", choices=("l1", "l1-scheduled"), default="l1",
+                   help="l1: the pitch loop's (18) (default); l1-scheduled: (18) of the pitch and flight-path loops "
+                        "and the projection bounds at every trim of a V-h grid; exit 1 if any fails")
+    p.add_argument("--V-min", type=float, default=4500.0, help="l1-scheduled grid, m/s (default 4500)")
+    p.add_argument("--V-max", type=float, default=5250.0, help="l1-scheduled grid, m/s (default 5250)")
+    p.add_argument("--h-min", type=float, default=28000.0, help="l1-scheduled grid, m (default 28000)")
+    p.add_argument("--h-max", type=float, default=60000.0, help="l1-scheduled grid, m (default 60000; the "
+                   "throttle limit ends each column)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)
 

@@ -1,0 +1,138 @@
+"""``hsv l1-check --controller l1-scheduled``: condition (18) and the projection bounds over the trimmable envelope.
+
+At every nominal level trim of a V-h grid (the envelope the schedule serves), and for the Table 1
+extremes of the lift slope (which sets the flight-path loop's real input gain):
+
+* pitch loop, (18): ||G_theta||_L1 L_chi,theta < 1 with L_chi the chi_hat projection bound (the pitch
+  loop is not scheduled, so this is the paper's number at every point);
+* flight-path loop, the same condition for its own loop: G_gamma = H_gamma (1 - C_gamma) with
+  H_gamma = b / (s - A_m,gamma) and C_gamma = k omega F_theta D / (1 + k omega F_theta D), where k is the
+  scheduled gain at the point, omega the real input gain Z_alpha / b (times eps_CL) and F_theta (22)
+  the pitch loop's desired dynamics; C_gamma must also be stable;
+* projection bounds: the real input gains of the flight-path and velocity loops lie inside the
+  omega_hat bounds, and the controller's initial estimates at the trim (omega_hat, sigma_hat of
+  every loop) inside theirs.
+
+Margins: 1 - product for (18); for a bound, the distance of the value to the nearer end over the
+bound's width (negative: outside).  The check fails (exit 1) if any margin is <= 0.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import l1
+from .controller import ControllerSettings
+from .errors import InputRangeError, TrimInfeasibleError
+from .linearize import jacobian_function
+from .model import air_density, vehicle_model
+from .params import UNCERTAINTY_BOUNDS, AeroCoefficients, VehicleParams
+from .scheduled import ScheduleSettings, build_scheduled_controller
+
+# The envelope paper-case2 flies (4590 -> 5090 m/s, 33.5 -> ~50 km) with a margin; hsv l1-check widens it on request.
+CHECK_SPEEDS = tuple(np.arange(4500.0, 5250.1, 250.0))  # m/s
+CHECK_ALTITUDES = tuple(np.arange(28000.0, 60000.1, 2000.0))  # m; the throttle limit ends each column
+
+
+@dataclass(frozen=True)
+class CheckRow:
+    """One check at one trim: ``margin`` > 0 passes."""
+
+    name: str
+    V: float
+    h: float
+    qbar: float
+    value: float
+    limit: str
+    margin: float
+
+
+def _bound_margin(value: float, lo: float, hi: float) -> float:
+    return min(value - lo, hi - value) / (hi - lo)
+
+
+def _gamma_condition(k: float, omega: float, design, pitch) -> float:
+    """||G_gamma||_L1 for loop gain k omega (raises InputRangeError if C_gamma is unstable)."""
+    A_p = np.array(pitch.A_m)
+    F_num, F_den = [-A_p[1, 0]], [1.0, -A_p[1, 1], -A_p[1, 0]]  # eq. (22)
+    Cn, Cd = l1.C_filter(k * omega, np.array(design.D_num), np.array(design.D_den), F_num=F_num, F_den=F_den)
+    num = design.b[0] * np.polysub(Cd, Cn)
+    den = np.polymul([1.0, -design.A_m[0][0]], Cd)
+    return l1.l1_norm(*l1.tf_to_minimal_ss(num, den))
+
+
+def scheduled_check(settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
+                    aero: AeroCoefficients = AeroCoefficients(), schedule: ScheduleSettings = ScheduleSettings(),
+                    speeds=CHECK_SPEEDS, altitudes=CHECK_ALTITUDES) -> list:
+    """All :class:`CheckRow` over the trimmable part of ``speeds`` x ``altitudes``.
+
+    Parameters
+    ----------
+    settings, params, aero, schedule :
+        The l1-scheduled controller checked.
+    speeds, altitudes : sequence of float
+        Grid, m/s and m; each speed's column stops at its first untrimmable altitude.
+    """
+    from trim import trim
+
+    ctrl = build_scheduled_controller(settings, params, aero, schedule)
+    sched = ctrl.schedule
+    jac = jacobian_function(vehicle_model(params, aero))
+    fp, vel, pitch = settings.flight_path, settings.velocity, settings.pitch
+    A_p = np.array(pitch.A_m)
+    pitch_g = l1.l1_condition(e1=A_p[1, 0], e2=A_p[1, 1], k=pitch.feedback_gain, omega_c=l1.OMEGA_C_THETA).g_norm
+    L_theta, L_gamma = max(map(abs, pitch.bounds.chi)), max(map(abs, fp.bounds.chi))
+    eps_lift = UNCERTAINTY_BOUNDS[0]
+    rows = []
+    for V in speeds:
+        for h in altitudes:
+            try:
+                p = trim(float(V), float(h), 0.0, 0.0, params=params, aero=aero)
+            except TrimInfeasibleError:
+                break
+            qbar = 0.5 * float(air_density(h, params)) * V**2
+            A = np.array(jac(p.x, p.u, np.ones(5))[0])
+            k_scale = float(sched.gain_scale(V, qbar)) if schedule.gain_schedule else 1.0
+            k = fp.feedback_gain * k_scale * schedule.gain_factor
+            at = dict(V=float(V), h=float(h), qbar=qbar)
+            rows.append(CheckRow("pitch (18): ||G_theta|| L_chi", **at, value=pitch_g * L_theta, limit="< 1",
+                                 margin=1.0 - pitch_g * L_theta))
+            for eps in eps_lift:
+                omega = eps * A[3, 2] / fp.b[0]
+                try:
+                    prod = _gamma_condition(k, omega, fp, pitch) * L_gamma
+                except InputRangeError:
+                    prod = math.inf  # C_gamma unstable
+                rows.append(CheckRow(f"flight path (18) at eps_CL = {eps:g}: ||G_gamma|| L_chi", **at, value=prod,
+                                     limit="< 1", margin=1.0 - prod))
+                rows.append(CheckRow(f"flight path omega at eps_CL = {eps:g} in omega_hat bounds", **at, value=omega,
+                                     limit=f"[{fp.bounds.omega[0]:g}, {fp.bounds.omega[1]:g}]",
+                                     margin=_bound_margin(omega, *fp.bounds.omega)))
+            omega_V = A[0, 5] / vel.b[0]
+            rows.append(CheckRow("velocity omega in omega_hat bounds", **at, value=omega_V,
+                                 limit=f"[{vel.bounds.omega[0]:g}, {vel.bounds.omega[1]:g}]",
+                                 margin=_bound_margin(omega_V, *vel.bounds.omega)))
+            c0 = np.asarray(ctrl.init(p.x, p.u, 0.0, V, 0.0)).ravel()
+            for name, design in (("pitch", pitch), ("flight_path", fp), ("velocity", vel)):
+                for label in ("omega", "sigma"):
+                    value = float(c0[ctrl.layout[f"{name}.{label}"]][0])
+                    lo, hi = getattr(design.bounds, label)
+                    rows.append(CheckRow(f"{name} initial {label}_hat in bounds", **at, value=value,
+                                         limit=f"[{lo:g}, {hi:g}]", margin=_bound_margin(value, lo, hi)))
+    if not rows:
+        raise InputRangeError("no trimmable point on the check grid")
+    return rows
+
+
+def summarize(rows: list) -> dict:
+    """Per check name, the smallest margin and where it occurs; ``passed`` if every margin is > 0."""
+    out = {}
+    for r in rows:
+        cur = out.get(r.name)
+        if cur is None or r.margin < cur["margin"]:
+            out[r.name] = {"margin": r.margin, "value": r.value, "limit": r.limit, "V_mps": r.V, "h_m": r.h,
+                           "qbar_Pa": r.qbar}
+    return {"checks": out, "points": len({(r.V, r.h) for r in rows}), "passed": all(r.margin > 0 for r in rows),
+            "smallest": min(out.items(), key=lambda kv: kv[1]["margin"])[0]}

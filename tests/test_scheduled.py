@@ -1,0 +1,119 @@
+"""The l1-scheduled design (hsv_casadi/scheduled.py) and the options of issue 10."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from hsv_casadi.cli import main, parse_timescale, CliError
+from hsv_casadi.linearize import jacobian_function
+from hsv_casadi.model import vehicle_model
+from hsv_casadi.scheduled import DESIGN_H, DESIGN_V, ScheduleSettings, build_scheduled_controller, flight_path_schedule
+from sims.scenarios import SCENARIOS, SimulationOptions, simulate_scenario
+from sims.uncertainty import UncertaintySettings, sample_uncertainty
+from trim import trim
+
+
+@pytest.fixture(scope="module")
+def schedule():
+    return flight_path_schedule()
+
+
+def _Z_alpha(V, h):
+    p = trim(V, h, 0.0, 0.0)
+    return float(np.array(jacobian_function(vehicle_model())(p.x, p.u, np.ones(5))[0])[3, 2]), p.dynamic_pressure
+
+
+def test_schedule_is_one_at_the_design_trim_and_matches_trims_off_the_grid(schedule):
+    Za0, q0 = _Z_alpha(DESIGN_V, DESIGN_H)
+    assert float(schedule.gain_scale(DESIGN_V, q0)) == pytest.approx(1.0, abs=1e-12)
+    assert schedule.omega_design == pytest.approx(Za0 / 0.03, rel=5e-3)  # grid at 4840 m/s, evaluated at 4590
+    for V, h in ((4700.0, 37500.0), (5090.0, 44300.0), (4590.28, 45500.0)):  # not grid points
+        Za, q = _Z_alpha(V, h)
+        assert float(schedule.omega(V, q)) == pytest.approx(Za / 0.03, rel=1.5e-2)
+        assert float(schedule.gain_scale(V, q)) == pytest.approx(Za0 / Za, rel=2e-2)
+
+
+def test_schedule_is_continuous_and_monotone_in_qbar(schedule):
+    q = np.geomspace(schedule.qbar_range[0] * 0.5, schedule.qbar_range[1] * 2, 2000)
+    k = np.array([float(schedule.gain_scale(4840.0, x)) for x in q])
+    w = np.array([float(schedule.omega(4840.0, x)) for x in q])
+    assert np.all(np.diff(w) > 0) and np.all(np.diff(k) < 0)  # less q_bar, less lift slope, more gain
+    assert np.max(np.abs(np.diff(np.log(k)))) < 2 * np.max(np.diff(np.log(q)))  # no jump, also past the grid ends
+    # the real input gain is ~ proportional to q_bar: the scale follows q_bar0 / q_bar within a few per cent
+    q0 = 0.5 * 1.2266 * math.exp(-DESIGN_H / 7315.2) * DESIGN_V**2
+    assert k[np.searchsorted(q, 18e3)] == pytest.approx(q0 / 18e3 * 4840.0 / DESIGN_V, rel=0.05)
+
+
+def _short(kind, **kw):
+    sc = dataclasses.replace(SCENARIOS["paper-case2"], duration=kw.pop("duration", 200.0))
+    return simulate_scenario(sc, SimulationOptions(controller_kind=kind, **kw), progress=False).metrics[0]
+
+
+def test_each_part_of_the_design_changes_the_run():
+    full = _short("l1-scheduled", nominal=True)
+    paper = _short("l1", nominal=True)
+    no_ff = _short("l1-scheduled", nominal=True, schedule=ScheduleSettings(gamma_feedforward=False))
+    # the feedforward is what removes the paper design's lag floor on the first step
+    assert full["max_abs_gamma_error_deg"] < 0.5 * paper["max_abs_gamma_error_deg"]
+    assert no_ff["max_abs_gamma_error_deg"] > 2 * full["max_abs_gamma_error_deg"]
+
+
+def test_l1_scheduled_at_the_design_trim_starts_at_rest():
+    ctrl = build_scheduled_controller()
+    p = trim(DESIGN_V, DESIGN_H, 0.0, 0.2)
+    c0 = ctrl.initial_state(p.x, p.u, 0.2, DESIGN_V, 0.0)
+    _, u, aux = ctrl.step(c0, p.x, DESIGN_V, 0.0, 0.2)
+    np.testing.assert_allclose(np.asarray(u).ravel()[0], p.u[0], rtol=1e-9)
+    theta_c = float(aux[4])
+    assert theta_c == pytest.approx(p.alpha, rel=1e-9)
+
+
+def test_l1_scheduled_compiled_matches_vm():
+    a = _short("l1-scheduled", duration=30.0, seed=3, backend="compiled")
+    b = _short("l1-scheduled", duration=30.0, seed=3, backend="vm")
+    for k in ("max_abs_gamma_error_deg", "max_abs_V_error_mps", "rms_gamma_error_deg"):
+        assert a[k] == pytest.approx(b[k], rel=1e-9)
+
+
+def test_uncertain_trim_start_removes_the_corner_start_transient():
+    nominal_start = _short("l1", duration=60.0, uncertainty_corner=20)
+    trimmed = _short("l1", duration=60.0, uncertainty_corner=20, start="uncertain-trim")
+    assert trimmed["max_abs_gamma_error_deg"] < 0.2 * nominal_start["max_abs_gamma_error_deg"]
+
+
+def test_constant_timescale_holds_the_start_of_the_same_seed():
+    t, const = sample_uncertainty(50.0, 0.1, 7, UncertaintySettings(correlation_time=math.inf))
+    _, slow = sample_uncertainty(50.0, 0.1, 7, UncertaintySettings(correlation_time=100.0))
+    assert np.all(const == const[0])
+    np.testing.assert_allclose(const[0], slow[0], rtol=1e-12)
+    assert not np.all(slow == slow[0])
+
+
+def test_paper_readings_are_reported_and_consistent():
+    m = _short("l1", nominal=True, duration=800.0)
+    assert m["gamma_error_pct_of_step"] == pytest.approx(5.1, abs=0.15)  # today's reading, unchanged
+    # over the peak |gamma_r| = 0.8 deg the same error is 1.1 / 0.8 times larger (20 Hz samples)
+    assert m["gamma_error_pct_of_peak_reference"] == pytest.approx(m["gamma_error_pct_of_step"] * 1.1 / 0.8, rel=0.02)
+    assert 0 < m["after_transients_gamma_error_pct_of_step"] < m["gamma_error_pct_of_step"]
+    assert 0 < m["gamma_error_rms_pct_of_reference_rms"] < 100
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["simulate", "--uncertainty-timescale", "-3", "--no-plots"], "--uncertainty-timescale"),
+    (["simulate", "--uncertainty-timescale", "often", "--no-plots"], "--uncertainty-timescale"),
+    (["montecarlo", "--runs", "1", "--uncertainty-timescale", "0"], "--uncertainty-timescale"),
+    (["l1-check", "--controller", "l1-scheduled", "--V-min", "-1"], "--V-min"),
+])
+def test_bad_new_options_are_one_line_exit_2(argv, word, capsys, tmp_path):
+    assert main(argv + (["--out", str(tmp_path)] if argv[0] != "l1-check" else [])) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and word in err[0]
+
+
+def test_bad_start_is_rejected():
+    with pytest.raises(ValueError, match="start"):
+        SimulationOptions(start="warm")
+    assert parse_timescale("constant") == math.inf and parse_timescale("12.5") == 12.5
+    with pytest.raises(CliError):
+        parse_timescale("inf")
