@@ -281,7 +281,7 @@ def cmd_l1_check(args) -> int:
 
 def cmd_export_c(args) -> int:
     from .export import export_c
-    files = export_c(args.out, params=_parse_set(args.set))
+    files = export_c(args.out, params=_parse_set(args.set), controller=args.controller)
     for f in files:
         print(f"wrote {f}")
     print(f"build: make -C {args.out}  (or cmake -S {args.out} -B {args.out}/build)")
@@ -391,6 +391,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export-c", help="write plant, controller and allocator as a standalone C99 library")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--controller", choices=("l1", "l1-scheduled"), default="l1",
+                   help="l1: the paper's loops (default); l1-scheduled: hsv_casadi/scheduled.py")
     _add_vehicle_flags(p)
     p.set_defaults(func=cmd_export_c)
 

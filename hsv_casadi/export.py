@@ -47,8 +47,14 @@ def _c_array(values) -> str:
     return "{" + ", ".join(f"{float(v):.17g}" for v in values) + "}"
 
 
+def _renamed(fn: ca.Function, name: str) -> ca.Function:
+    """The same SX Function under another name (the C API calls ``l1_controller_step``/``_init``)."""
+    args = fn.sx_in()
+    return ca.Function(name, args, fn.call(args), fn.name_in(), fn.name_out())
+
+
 def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
-             aero: AeroCoefficients = AeroCoefficients()) -> list[Path]:
+             aero: AeroCoefficients = AeroCoefficients(), controller: str = "l1") -> list[Path]:
     """Write the standalone C library and example to ``out_dir``; return the files written.
 
     Parameters
@@ -59,6 +65,8 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
         Controller (its ``dt`` is the sample period baked into the plant step).
     params, aero :
         Vehicle constants.
+    controller : str
+        ``"l1"`` (the paper's loops) or ``"l1-scheduled"`` (:mod:`hsv_casadi.scheduled`).
     """
     from allocation.closed_form import closed_form_allocation_function
     from allocation.qp import exact_allocation_function
@@ -68,11 +76,19 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    ctrl = build_controller(settings, params, aero)
+    if controller == "l1-scheduled":
+        from .scheduled import build_scheduled_controller
+        ctrl = build_scheduled_controller(settings, params, aero)
+        ctrl_functions = [_renamed(ctrl.step, "l1_controller_step"), _renamed(ctrl.init, "l1_controller_init")]
+    elif controller == "l1":
+        ctrl = build_controller(settings, params, aero)
+        ctrl_functions = [ctrl.step, init_function(ctrl)]
+    else:
+        raise ValueError(f"controller must be 'l1' or 'l1-scheduled', got {controller!r}")
     model = vehicle_model(params, aero)
     plant_step = plant_step_function(params, aero, settings.dt, 1)
     _generate("hsv_plant", [model.dynamics, plant_step], out)
-    _generate("hsv_controller", [ctrl.step, init_function(ctrl)], out)
+    _generate("hsv_controller", ctrl_functions, out)
     _generate("hsv_allocation", [closed_form_allocation_function(params), exact_allocation_function(params)], out)
 
     scenario = SCENARIOS["paper-case2"]

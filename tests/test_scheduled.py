@@ -1,5 +1,7 @@
 """The l1-scheduled design (hsv_casadi/scheduled.py) and the options of issue 10."""
 import dataclasses
+import shutil
+import subprocess
 import math
 
 import numpy as np
@@ -117,3 +119,25 @@ def test_bad_start_is_rejected():
     assert parse_timescale("constant") == math.inf and parse_timescale("12.5") == 12.5
     with pytest.raises(CliError):
         parse_timescale("inf")
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None, reason="needs gcc and make")
+def test_exported_l1_scheduled_builds_warning_free_and_matches_python(tmp_path):
+    from hsv_casadi.model import STATE_NAMES
+    assert main(["export-c", "--controller", "l1-scheduled", "--out", str(tmp_path)]) == 0
+    res = subprocess.run(["make", "-C", str(tmp_path), "CC=gcc", "CFLAGS=-std=c99 -Wall -Wextra -Werror -O2"],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout + res.stderr
+    run = subprocess.run([str(tmp_path / "hsv_example")], capture_output=True, text=True, check=True)
+    csv = np.genfromtxt(run.stdout.splitlines(), delimiter=",", names=True)
+    py = simulate_scenario(SCENARIOS["paper-case2"], SimulationOptions(nominal=True, controller_kind="l1-scheduled"),
+                           progress=False).runs[0].history
+    paper = simulate_scenario(SCENARIOS["paper-case2"], SimulationOptions(nominal=True), progress=False).runs[0].history
+    assert len(csv) == len(py["t"])
+    worst = 0.0
+    for name in STATE_NAMES + ("beta_c", "delta_e", "phi"):
+        c, p = csv[name], py[name]
+        scale = np.maximum(np.abs(p), 1e-9 * max(np.abs(p).max(), 1e-300))
+        worst = max(worst, float(np.max(np.abs(c - p) / scale)))
+    assert worst <= 1e-12, f"largest relative difference C vs Python: {worst:.3g}"
+    assert np.max(np.abs(csv["gamma"] - paper["gamma"])) > 1e-4  # it is not the paper's controller
