@@ -74,7 +74,7 @@ def open_loop_sweep(elevator_limit: float, kappa: float = 0.3, V: float = 4590.2
 
 
 def closed_loop_comparison(elevator_limit: float, seed: int = 1, duration: float = 800.0,
-                           progress: bool = True) -> dict:
+                           progress: bool = True, controller: str = "l1") -> dict:
     """paper-case2 references at kappa = 0 with a reduced elevator limit, closed form vs QP.
 
     Parameters
@@ -87,6 +87,8 @@ def closed_loop_comparison(elevator_limit: float, seed: int = 1, duration: float
         Simulated time, s.
     progress : bool
         Show progress bars.
+    controller : str
+        ``"l1"`` (default), ``"l1-scheduled"`` or ``"baseline"``.
     """
     from sims.scenarios import SCENARIOS, KappaSchedule, SimulationOptions, simulate_scenario
 
@@ -96,7 +98,8 @@ def closed_loop_comparison(elevator_limit: float, seed: int = 1, duration: float
     params = VehicleParams(elevator_limit=elevator_limit)
     results = {}
     for allocator in ("closed-form", "qp"):
-        results[allocator] = simulate_scenario(scenario, SimulationOptions(seed=seed, allocator=allocator, params=params),
+        results[allocator] = simulate_scenario(scenario, SimulationOptions(seed=seed, allocator=allocator, params=params,
+                                                                           controller_kind=controller),
                                                progress=progress)
     return {"scenario": scenario, "results": results, "params": params}
 
@@ -198,7 +201,7 @@ def plot_comparison(open_loop: dict, closed: dict, out_dir) -> dict:
 
 
 def run_comparison(out_dir, elevator_limit_deg: float = 0.5, seed: int = 1, duration: float = 800.0,
-                   progress: bool = True) -> dict:
+                   progress: bool = True, controller: str = "l1") -> dict:
     """Open- and closed-loop comparison; writes ``comparison.json``, ``open_loop.json`` and figures.
 
     Parameters
@@ -213,12 +216,14 @@ def run_comparison(out_dir, elevator_limit_deg: float = 0.5, seed: int = 1, dura
         Closed-loop simulated time, s.
     progress : bool
         Show progress bars.
+    controller : str
+        Controller of both closed-loop runs: ``"l1"`` (default), ``"l1-scheduled"`` or ``"baseline"``.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     limit = elevator_limit_deg * DEG
     ol = open_loop_sweep(limit)
-    closed = closed_loop_comparison(limit, seed, duration, progress)
+    closed = closed_loop_comparison(limit, seed, duration, progress, controller)
     qp_res = closed["results"]["qp"]
     check = osqp_cross_check(qp_res, closed["params"], qp_res.options.controller.dt)
     entries = []

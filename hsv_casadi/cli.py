@@ -302,7 +302,8 @@ def cmd_compare_allocation(args) -> int:
         raise CliError(f"--elevator-limit-deg must be in (0, 20] deg, got {args.elevator_limit_deg:g}")
     if not 1.0 <= args.duration <= 1e5:
         raise CliError(f"--duration must be in [1, 1e5] s, got {args.duration:g}")
-    res = run_comparison(args.out, args.elevator_limit_deg, args.seed, args.duration, progress=not args.quiet)
+    res = run_comparison(args.out, args.elevator_limit_deg, args.seed, args.duration, progress=not args.quiet,
+                         controller=args.controller)
     doc = res["document"]
     if args.json:
         print(json.dumps(doc))
@@ -410,6 +411,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="thermally reduced elevator limit, deg (default 0.5)")
     p.add_argument("--seed", type=int, default=1, help="uncertainty seed of both closed-loop runs (default 1)")
     p.add_argument("--duration", type=float, default=800.0, help="closed-loop simulated time, s (default 800)")
+    p.add_argument("--controller", choices=CONTROLLER_CHOICES, default="l1",
+                   help="controller of both closed-loop runs (default l1, the paper's)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="print comparison.json to stdout")
     p.set_defaults(func=cmd_compare_allocation)

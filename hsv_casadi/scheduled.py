@@ -28,6 +28,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from . import l1
 from .controller import (Controller, ControllerSettings, _l1_init_function, actuate, assemble, front_end,
                          loop_step)
 from .errors import InputRangeError, TrimInfeasibleError
@@ -51,11 +52,13 @@ class ScheduleSettings:
     h_max: float = _f(60000.0, "m", "highest altitude tried (the throttle limit ends the grid near 48 km)")
     gain_schedule: bool = _f(True, "-", "schedule k_gamma with omega_gamma(V0, q_bar0) / omega_gamma(V, q_bar)")
     gamma_feedforward: bool = _f(True, "-", "r = gamma_r + gamma_r_dot / |A_m,gamma| in the flight-path loop")
+    flight_path_omega_c: float = _f(2.0, "rad/s", "omega_c,gamma of D_gamma (26), the paper's 1.2: faster C_gamma poles "
+                                    "at the design k omega (slowest -0.32 instead of -0.17 1/s; measured, docs/FIDELITY.md)")
     gain_factor: float = _f(1.0, "-", "k_gamma at the design trim over the paper's k_gamma = 12")
     max_gain_scale: float = _f(20.0, "-", "upper clip of the gain scale (reached only below q_bar ~ 7 kPa)")
 
     def __post_init__(self) -> None:
-        for name in ("schedule_speed", "h_step", "max_gain_scale", "gain_factor"):
+        for name in ("schedule_speed", "h_step", "max_gain_scale", "gain_factor", "flight_path_omega_c"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputRangeError(f"ScheduleSettings.{name} must be a finite number > 0, got {v!r}")
@@ -168,6 +171,9 @@ def build_scheduled_controller(settings: ControllerSettings = ControllerSettings
 def _build_scheduled(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients,
                      schedule: ScheduleSettings) -> Controller:
     dt = settings.dt
+    D_num, D_den = l1.D_gamma(schedule.flight_path_omega_c)
+    settings = dataclasses.replace(settings, flight_path=dataclasses.replace(
+        settings.flight_path, D_num=tuple(D_num), D_den=tuple(D_den)))
     sched = flight_path_schedule(schedule, params, aero, settings.flight_path.b[0])
     loops = {"velocity": loop_step(settings.velocity, dt, settings.norm),
              "flight_path": loop_step(settings.flight_path, dt, settings.norm, gain_input=True),

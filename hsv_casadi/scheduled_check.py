@@ -80,7 +80,7 @@ def scheduled_check(settings: ControllerSettings = ControllerSettings(), params:
     ctrl = build_scheduled_controller(settings, params, aero, schedule)
     sched = ctrl.schedule
     jac = jacobian_function(vehicle_model(params, aero))
-    fp, vel, pitch = settings.flight_path, settings.velocity, settings.pitch
+    fp, vel, pitch = ctrl.settings.flight_path, ctrl.settings.velocity, ctrl.settings.pitch  # D_gamma as scheduled
     A_p = np.array(pitch.A_m)
     pitch_g = l1.l1_condition(e1=A_p[1, 0], e2=A_p[1, 1], k=pitch.feedback_gain, omega_c=l1.OMEGA_C_THETA).g_norm
     L_theta, L_gamma = max(map(abs, pitch.bounds.chi)), max(map(abs, fp.bounds.chi))

@@ -114,6 +114,10 @@ class CampaignSpec:
     vehicle : tuple of (name, value)
         :class:`~hsv_casadi.params.VehicleParams` overrides, as ``hsv simulate --set NAME=VALUE``
         (a dict is accepted and sorted by name).
+    start : str
+        ``"nominal-trim"`` (default) or ``"uncertain-trim"`` (issue 10, :class:`sims.scenarios.SimulationOptions`).
+    uncertainty_timescale : float, optional
+        Integral time scale of the Table 1 process, s (``math.inf``: constant; None: the default 10 s).
     """
 
     scenario: str = "paper-case2"

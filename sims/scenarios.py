@@ -291,6 +291,13 @@ def paper_readings(run: RunResult, scenario: Scenario) -> dict:
     RMS error over the RMS of gamma_r; and the peak error in the last 100 s of each segment between
     gamma command steps (and the end of the run), over the largest step.  The peak-over-largest-step
     reading stays ``gamma_error_pct_of_step`` (every controller step).
+
+    Parameters
+    ----------
+    run : RunResult
+        The closed-loop run (NaN samples after a divergence are left out).
+    scenario : Scenario
+        Supplies the gamma steps and the duration.
     """
     t, err, gr = (np.asarray(run.history[k], float) for k in ("t", "gamma_error", "gamma_r"))
     ok = np.isfinite(err)
