@@ -242,6 +242,9 @@ def cmd_l1_check_scheduled(args) -> int:
     speeds = np.arange(args.V_min, args.V_max + 1e-6, 250.0)
     altitudes = np.arange(args.h_min, args.h_max + 1e-6, 2000.0)
     summary = summarize(scheduled_check(speeds=speeds, altitudes=altitudes))
+    if args.plot:
+        from .scheduled_check import plot_schedule
+        summary["figure"] = str(plot_schedule(args.plot))
     if args.json:
         print(json.dumps(summary))
     else:
@@ -252,6 +255,8 @@ def cmd_l1_check_scheduled(args) -> int:
                   f"(value {c['value']:.4g}, {c['limit']}) at V = {c['V_mps']:.0f} m/s, h = {c['h_m']:.0f} m, "
                   f"q_bar = {c['qbar_Pa'] / 1e3:.1f} kPa")
         print(f"  smallest margin: {summary['smallest']} -> {'holds' if summary['passed'] else 'FAILS'}")
+        if "figure" in summary:
+            print(f"wrote {summary['figure']}")
     return 0 if summary["passed"] else 1
 
 
@@ -427,6 +432,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--h-min", type=float, default=28000.0, help="l1-scheduled grid, m (default 28000)")
     p.add_argument("--h-max", type=float, default=60000.0, help="l1-scheduled grid, m (default 60000; the "
                    "throttle limit ends each column)")
+    p.add_argument("--plot", metavar="FILE.png", help="l1-scheduled: also draw the scheduled quantities over q_bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)
 

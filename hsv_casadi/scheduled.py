@@ -52,9 +52,10 @@ class ScheduleSettings:
     h_max: float = _f(60000.0, "m", "highest altitude tried (the throttle limit ends the grid near 48 km)")
     gain_schedule: bool = _f(True, "-", "schedule k_gamma with omega_gamma(V0, q_bar0) / omega_gamma(V, q_bar)")
     gamma_feedforward: bool = _f(True, "-", "r = gamma_r + gamma_r_dot / |A_m,gamma| in the flight-path loop")
-    flight_path_omega_c: float = _f(2.0, "rad/s", "omega_c,gamma of D_gamma (26), the paper's 1.2: faster C_gamma poles "
-                                    "at the design k omega (slowest -0.32 instead of -0.17 1/s; measured, docs/FIDELITY.md)")
-    gain_factor: float = _f(1.0, "-", "k_gamma at the design trim over the paper's k_gamma = 12")
+    flight_path_omega_c: float = _f(2.5, "rad/s", "omega_c,gamma of D_gamma (26), the paper's 1.2: better damped C_gamma "
+                                    "poles, which admits the higher gain below (measured, docs/FIDELITY.md)")
+    gain_factor: float = _f(1.4, "-", "k_gamma at the design trim over the paper's k_gamma = 12 (16.8): faster lift-"
+                            "disturbance rejection; x1.5 with omega_c,gamma = 1.2 diverges (docs/FIDELITY.md)")
     max_gain_scale: float = _f(20.0, "-", "upper clip of the gain scale (reached only below q_bar ~ 7 kPa)")
 
     def __post_init__(self) -> None:

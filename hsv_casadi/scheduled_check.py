@@ -136,3 +136,55 @@ def summarize(rows: list) -> dict:
                            "qbar_Pa": r.qbar}
     return {"checks": out, "points": len({(r.V, r.h) for r in rows}), "passed": all(r.margin > 0 for r in rows),
             "smallest": min(out.items(), key=lambda kv: kv[1]["margin"])[0]}
+
+
+def plot_schedule(path, settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
+                  aero: AeroCoefficients = AeroCoefficients(), schedule: ScheduleSettings = ScheduleSettings()):
+    """Figure of the scheduled quantities over q_bar (the trims of the grid as dots); returns the path.
+
+    Parameters
+    ----------
+    path : path
+        PNG file to write.
+    settings, params, aero, schedule :
+        The l1-scheduled controller plotted.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pathlib import Path
+
+    ctrl = build_scheduled_controller(settings, params, aero, schedule)
+    sc = ctrl.schedule
+    q = np.geomspace(5e3, 6e5, 400)
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
+    for V in (4590.28, 4840.0, 5090.0):
+        ax[1].loglog(q / 1e3, [float(sc.omega(V, x)) for x in q], label=f"V = {V:.0f} m/s")
+        ax[2].loglog(q / 1e3, [12.0 * schedule.gain_factor * float(sc.gain_scale(V, x)) for x in q],
+                     label=f"V = {V:.0f} m/s")
+    ax[0].semilogx(q / 1e3, [float(sc.omega(sc.V, x)) * sc.V * fp_b(ctrl) / x * 1e3 for x in q], "C0-")
+    ax[0].semilogx(sc.qbar / 1e3, sc.g * 1e3, "ko", ms=3, label=f"trims at {sc.V:.0f} m/s")
+    ax[1].loglog(sc.qbar / 1e3, sc.Z_alpha / fp_b(ctrl), "ko", ms=3, label="trims: Z_alpha / b_gamma")
+    ax[0].set(xlabel="q_bar [kPa]", ylabel="g = Z_alpha V / q_bar [1e-3 m/(Pa s^2)]", title="B-spline in log q_bar")
+    ax[1].set(xlabel="q_bar [kPa]", ylabel="omega_gamma = Z_alpha / b_gamma", title="real input gain of the gamma loop")
+    ax[2].set(xlabel="q_bar [kPa]", ylabel="k_gamma", title="scheduled k_gamma (paper: 12)")
+    for a in ax:
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def fp_b(ctrl) -> float:
+    """b_gamma of the controller's flight-path loop.
+
+    Parameters
+    ----------
+    ctrl : Controller
+        An l1-scheduled controller.
+    """
+    return float(ctrl.settings.flight_path.b[0])

@@ -149,3 +149,16 @@ def test_l1_scheduled_with_every_part_off_is_the_paper_controller():
     b = _short("l1", seed=2, duration=120.0)
     for k in ("max_abs_gamma_error_deg", "max_abs_V_error_mps", "rms_gamma_error_deg", "delta_e_max_deg"):
         assert a[k] == b[k]
+
+
+def test_l1_check_scheduled_passes_on_the_cruise_and_fails_where_the_velocity_gain_leaves_its_bounds(capsys):
+    assert main(["l1-check", "--controller", "l1-scheduled", "--V-min", "4590", "--V-max", "4600",
+                 "--h-min", "30000", "--h-max", "40000"]) == 0
+    out = capsys.readouterr().out
+    assert "6 trims" in out and "FAIL" not in out and "flight path (18)" in out
+    assert main(["l1-check", "--controller", "l1-scheduled", "--V-min", "5250", "--V-max", "5250",
+                 "--h-min", "50000", "--h-max", "50000", "--json"]) == 1
+    import json
+    summary = json.loads(capsys.readouterr().out)
+    assert not summary["passed"] and summary["checks"]["velocity omega in omega_hat bounds"]["margin"] < 0
+    assert summary["checks"]["flight path (18) at eps_CL = 1.255: ||G_gamma|| L_chi"]["margin"] > 0
