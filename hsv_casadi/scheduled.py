@@ -7,7 +7,8 @@ to q_bar / V (Z_alpha V / q_bar varies by < 3 % over the trimmable envelope).  O
 effective bandwidth C_gamma(s) = k omega D F / (1 + k omega D F).  Two changes restore it:
 
 * **gain schedule**: k_gamma(V, q_bar) = k_gamma omega_gamma(V0, q_bar0) / omega_gamma(V, q_bar), so that
-  k omega stays at its design value; omega_gamma(V, q_bar) = g(q_bar) q_bar / V with g a B-spline in
+  k omega stays at its design value (k_gamma = 16.8 at the paper's trim: 12 x ``gain_factor``, with
+  omega_c,gamma = 2.5 rad/s in D_gamma, which the higher gain needs; docs/FIDELITY.md); omega_gamma(V, q_bar) = g(q_bar) q_bar / V with g a B-spline in
   log q_bar through g = Z_alpha V / q_bar of a grid of nominal trims (the project's trim and exact
   Jacobian), computed once and evaluated inside the step (it code-generates as plain expressions);
 * **reference-rate feedforward**: the flight-path loop's reference is r = gamma_r + gamma_r_dot / |A_m,gamma|,
@@ -75,7 +76,7 @@ class FlightPathSchedule:
     ----------
     h, qbar, alpha, Z_alpha, g : ndarray
         Grid altitude (m), dynamic pressure (Pa), trim alpha (rad), Z_alpha = d gamma_dot / d alpha (1/s)
-        and g = Z_alpha V / q_bar (m/(s Pa) x s... i.e. 1/(Pa s) x m/s), ordered by increasing q_bar.
+        and g = Z_alpha V / q_bar (m/(Pa s^2)), ordered by increasing q_bar.
     omega : casadi.Function
         ``(V, qbar) -> omega_gamma``: real input gain of the flight-path loop, Z_alpha / b_gamma.
     gain_scale : casadi.Function

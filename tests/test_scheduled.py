@@ -162,3 +162,22 @@ def test_l1_check_scheduled_passes_on_the_cruise_and_fails_where_the_velocity_ga
     summary = json.loads(capsys.readouterr().out)
     assert not summary["passed"] and summary["checks"]["velocity omega in omega_hat bounds"]["margin"] < 0
     assert summary["checks"]["flight path (18) at eps_CL = 1.255: ||G_gamma|| L_chi"]["margin"] > 0
+
+
+def test_campaign_spec_carries_start_and_timescale_into_runs_and_reproduce_commands():
+    import shlex
+    from hsv_casadi.cli import build_parser
+    from sims import montecarlo as mc
+    spec = mc.CampaignSpec(runs=2, controller_kind="l1-scheduled", start="uncertain-trim",
+                           uncertainty_timescale=math.inf)
+    opts = spec.options("seed", 5)
+    assert opts.start == "uncertain-trim" and opts.uncertainty.correlation_time == math.inf
+    assert opts.controller_kind == "l1-scheduled"
+    args = build_parser().parse_args(shlex.split(spec.reproduce_command("seed-00005"))[1:])
+    assert (args.start, parse_timescale(args.uncertainty_timescale), args.controller, args.seed) == \
+        ("uncertain-trim", math.inf, "l1-scheduled", 5)
+    assert mc.CampaignSpec.from_dict(spec.to_dict()) == spec
+    default = mc.CampaignSpec(runs=1).options("seed", 1)
+    assert default.start == "nominal-trim" and default.uncertainty.correlation_time == 10.0
+    with pytest.raises(mc.CampaignError, match="correlation_time"):
+        mc.CampaignSpec(runs=1, uncertainty_timescale=-1.0)
