@@ -23,7 +23,8 @@ import numpy as np
 from hsv_casadi.control.baseline import build_baseline
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from hsv_casadi.control.references import ReferenceScenario, command_steps
-from hsv_casadi.core.options import BACKENDS, CONTROLLERS, BackendKind, ControllerKind, check_choice
+from hsv_casadi.control.scheduled import ScheduleSettings, build_scheduled_controller
+from hsv_casadi.core.options import BACKENDS, CONTROLLERS, STARTS, BackendKind, ControllerKind, StartKind, check_choice
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
 from hsv_casadi.core.progress import text_progress
@@ -86,6 +87,8 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+
+
 @dataclass(frozen=True)
 class SimulationOptions:
     """How to run a scenario."""
@@ -99,10 +102,15 @@ class SimulationOptions:
     backend: BackendKind = "compiled"  # generated C; "vm" runs the same Functions in CasADi's virtual machine
     controller_kind: ControllerKind = "l1"  # "l1" (the paper's) or "baseline" (fixed-gain PI, no adaptation)
     uncertainty_corner: Optional[int] = None  # 0..31: constant Table 1 corner instead of the random process
+    # "nominal-trim" (default: the paper's initial condition, today's results) or "uncertain-trim": the
+    # uncertain plant starts trimmed at its t = 0 multipliers (docs/FIDELITY.md)
+    start: StartKind = "nominal-trim"  # "uncertain-trim": the uncertain plant starts from its own trim
+    schedule: Optional[ScheduleSettings] = None  # for l1-scheduled (None: the default schedule)
 
     def __post_init__(self) -> None:
         check_choice("backend", self.backend, BACKENDS)
         check_choice("controller_kind", self.controller_kind, CONTROLLERS)
+        check_choice("start", self.start, STARTS)
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 100):
             raise InputRangeError(f"substeps must be an integer in [1, 100], got {self.substeps!r}")
         if not (isinstance(self.chunk, int) and self.chunk >= 1):
@@ -144,6 +152,7 @@ class ScenarioResult:
                 "norm": self.options.controller.norm,
                 "velocity_reference": self.options.controller.velocity_reference,
                 "uncertainty_correlation_time_s": self.options.uncertainty.correlation_time,
+                **({"start": self.options.start} if self.options.start != "nominal-trim" else {}),
                 "runs": self.metrics}
 
 
@@ -159,6 +168,9 @@ def controller_for(point, options: SimulationOptions):
     """
     if options.controller_kind == "baseline":
         return build_baseline(point.x, point.u, options.controller, params=options.params, aero=options.aero)
+    if options.controller_kind == "l1-scheduled":
+        return build_scheduled_controller(options.controller, options.params, options.aero,
+                                          options.schedule or ScheduleSettings())
     return build_controller(options.controller, options.params, options.aero)
 
 
@@ -194,8 +206,11 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
     t_u, p_u = uncertainty_realization(scenario.duration, options)
     ref = scenario.reference
     runs, metrics = [], []
+    # uncertain-trim: the plant is trimmed at its own t = 0 multipliers (a cruising vehicle is trimmed).
+    p_start = p_u[0] if options.start == "uncertain-trim" else None
     for i, schedule in enumerate(scenario.runs):
-        point = trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, params=options.params, aero=options.aero)
+        point = trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, uncertainty=p_start,
+                     params=options.params, aero=options.aero)
         ctrl = controller_for(point, options)
         X0 = np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)])
 
@@ -259,7 +274,46 @@ def run_metrics(run: RunResult, schedule: KappaSchedule, scenario: Scenario, opt
         "saturated_elevator_time_s": run.saturation_counts["sat_elevator"] * options.controller.dt,
         "saturated_nozzle_time_s": run.saturation_counts["sat_nozzle"] * options.controller.dt,
         "allocator": options.allocator,
+        **paper_readings(run, scenario),
         "samples": run.steps, "wall_time_s": run.wall_time_s,
+    }
+
+
+AFTER_TRANSIENT_WINDOW = 100.0  # s, "after transients": the last 100 s of each constant-command segment
+
+
+def paper_readings(run: RunResult, scenario: Scenario) -> dict:
+    """The other readings of the paper's "within 3.5 % of the magnitude of the reference" (docs/FIDELITY.md).
+
+    From the recorded (``log_interval``, 20 Hz) histories: the peak error over the peak |gamma_r|; the
+    RMS error over the RMS of gamma_r; and the peak error in the last 100 s of each segment between
+    gamma command steps (and the end of the run), over the largest step.  The peak-over-largest-step
+    reading stays ``gamma_error_pct_of_step`` (every controller step).
+
+    Parameters
+    ----------
+    run : RunResult
+        The closed-loop run (NaN samples after a divergence are left out).
+    scenario : Scenario
+        Supplies the gamma steps and the duration.
+    """
+    t, err, gr = (np.asarray(run.history[k], float) for k in ("t", "gamma_error", "gamma_r"))
+    ok = np.isfinite(err)
+    t, err, gr = t[ok], err[ok], gr[ok]
+    ref = scenario.reference
+    largest = max(abs(x) for x in ref.gamma_step_sizes)
+    peak_ref = float(np.max(np.abs(gr))) if gr.size else math.nan
+    rms_ref = float(np.sqrt(np.mean(gr**2))) if gr.size else math.nan
+    edges = [0.0] + [x for x in ref.gamma_step_times if 0 < x < scenario.duration] + [scenario.duration]
+    after = [np.abs(err[(t >= max(a, b - AFTER_TRANSIENT_WINDOW)) & (t <= b)]) for a, b in zip(edges, edges[1:])]
+    after_max = max((float(a.max()) for a in after if a.size), default=math.nan)
+    max_err = float(np.max(np.abs(err))) if err.size else math.nan
+    rms_err = float(np.sqrt(np.mean(err**2))) if err.size else math.nan
+    return {
+        "gamma_error_pct_of_peak_reference": 100.0 * max_err / peak_ref if peak_ref > 0 else math.nan,
+        "gamma_error_rms_pct_of_reference_rms": 100.0 * rms_err / rms_ref if rms_ref > 0 else math.nan,
+        "after_transients_max_abs_gamma_error_deg": math.degrees(after_max),
+        "after_transients_gamma_error_pct_of_step": 100.0 * after_max / largest,
     }
 
 

@@ -2,8 +2,11 @@
 from __future__ import annotations
 
 import argparse
+import math
+from typing import Optional
 
-from hsv_casadi.core.options import DESCRIPTIONS
+from hsv_casadi.core.errors import UsageError
+from hsv_casadi.core.options import CONTROLLERS, DESCRIPTIONS, STARTS
 
 
 def add_choice(p: argparse.ArgumentParser, flag: str, choices: tuple[str, ...]) -> None:
@@ -25,3 +28,26 @@ def add_export_folder_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true",
                    help="also write into a non-empty folder that is not an export, and replace edited files of "
                         "an earlier export; files hsv did not write are never overwritten")
+
+
+def add_run_flags(p: argparse.ArgumentParser) -> None:
+    """Flags of every command that flies the closed loop: the controller, the start and the uncertainty's time scale."""
+    add_choice(p, "--controller", CONTROLLERS)
+    add_choice(p, "--start", STARTS)
+    p.add_argument("--uncertainty-timescale", metavar="SECONDS|constant",
+                   help="integral time scale of the Table 1 process, s in (0, 1e6], or 'constant' (default 10)")
+
+
+def parse_timescale(text: Optional[str]) -> Optional[float]:
+    """``--uncertainty-timescale``: seconds in (0, 1e6], or ``constant`` (math.inf); None keeps the default."""
+    if text is None:
+        return None
+    if text.strip().lower() == "constant":
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0 < value <= 1e6):
+        raise UsageError(f"--uncertainty-timescale = {text!r} is not valid; give seconds in (0, 1e6] or 'constant'")
+    return value

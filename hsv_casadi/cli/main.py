@@ -19,11 +19,12 @@ from hsv_casadi.core.validation import check_flight_condition, check_output_dir,
 from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
 from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, check_grid_size, check_run_size,
                      check_seed)
-from .flags import add_choice, add_export_folder_flags, add_vehicle_flags
+from .flags import add_choice, add_export_folder_flags, add_run_flags, add_vehicle_flags, parse_timescale
 from .montecarlo import add_montecarlo_parser
 
 NOMINAL_V = 4590.28  # m/s, paper Section 2 / 4.1 trim condition
 NOMINAL_H = 33528.0  # m
+EXPORTABLE_CONTROLLERS = ("l1", "l1-scheduled")  # the baseline is designed at a trim: not a standalone library
 LINEARIZATION_SUFFIXES = (".npz", ".mat", ".json")  # what LinearModel.save writes
 
 
@@ -136,6 +137,7 @@ def cmd_trim_map(args) -> int:
 def cmd_simulate(args) -> int:
     from hsv_casadi.control.controller import ControllerSettings
     from sims.scenarios import SCENARIOS, SimulationOptions, save_results, simulate_scenario
+    from sims.uncertainty import UncertaintySettings
 
     import dataclasses
 
@@ -150,9 +152,11 @@ def cmd_simulate(args) -> int:
         scenario = dataclasses.replace(scenario, duration=args.duration)
     settings = ControllerSettings(dt=args.dt, norm=args.norm, velocity_reference=args.velocity_reference,
                                   adaptation_input=args.adaptation_input, allocator=args.allocator)
+    timescale = parse_timescale(args.uncertainty_timescale)
+    uncertainty = UncertaintySettings() if timescale is None else UncertaintySettings(correlation_time=timescale)
     options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings, substeps=args.substeps,
                                 params=params, backend=args.backend, controller_kind=args.controller,
-                                uncertainty_corner=args.corner)
+                                uncertainty_corner=args.corner, start=args.start, uncertainty=uncertainty)
     check_run_size(scenario.duration, settings.dt, args.substeps, args.allow_long)
     out = check_output_dir(args.out or f"results/{scenario.name}")
     from trim import trim
@@ -190,7 +194,35 @@ def cmd_simulate(args) -> int:
     return EXIT_CHECK_FAILED if diverged else EXIT_OK
 
 
+def cmd_l1_check_scheduled(args) -> int:
+    from hsv_casadi.control.scheduled_check import scheduled_check, summarize
+    for lo, hi, name in ((args.V_min, args.V_max, "V"), (args.h_min, args.h_max, "h")):
+        if not (0 < lo <= hi):
+            raise UsageError(f"--{name}-min/--{name}-max: need 0 < min <= max, got [{lo:g}, {hi:g}]")
+    speeds = np.arange(args.V_min, args.V_max + 1e-6, 250.0)
+    altitudes = np.arange(args.h_min, args.h_max + 1e-6, 2000.0)
+    summary = summarize(scheduled_check(speeds=speeds, altitudes=altitudes))
+    if args.plot:
+        from hsv_casadi.control.scheduled_check import plot_schedule
+        summary["figure"] = str(plot_schedule(args.plot))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"l1-scheduled: condition (18) and projection bounds at {summary['points']} trims "
+              f"(V {args.V_min:g}-{args.V_max:g} m/s, h {args.h_min:g}-{args.h_max:g} m, both eps_CL extremes)")
+        for name, c in sorted(summary["checks"].items(), key=lambda kv: kv[1]["margin"]):
+            print(f"  {'ok  ' if c['margin'] > 0 else 'FAIL'} {name:<58} smallest margin {c['margin']:+.3f} "
+                  f"(value {c['value']:.4g}, {c['limit']}) at V = {c['V_mps']:.0f} m/s, h = {c['h_m']:.0f} m, "
+                  f"q_bar = {c['qbar_Pa'] / 1e3:.1f} kPa")
+        print(f"  smallest margin: {summary['smallest']} -> {'holds' if summary['passed'] else 'FAILS'}")
+        if "figure" in summary:
+            print(f"wrote {summary['figure']}")
+    return 0 if summary["passed"] else 1
+
+
 def cmd_l1_check(args) -> int:
+    if args.controller == "l1-scheduled":
+        return cmd_l1_check_scheduled(args)
     from hsv_casadi.control.design import OMEGA_C_THETA, pitch_loop
     from hsv_casadi.control.l1_check import l1_condition
 
@@ -224,7 +256,7 @@ def _print_export_report(report, out) -> None:
 
 def cmd_export_c(args) -> int:
     from hsv_casadi.export import export_c
-    report = export_c(args.out, params=parse_assignments(args.set), force=args.force)
+    report = export_c(args.out, params=parse_assignments(args.set), force=args.force, controller=args.controller)
     _print_export_report(report, args.out)
     print(f"build: make -C {args.out}  (or cmake -S {args.out} -B {args.out}/build)")
     return 0
@@ -272,7 +304,8 @@ def cmd_compare_allocation(args) -> int:
     check_seed(args.seed)
     check_run_size(args.duration, ControllerSettings().dt, 1, args.allow_long)
     check_output_dir(args.out)
-    res = run_comparison(args.out, args.elevator_limit_deg, args.seed, args.duration, progress=not args.quiet)
+    res = run_comparison(args.out, args.elevator_limit_deg, args.seed, args.duration, progress=not args.quiet,
+                         controller=args.controller)
     doc = res["document"]
     if args.json:
         print(json.dumps(doc))
@@ -344,7 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument("--corner", type=int, metavar="K", help="constant Table 1 corner K in [0, 31] instead of the "
                    "random process (order of itertools.product over the bounds, first multiplier slowest)")
     add_choice(p, "--allocator", ALLOCATORS)
-    add_choice(p, "--controller", CONTROLLERS)
+    add_run_flags(p)
     p.add_argument("--duration", type=float, help="simulated time, s (default: the scenario's 800 s)")
     p.add_argument("--dt", type=float, default=1e-3, help="controller period and integration step, s (default 1e-3)")
     p.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per controller period")
@@ -363,6 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export-c", help="write plant, controller and allocator as a standalone C99 library")
     add_export_folder_flags(p)
+    add_choice(p, "--controller", EXPORTABLE_CONTROLLERS)
     add_vehicle_flags(p)
     p.set_defaults(func=cmd_export_c)
 
@@ -393,12 +427,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="uncertainty seed of both closed-loop runs (default 1)")
     p.add_argument("--duration", type=float, default=800.0, help="closed-loop simulated time, s (default 800)")
     p.add_argument("--allow-long", action="store_true", help="allow runs above 2e7 integration steps")
+    add_choice(p, "--controller", CONTROLLERS)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="print comparison.json to stdout")
     p.set_defaults(func=cmd_compare_allocation)
 
     p = sub.add_parser("l1-check", help="check the L1-norm condition (18) of the pitch loop")
     p.add_argument("--L-chi", type=float, help="L_chi to check (default: the chi_hat projection bound)")
+    p.add_argument("--controller", choices=EXPORTABLE_CONTROLLERS, default="l1",
+                   help="l1: the pitch loop's (18) (default); l1-scheduled: (18) of the pitch and flight-path loops "
+                        "and the projection bounds at every trim of a V-h grid; exit 1 if any fails")
+    p.add_argument("--V-min", type=float, default=4500.0, help="l1-scheduled grid, m/s (default 4500)")
+    p.add_argument("--V-max", type=float, default=5250.0, help="l1-scheduled grid, m/s (default 5250)")
+    p.add_argument("--h-min", type=float, default=28000.0, help="l1-scheduled grid, m (default 28000)")
+    p.add_argument("--h-max", type=float, default=60000.0, help="l1-scheduled grid, m (default 60000; the "
+                   "throttle limit ends each column)")
+    p.add_argument("--plot", metavar="FILE.png", help="l1-scheduled: also draw the scheduled quantities over q_bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 from hsv_casadi.core.options import ALLOCATORS, BACKENDS, CONTROLLERS, EXECUTORS
 from hsv_casadi.core.params import VehicleParams, parse_assignments
 
-from .flags import add_choice, add_vehicle_flags
+from .flags import add_choice, add_run_flags, add_vehicle_flags, parse_timescale
 
 #: Threshold flags: (option, attribute, scalar name in sims.campaign.SCALARS).
 THRESHOLD_FLAGS = (("--max-gamma-error-deg", "max_gamma_error_deg", "max_abs_gamma_error_deg"),
@@ -65,7 +65,7 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="base seed S: realization i uses seed S+i (default 1)")
     p.add_argument("--corners", action="store_true", help="also run the 32 constant corners of the Table 1 box")
     add_choice(p, "--allocator", ALLOCATORS)
-    add_choice(p, "--controller", CONTROLLERS)
+    add_run_flags(p)  # --controller, --start, --uncertainty-timescale
     p.add_argument("--workers", type=int, help="worker processes of the local pool or local dask cluster "
                    "(default: CPU count; 1 = in-process)")
     add_choice(p, "--executor", EXECUTORS)
@@ -110,7 +110,8 @@ def cmd_montecarlo(args) -> int:
         th = _thresholds(args)
         spec = mc.CampaignSpec(scenario=args.scenario, runs=args.runs, seed=args.seed, corners=args.corners,
                                allocator=args.allocator, controller_kind=args.controller, duration=args.duration,
-                               backend=args.backend, vehicle=_parse_vehicle(args.set))
+                               backend=args.backend, vehicle=_parse_vehicle(args.set), start=args.start,
+                               uncertainty_timescale=parse_timescale(args.uncertainty_timescale))
         mc.check_run_count(spec, args.allow_large)
         mc.check_executor(args.executor, args.workers, args.scheduler)
         out = mc.check_writable(args.out or f"results/montecarlo-{spec.scenario}")

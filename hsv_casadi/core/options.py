@@ -11,7 +11,8 @@ from .errors import InputRangeError
 
 AllocatorKind = Literal["closed-form", "qp"]
 BackendKind = Literal["compiled", "vm"]
-ControllerKind = Literal["l1", "baseline"]
+ControllerKind = Literal["l1", "l1-scheduled", "baseline"]
+StartKind = Literal["nominal-trim", "uncertain-trim"]
 NormKind = Literal["truncated", "instantaneous"]
 VelocityReferenceKind = Literal["error", "literal"]
 AdaptationInputKind = Literal["applied", "commanded"]
@@ -20,6 +21,7 @@ ExecutorKind = Literal["local", "dask"]
 ALLOCATORS: tuple[str, ...] = get_args(AllocatorKind)
 BACKENDS: tuple[str, ...] = get_args(BackendKind)
 CONTROLLERS: tuple[str, ...] = get_args(ControllerKind)
+STARTS: tuple[str, ...] = get_args(StartKind)
 NORMS: tuple[str, ...] = get_args(NormKind)
 VELOCITY_REFERENCES: tuple[str, ...] = get_args(VelocityReferenceKind)
 ADAPTATION_INPUTS: tuple[str, ...] = get_args(AdaptationInputKind)
@@ -32,7 +34,11 @@ DESCRIPTIONS: dict[str, str] = {
     "compiled": "CasADi-generated C compiled with -O3, mapaccum chunks",
     "vm": "CasADi SX virtual machine, mapaccum chunks",
     "l1": "the paper's three L1 adaptive loops",
+    "l1-scheduled": "the paper's loops with the flight-path gain scheduled with dynamic pressure and "
+                    "gamma_r_dot feedforward (beyond the paper, docs/FIDELITY.md)",
     "baseline": "fixed-gain PI loops on the trim linearization, no adaptation",
+    "nominal-trim": "start the uncertain plant from the nominal trim (the paper's initial condition)",
+    "uncertain-trim": "start the uncertain plant from its own trim at the initial multipliers",
     "truncated": "||x_t|| = sup over [0, t] (the book's definition)",
     "instantaneous": "||x_t|| = |x(t)|",
     "error": "eq. (32) with r = 0 for the error state V_e",

@@ -22,6 +22,8 @@ import re
 import string
 from importlib import metadata, resources
 
+import casadi as ca
+
 from allocation.closed_form import closed_form_allocation_function
 from allocation.qp import exact_allocation_function
 from sims.closed_loop import plant_step_function
@@ -29,6 +31,8 @@ from sims.scenarios import SCENARIOS
 from trim import trim
 
 from hsv_casadi.control.controller import AUX_NAMES, ControllerSettings, build_controller, init_function
+from hsv_casadi.control.scheduled import build_scheduled_controller
+from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.codegen import generate_c
 from hsv_casadi.core.model import INPUT_NAMES, STATE_NAMES, vehicle_model
 from hsv_casadi.core.output_folder import ExportReport, prepare_export
@@ -109,7 +113,7 @@ def limit_values(settings: ControllerSettings, params: VehicleParams) -> dict:
 
 
 def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
-             aero: AeroCoefficients = AeroCoefficients(), force: bool = False) -> ExportReport:
+             aero: AeroCoefficients = AeroCoefficients(), force: bool = False, controller: str = "l1") -> ExportReport:
     """Write the standalone C library and example to ``out_dir``; return what was written.
 
     The target is checked first (:func:`hsv_casadi.core.output_folder.prepare_export`), everything is
@@ -128,31 +132,48 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
     force : bool
         Also write into a non-empty folder that is not an export, and replace edited files of a
         previous export; files hsv did not write are never overwritten.
+    controller : str
+        ``"l1"`` (the paper's loops) or ``"l1-scheduled"`` (:mod:`hsv_casadi.control.scheduled`); the C API
+        calls either ``l1_controller_step`` / ``l1_controller_init``.
 
     Raises
     ------
     hsv_casadi.core.output_folder.ExportTargetError
         The folder cannot take the export without destroying something (nothing was written).
     """
+    if controller not in ("l1", "l1-scheduled"):
+        raise UsageError(f"controller must be 'l1' or 'l1-scheduled' (the baseline is designed at a trim), got {controller!r}")
     stage = prepare_export(out_dir, list(EXPORT_FILES), force)
     try:
-        manifest = _write_export(stage.path, settings, params, aero)
+        manifest = _write_export(stage.path, settings, params, aero, controller)
     except BaseException:
         stage.discard()
         raise
     return stage.commit(manifest)
 
 
-def _write_export(out, settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients) -> dict:
+def _renamed(fn: ca.Function, name: str) -> ca.Function:
+    """The same SX Function under another name (the C API calls ``l1_controller_step`` / ``_init``)."""
+    args = fn.sx_in()
+    return ca.Function(name, args, fn.call(args), fn.name_in(), fn.name_out())
+
+
+def _write_export(out, settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients,
+                  controller: str = "l1") -> dict:
     scenario = SCENARIOS[EXAMPLE_SCENARIO]
     sched = scenario.runs[0]
     ref = scenario.reference
     # Trim first: it is the cheap step that fails for impossible parameters.
     point = trim(ref.V0, scenario.altitude, ref.gamma0, sched.initial, params=params, aero=aero)
-    ctrl = build_controller(settings, params, aero)
+    if controller == "l1-scheduled":
+        ctrl = build_scheduled_controller(settings, params, aero)
+        ctrl_functions = [_renamed(ctrl.step, "l1_controller_step"), _renamed(ctrl.init, "l1_controller_init")]
+    else:
+        ctrl = build_controller(settings, params, aero)
+        ctrl_functions = [ctrl.step, init_function(ctrl)]
     model = vehicle_model(params, aero)
     groups = {"hsv_plant": [model.dynamics, plant_step_function(params, aero, settings.dt, 1)],
-              "hsv_controller": [ctrl.step, init_function(ctrl)],
+              "hsv_controller": ctrl_functions,
               "hsv_allocation": [closed_form_allocation_function(params),
                                  exact_allocation_function(params, settings.qp)]}
     preamble = template_text("generated_preamble.in")
@@ -182,7 +203,7 @@ def _write_export(out, settings: ControllerSettings, params: VehicleParams, aero
              "CMakeLists.txt": render("CMakeLists.txt", {}), "README.md": render("README.md", readme)}
     for name, text in texts.items():
         (out / name).write_text(text)
-    return {"tool": "hsv-casadi", "version": tool_version(), "command": "export-c",
+    return {"tool": "hsv-casadi", "version": tool_version(), "command": "export-c", "controller_kind": controller,
             "vehicle_params": dataclasses.asdict(params), "aero": dataclasses.asdict(aero),
             "controller": {"dt": settings.dt, "norm": settings.norm, "velocity_reference": settings.velocity_reference,
                            "adaptation_input": settings.adaptation_input, "allocator": settings.allocator,

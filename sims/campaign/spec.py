@@ -14,6 +14,7 @@ from hsv_casadi.core.errors import HsvError
 from hsv_casadi.control.controller import ControllerSettings
 from hsv_casadi.core.params import VehicleParams, field_names
 from sims.scenarios import SCENARIOS, SimulationOptions
+from sims.uncertainty import UncertaintySettings
 
 #: Number of constant corners of the Table 1 box (2^5).
 N_CORNERS = 32
@@ -58,6 +59,10 @@ class CampaignSpec:
     vehicle : tuple of (name, value)
         :class:`~hsv_casadi.core.params.VehicleParams` overrides, as ``hsv simulate --set NAME=VALUE``
         (a dict is accepted and sorted by name).
+    start : str
+        ``"nominal-trim"`` (default) or ``"uncertain-trim"`` (:class:`sims.scenarios.SimulationOptions`).
+    uncertainty_timescale : float, optional
+        Integral time scale of the Table 1 process, s (``math.inf``: constant; None: the default 10 s).
     """
 
     scenario: str = "paper-case2"
@@ -69,6 +74,8 @@ class CampaignSpec:
     duration: Optional[float] = None
     backend: str = "compiled"
     vehicle: tuple = ()
+    start: str = "nominal-trim"
+    uncertainty_timescale: Optional[float] = None
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:
@@ -131,8 +138,9 @@ class CampaignSpec:
         try:
             params = VehicleParams().replace(**dict(self.vehicle))
             common = dict(controller=ControllerSettings(allocator=self.allocator), controller_kind=self.controller_kind,
-                          backend=self.backend,
-                          params=params)
+                          backend=self.backend, params=params, start=self.start)
+            if self.uncertainty_timescale is not None:
+                common["uncertainty"] = UncertaintySettings(correlation_time=float(self.uncertainty_timescale))
             if kind == "corner":
                 # seed 1 is hsv simulate's default; a corner replaces the random realization altogether.
                 return SimulationOptions(seed=1, uncertainty_corner=int(number), **common)
@@ -150,6 +158,11 @@ class CampaignSpec:
             words += ["--duration", repr(self.duration)]
         if self.backend != "compiled":
             words += ["--backend", self.backend]
+        if self.start != "nominal-trim":
+            words += ["--start", self.start]
+        if self.uncertainty_timescale is not None:
+            ts = self.uncertainty_timescale
+            words += ["--uncertainty-timescale", "constant" if ts == math.inf else repr(ts)]
         for name, value in self.vehicle:
             words += ["--set", f"{name}={value!r}"]
         return " ".join(shlex.quote(w) for w in words)
