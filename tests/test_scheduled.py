@@ -1,4 +1,4 @@
-"""The l1-scheduled design (hsv_casadi/scheduled.py) and the options of issue 10."""
+"""The l1-scheduled design (hsv_casadi/control/scheduled.py) and the options of issue 10."""
 import dataclasses
 import shutil
 import subprocess
