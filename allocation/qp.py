@@ -98,8 +98,6 @@ from typing import NamedTuple, Optional
 
 import casadi as ca
 import numpy as np
-import osqp
-import scipy.sparse as sp
 
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.params import DEG, VehicleParams
@@ -521,7 +519,6 @@ class _NullWriter:
 
 
 _NULL = _NullWriter()
-_OSQP_SOLVED = osqp.SolverStatus.OSQP_SOLVED
 _POLISH_SUCCESS = 1  # OSQP_POLISH_SUCCESS in osqp 1.x (2: no active set found, -1: failed, 0: not performed)
 
 
@@ -579,6 +576,11 @@ class QPAllocator:
             params.replace(elevator_limit=self._C.de_max, nozzle_limit=self._C.phi_max), settings.guards)
         self.solve_count = 0
         self.fallback_count = 0
+        # OSQP and scipy.sparse serve this class only: imported here, off the start-up path of the simulations.
+        import osqp  # noqa: PLC0415
+        import scipy.sparse as sp  # noqa: PLC0415
+
+        self._solved_status = osqp.SolverStatus.OSQP_SOLVED
         # P upper triangle, CSC order [P00, P01, P11]; dense pattern fixed so that update(Px=...) fits.
         P = sp.csc_matrix((np.array([1.0, 0.5, 1.0]), np.array([0, 0, 1]), np.array([0, 1, 3])), shape=(2, 2))
         A = sp.csc_matrix((np.ones(2), np.array([0, 1]), np.array([0, 1, 2])), shape=(2, 2))
@@ -649,7 +651,7 @@ class QPAllocator:
 
         info = res.info
         x = res.x
-        ok = info.status_val == _OSQP_SOLVED and x is not None and math.isfinite(x[0]) and math.isfinite(x[1])
+        ok = info.status_val == self._solved_status and x is not None and math.isfinite(x[0]) and math.isfinite(x[1])
         if ok:
             de, s = float(x[0]), float(x[1])
             if info.status_polish != _POLISH_SUCCESS:

@@ -3,29 +3,36 @@
 One closed-loop step of period ``dt``: the controller samples the plant state, produces
 [beta_c, delta_e, phi], which is held (zero-order hold) while the plant equations (1), (4)
 are integrated over ``dt`` by ``substeps`` classical Runge-Kutta steps with the Table 1
-multipliers of that step.  ``Function.mapaccum`` rolls ``chunk`` such steps inside one CasADi
-call; Python only loops over chunks (to check for NaN/divergence, record a decimated history
-and report progress).
+multipliers of that step.  One CasADi call rolls a chunk of such steps with the run's
+bookkeeping (statistics, divergence monitor, decimation to the log rate) inside the generated
+code (:mod:`sims.bookkeeping`); Python touches each chunk once (commands in, the accumulated
+vector and the logged samples out, progress).
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import time
+import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 from typing import Callable, Optional
 
 import casadi as ca
 import numpy as np
 
-from hsv_casadi.control.controller import AUX_NAMES, Controller
-from hsv_casadi.core.codegen import compiled
+import allocation
+import hsv_casadi
+import sims
+from hsv_casadi.control.controller import Controller
+from hsv_casadi.core.codegen import compiled_by_key, source_fingerprint
 from hsv_casadi.core.errors import HsvError
 from hsv_casadi.core.model import NP, NX, STATE_NAMES, vehicle_model
 
-#: Names of the per-step outputs of the closed-loop step, in order.
-OUTPUT_NAMES: tuple[str, ...] = ("beta_c", "delta_e", "phi") + AUX_NAMES + (
-    "dynamic_pressure", "thrust", "control_moment")
+from .bookkeeping import (CONTROL_NAMES, DIVERGENCE_LIMITS, OUTPUT_NAMES, SATURATION_NAMES, STAT_NAMES,
+                          interval_chunk, plant_step_function)
+
 #: Exogenous inputs per step.
 EXOGENOUS_NAMES: tuple[str, ...] = ("V_c", "gamma_c", "kappa_c") + tuple(f"p{i}" for i in range(NP))
 
@@ -39,24 +46,6 @@ class SimulationDiverged(HsvError, RuntimeError):
     def __init__(self, message: str, time_s: Optional[float] = None):
         super().__init__(message)
         self.time_s = time_s
-
-
-@lru_cache(maxsize=16)
-def plant_step_function(params, aero, dt: float, substeps: int = 1) -> ca.Function:
-    """``(x, u, p) -> x_next``: RK4 over ``dt`` (``substeps`` steps) with ``u`` and ``p`` held."""
-    if not (isinstance(substeps, int) and substeps >= 1):
-        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-    model = vehicle_model(params, aero)
-    x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", 3), ca.SX.sym("p", NP)
-    h = dt / substeps
-    xk = x
-    for _ in range(substeps):
-        k1 = model.dynamics(xk, u, p)
-        k2 = model.dynamics(xk + h / 2 * k1, u, p)
-        k3 = model.dynamics(xk + h / 2 * k2, u, p)
-        k4 = model.dynamics(xk + h * k3, u, p)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("hsv_plant_rk4", [x, u, p], [xk], ["x", "u", "p"], ["x_next"])
 
 
 @lru_cache(maxsize=16)
@@ -81,23 +70,42 @@ BACKENDS = ("compiled", "vm")
 
 
 @lru_cache(maxsize=32)
-def chunk_function(controller: Controller, chunk: int, substeps: int = 1, backend: str = "compiled") -> ca.Function:
-    """``chunk`` closed-loop steps in one call (``mapaccum``): ``(X0, W[n_w x chunk]) -> (X[:, 1..chunk], OUT)``.
+def chunk_function(controller: Controller, n_intervals: int, log_every: int, substeps: int = 1,
+                   backend: str = "compiled") -> ca.Function:
+    """``n_intervals`` log intervals of ``log_every`` steps in one call, bookkeeping included (:mod:`sims.bookkeeping`).
 
-    ``backend="compiled"`` returns the same Function as generated C, compiled and cached
-    (:func:`hsv_casadi.core.codegen.compiled`); ``"vm"`` evaluates it in CasADi's virtual machine.
+    ``(Z0, W[n_w x n_intervals log_every]) -> (Z after each interval, sample at each interval's start)``.
+    ``backend="compiled"`` returns the same Function as generated C, compiled and cached under a
+    cheap key (:func:`hsv_casadi.core.codegen.compiled_by_key`: a warm run neither builds the
+    graph nor generates C); ``"vm"`` evaluates it in CasADi's virtual machine.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    fn = closed_loop_function(controller, substeps).mapaccum("hsv_closed_loop_chunk", chunk)
+
+    def build():
+        return interval_chunk(controller, len(EXOGENOUS_NAMES), n_intervals, log_every, substeps)
+
     if backend == "vm":
-        return fn
-    return compiled(fn)
+        return build()
+    return compiled_by_key("hsv_closed_loop_chunk", chunk_key(controller, n_intervals, log_every, substeps), build)
+
+
+def chunk_key(controller: Controller, n_intervals: int, log_every: int, substeps: int) -> tuple:
+    """What the chunk's generated code depends on: the source of the packages that build it, the
+    controller step (its serialized graph: settings, gains, allocator), the vehicle and the loop shape."""
+    return (_package_sources(), hashlib.sha256(controller.step.serialize().encode()).hexdigest(),
+            repr(controller.params), repr(controller.aero), repr(controller.settings), controller.kind,
+            f"{n_intervals}x{log_every}", str(substeps))
+
+
+@lru_cache(maxsize=1)
+def _package_sources() -> str:
+    return source_fingerprint([Path(m.__file__).parent for m in (hsv_casadi, allocation, sims)])
 
 
 @dataclass
 class _Accumulator:
-    """Running full-rate statistics, updated once per chunk (vectorized)."""
+    """Full-rate statistics of a run (accumulated step by step in the generated code)."""
 
     n: int = 0
     max_V_err: float = 0.0
@@ -109,23 +117,6 @@ class _Accumulator:
     max_moment_err: float = 0.0  # |allocated - demanded| control moment, N m (allocator's model)
     sum_moment_err2: float = 0.0
     max_moment_demand: float = 0.0
-
-    def update(self, t, V_err, gamma_err):
-        i, j = int(np.argmax(np.abs(V_err))), int(np.argmax(np.abs(gamma_err)))
-        if abs(V_err[i]) > self.max_V_err:
-            self.max_V_err, self.t_max_V_err = float(abs(V_err[i])), float(t[i])
-        if abs(gamma_err[j]) > self.max_gamma_err:
-            self.max_gamma_err, self.t_max_gamma_err = float(abs(gamma_err[j])), float(t[j])
-        self.sum_V_err2 += float(V_err @ V_err)
-        self.sum_gamma_err2 += float(gamma_err @ gamma_err)
-        self.n += len(t)
-
-    def update_moment(self, demanded, allocated):
-        err = allocated - demanded
-        if err.size:
-            self.max_moment_err = max(self.max_moment_err, float(np.max(np.abs(err))))
-            self.max_moment_demand = max(self.max_moment_demand, float(np.max(np.abs(demanded))))
-        self.sum_moment_err2 += float(err @ err)
 
 
 @dataclass
@@ -148,10 +139,6 @@ class RunResult:
     diverged_at_s: Optional[float] = None  # simulated time of the first bad step, s (None: no divergence)
 
 
-# Physical envelope beyond which a run is declared diverged (the model and its fits mean nothing there).
-DIVERGENCE_LIMITS = {"V": (500.0, 12000.0), "h": (0.0, 100000.0), "alpha": (-0.6, 0.6), "q": (-2.0, 2.0)}
-
-
 def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[[int, int], np.ndarray],
                     n_steps: int, *, chunk: int = 5000, log_every: int = 50, substeps: int = 1,
                     backend: str = "compiled", on_divergence: str = "raise",
@@ -169,7 +156,7 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
     n_steps : int
         Number of controller periods.
     chunk : int
-        Steps per compiled call.
+        Steps per compiled call (rounded down to whole log intervals, at least one).
     log_every : int
         Keep every ``log_every``-th step in the history (statistics use every step).
     substeps : int
@@ -183,104 +170,102 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
         Called after each chunk.
     """
     dt = controller.settings.dt
-    F = chunk_function(controller, chunk, substeps, backend)
-    # Zero-copy evaluation: CasADi is column-major, so an (n x chunk) matrix is a C-order (chunk, n) array.
-    X_in = np.asarray(X0, dtype=float).copy()
-    W_buf = np.zeros((chunk, F.size1_in(1)))
-    X_buf = np.zeros((chunk, F.size1_out(0)))
-    OUT_buf = np.zeros((chunk, F.size1_out(1)))
+    n_int = max(1, chunk // log_every)
+    steps_per_call = n_int * log_every
+    F = chunk_function(controller, n_int, log_every, substeps, backend)
+    nX = NX + controller.n_state
+    si = {n: nX + i for i, n in enumerate(STAT_NAMES)}
+    # Zero-copy evaluation: CasADi is column-major, so an (n x m) matrix is a C-order (m, n) array.
+    Z_in = np.zeros(F.size1_in(0))
+    Z_in[:nX] = np.asarray(X0, dtype=float)
+    Z_in[si["alive"]], Z_in[si["n_end"]], Z_in[si["bad_step"]] = 1.0, float(n_steps), -1.0
+    for n in CONTROL_NAMES:
+        Z_in[si[f"min_{n}"]], Z_in[si[f"max_{n}"]] = math.inf, -math.inf
+    W_buf = np.zeros((steps_per_call, F.size1_in(1)))
+    Z_buf = np.zeros((n_int, F.size1_out(0)))
+    S_buf = np.zeros((n_int, F.size1_out(1)))
     buf, evaluate = F.buffer()
-    for i, a in enumerate((X_in, W_buf)):
+    for i, a in enumerate((Z_in, W_buf)):
         buf.set_arg(i, memoryview(a))
-    for i, a in enumerate((X_buf, OUT_buf)):
+    for i, a in enumerate((Z_buf, S_buf)):
         buf.set_res(i, memoryview(a))
-    X = X_in.copy()
-    acc = _Accumulator()
-    idx = {n: i for i, n in enumerate(OUTPUT_NAMES)}
-    kept_t, kept_X, kept_out, kept_w = [np.zeros(1)], [X[:, None]], [], []
-    minima = {n: math.inf for n in ("beta_c", "delta_e", "phi")}
-    maxima = {n: -math.inf for n in ("beta_c", "delta_e", "phi")}
-    sat = {n: 0 for n in ("sat_throttle", "sat_elevator", "sat_nozzle")}
+    kept_samples, kept_w = [], []
     t_start = time.perf_counter()
     diverged = diverged_at_s = None
     compute = 0.0
     done = 0
     while done < n_steps:
-        m = min(chunk, n_steps - done)
+        m = min(steps_per_call, n_steps - done)
         W = exogenous(done, done + m)
-        if m < chunk:
-            W = np.hstack([W, np.repeat(W[:, -1:], chunk - m, axis=1)])
-        X_in[:] = X
-        W_buf[:] = W.T
+        W_buf[:m] = W.T
+        W_buf[m:] = W[:, -1]  # padding of the last call: run, but not counted (k >= n_end)
+        Z_in[si["k"]] = float(done)
+        Z_start = Z_in.copy()
         t0 = time.perf_counter()
         evaluate()
         compute += time.perf_counter() - t0
-        Xs, OUT = X_buf.T[:, :m].copy(), OUT_buf.T[:, :m].copy()
-        failure = _first_failure(Xs, OUT, done, dt)
-        if failure is not None:
-            m, diverged_at_s, diverged = failure
+        Z_in[:] = Z_buf[-1]
+        if Z_in[si["alive"]] == 0.0:
+            bad = int(Z_in[si["bad_step"]])
+            diverged_at_s = (bad + 1) * dt
+            j = (bad - done) // log_every  # the failing interval starts from Z_buf[j - 1]
+            first = done + j * log_every
+            diverged = _divergence_message(controller, substeps, (Z_buf[j - 1] if j else Z_start)[:nX],
+                                           W[:, first - done:], first, bad, dt)
             if on_divergence == "raise":
                 raise SimulationDiverged(diverged, diverged_at_s)
-            # keep the m good steps before the failure
-            Xs, OUT, W = Xs[:, :m], OUT[:, :m], W[:, :m]
-            n_steps = done + m
-            if m == 0:
-                break
-        t_out = (done + np.arange(m)) * dt  # outputs are at the start of each period
-        acc.update(t_out, np.r_[X[0], Xs[0, :-1]] - OUT[idx["V_r"]], np.r_[X[3], Xs[3, :-1]] - OUT[idx["gamma_r"]])
-        acc.update_moment(controller.params.pitch_inertia * OUT[idx["delta_M_c"]], OUT[idx["allocated_moment"]])
-        for n in minima:
-            minima[n] = min(minima[n], float(OUT[idx[n]].min()))
-            maxima[n] = max(maxima[n], float(OUT[idx[n]].max()))
-        for n in sat:
-            sat[n] += int(OUT[idx[n]].sum())
-        keep = np.arange(m)[((done + np.arange(m)) % log_every) == 0]
-        kept_out.append(OUT[:, keep])
-        kept_w.append(W[:, keep])
-        keep_x = np.arange(m)[((done + 1 + np.arange(m)) % log_every) == 0]
-        kept_X.append(Xs[:, keep_x])
-        kept_t.append((done + 1 + keep_x) * dt)
-        X = Xs[:, -1]
+            m = bad - done  # keep the steps before the failure
+            n_steps = bad
+        kept = -(-m // log_every)  # intervals starting before the end
+        kept_samples.append(S_buf[:kept].copy())
+        kept_w.append(W[:, :m:log_every])
         done += m
         if progress:
             progress(done, n_steps)
+        if diverged:
+            break
     wall = time.perf_counter() - t_start
-    t_states = np.concatenate(kept_t)
-    Xh = np.hstack(kept_X)
-    OUTh = np.hstack(kept_out)
+    return _result(Z_in, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, diverged, diverged_at_s)
+
+
+def _result(Z, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, diverged, diverged_at_s) -> RunResult:
+    stat = {n: float(Z[i]) for n, i in si.items()}
+    acc = _Accumulator(**{f.name: (int(stat[f.name]) if f.name == "n" else stat[f.name])
+                          for f in dataclasses.fields(_Accumulator)})
+    samples = np.vstack(kept_samples).T if kept_samples else np.zeros((NX + len(OUTPUT_NAMES), 0))
     Wh = np.hstack(kept_w)
-    t_out = np.arange(OUTh.shape[1]) * log_every * dt
+    t_out = np.arange(samples.shape[1]) * log_every * dt
     history = {"t": t_out}
-    # States sampled on the same grid as the outputs (t = k log_every dt).
-    common = np.searchsorted(t_states, t_out - 1e-9 * dt)
-    for i, n in enumerate(STATE_NAMES):
-        history[n] = Xh[i, common]
+    for i, n in enumerate(STATE_NAMES):  # the plant state at each sample's start
+        history[n] = samples[i]
     history["theta"] = history["alpha"] + history["gamma"]
     for i, n in enumerate(OUTPUT_NAMES):
-        history[n] = OUTh[i]
+        history[n] = samples[NX + i]
     for i, n in enumerate(EXOGENOUS_NAMES):
         history[n] = Wh[i]
     history["V_error"] = history["V"] - history["V_r"]
     history["gamma_error"] = history["gamma"] - history["gamma_r"]
+    minima = {n: stat[f"min_{n}"] for n in CONTROL_NAMES}
+    maxima = {n: stat[f"max_{n}"] for n in CONTROL_NAMES}
+    sat = {n: int(stat[n]) for n in SATURATION_NAMES}
     return RunResult(t_out, history, acc, minima, maxima, sat, n_steps, wall, compute, diverged, diverged_at_s)
 
 
-def _first_failure(Xs: np.ndarray, OUT: np.ndarray, done: int, dt: float):
-    """(index, time in s, message) of the first step whose result is NaN/inf or outside the envelope, else None."""
-    bad = ~np.isfinite(Xs[:NX])
-    for i, name in enumerate(STATE_NAMES):
-        lo, hi = DIVERGENCE_LIMITS.get(name, (-math.inf, math.inf))
-        with np.errstate(invalid="ignore"):
-            bad[i] |= (Xs[i] < lo) | (Xs[i] > hi)
-    bad_state = bad.any(axis=0)
-    bad_ctrl = ~(np.isfinite(Xs[NX:]).all(axis=0) & np.isfinite(OUT).all(axis=0))
-    if not (bad_state.any() or bad_ctrl.any()):
-        return None
-    k = int(np.argmax(bad_state | bad_ctrl))
-    t_bad = (done + k + 1) * dt
-    where = f"simulation stopped at t = {t_bad:.4f} s (step {done + k + 1}): "
-    if bad_state[k]:
-        names = [STATE_NAMES[i] for i in np.flatnonzero(bad[:, k])]
-        values = ", ".join(f"{n} = {Xs[STATE_NAMES.index(n), k]:.6g}" for n in names)
-        return k, t_bad, where + f"{values} is NaN/inf or outside the model's envelope {DIVERGENCE_LIMITS}"
-    return k, t_bad, where + "the controller state or output became NaN/inf"
+def _divergence_message(controller: Controller, substeps: int, X_start: np.ndarray, W: np.ndarray, first: int,
+                        bad: int, dt: float) -> str:
+    """Why step ``bad`` failed: replay steps ``first .. bad`` (at most one log interval) from ``X_start``
+    with the plain step in CasADi's VM and name the states that are NaN/inf or outside the envelope."""
+    where = f"simulation stopped at t = {(bad + 1) * dt:.4f} s (step {bad + 1}): "
+    step = closed_loop_function(controller, substeps)
+    X = np.asarray(X_start, dtype=float)
+    for j in range(bad - first + 1):
+        X_next, out = (np.asarray(v).ravel() for v in step(X, W[:, j]))
+        X = X_next
+    with np.errstate(invalid="ignore"):
+        names = [n for i, n in enumerate(STATE_NAMES)
+                 if not (np.isfinite(X[i]) and DIVERGENCE_LIMITS.get(n, (-math.inf, math.inf))[0] <= X[i]
+                         <= DIVERGENCE_LIMITS.get(n, (-math.inf, math.inf))[1])]
+    if not names:
+        return where + "the controller state or output became NaN/inf"
+    values = ", ".join(f"{n} = {X[STATE_NAMES.index(n)]:.6g}" for n in names)
+    return where + f"{values} is NaN/inf or outside the model's envelope {DIVERGENCE_LIMITS}"

@@ -35,7 +35,7 @@ import tempfile
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import casadi as ca
 
@@ -162,11 +162,16 @@ def compiled(fn: ca.Function, options: CodegenOptions = CodegenOptions()) -> ca.
     options : CodegenOptions
         Compiler, flags and cache folder.
     """
+    return _compiled(fn, options)[0]
+
+
+def _compiled(fn: ca.Function, options: CodegenOptions) -> tuple[ca.Function, str]:
+    """(loaded Function, cache key ``<name>-<content hash>``) of ``fn``."""
     source = generate_source(fn)
     digest = source_hash(source, options)
     key = f"{fn.name()}-{digest}"
     if key in _LOADED:
-        return _LOADED[key]
+        return _LOADED[key], key
     folder = Path(options.cache_dir or default_cache_dir()) / key
     lib = folder / f"{key}.so"
     built = False
@@ -194,6 +199,94 @@ def compiled(fn: ca.Function, options: CodegenOptions = CodegenOptions()) -> ca.
         except RuntimeError as err2:
             raise CompilationError(f"library {lib} rebuilt but still fails to load: {_last_line(err2)}") from None
     _LOADED[key] = loaded
+    return loaded, key
+
+
+def source_fingerprint(roots: Sequence[Path]) -> str:
+    """Hash of every ``*.py`` file under ``roots`` (relative paths and bytes): the code that builds a Function.
+
+    Parameters
+    ----------
+    roots : sequence of path
+        Package folders.
+    """
+    h = hashlib.sha256()
+    for root in roots:
+        root = Path(root)
+        for f in sorted(root.rglob("*.py")):
+            h.update(f"{root.name}/{f.relative_to(root).as_posix()}\0".encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def input_key(name: str, parts: Sequence[str], options: CodegenOptions) -> str:
+    """Cheap cache key: a hash of what determines the generated code, computed without building it.
+
+    Covers ``parts`` (the caller's inputs: source fingerprint, parameters, settings...), the
+    compiler (name and ``--version``), the flags, the machine and OS, and the CasADi version.
+
+    Parameters
+    ----------
+    name : str
+        Function name.
+    parts : sequence of str
+        Everything the caller's Function depends on.
+    options : CodegenOptions
+        Compiler and flags.
+    """
+    h = hashlib.sha256()
+    for part in (name, *parts, options.compiler, _compiler_identity(options.compiler), " ".join(options.flags),
+                 platform.machine(), platform.system(), ca.__version__):
+        h.update(str(part).encode())
+        h.update(b"\0")
+    return h.hexdigest()[:24]
+
+
+def compiled_by_key(name: str, parts: Sequence[str], build: Callable[[], ca.Function],
+                    options: CodegenOptions = CodegenOptions()) -> ca.Function:
+    """The compiled Function ``build()`` would give, loaded without calling ``build`` when its inputs are known.
+
+    ``<cache_dir>/keys/<name>-<input key>`` (see :func:`input_key`) names the content-keyed
+    library :func:`compiled` made from the same inputs; a warm run loads it directly, skipping
+    the symbolic graph and the code generation.  A changed input gives another key, so it
+    builds, generates and compiles (or finds the content-keyed library) as :func:`compiled` does.
+
+    Parameters
+    ----------
+    name : str
+        Name of the Function ``build`` returns.
+    parts : sequence of str
+        Everything that determines it (see :func:`input_key`).
+    build : callable() -> casadi.Function
+        Builds the symbolic Function (called only on a miss).
+    options : CodegenOptions
+        Compiler, flags and cache folder.
+    """
+    cache = Path(options.cache_dir or default_cache_dir())
+    index = cache / "keys" / f"{name}-{input_key(name, parts, options)}"
+    try:
+        key = index.read_text().strip()
+    except OSError:
+        key = None
+    if key and key.startswith(f"{name}-") and "/" not in key:
+        if key in _LOADED:
+            return _LOADED[key]
+        lib = cache / key / f"{key}.so"
+        if lib.exists() and _library_problem(lib) is None:
+            try:
+                _LOADED[key] = ca.external(name, str(lib))
+                return _LOADED[key]
+            except RuntimeError:
+                pass  # fall through: rebuild through the content-keyed path
+    fn = build()
+    loaded, key = _compiled(fn, options)
+    try:
+        index.parent.mkdir(parents=True, exist_ok=True)
+        tmp = index.with_name(f".{index.name}.{os.getpid()}.tmp")
+        tmp.write_text(key + "\n")
+        os.replace(tmp, index)
+    except OSError:
+        pass  # an unwritable index only costs the next run the code generation
     return loaded
 
 

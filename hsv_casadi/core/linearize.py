@@ -21,7 +21,6 @@ from typing import Optional, Sequence
 
 import casadi as ca
 import numpy as np
-import scipy.io
 import scipy.linalg
 
 from .errors import HsvError
@@ -143,6 +142,8 @@ class LinearModel:
         if path.suffix == ".npz":
             np.savez(path, **arrays)
         elif path.suffix == ".mat":
+            import scipy.io  # noqa: PLC0415 - .mat export only; scipy.io pulls in scipy.sparse (start-up time)
+
             scipy.io.savemat(path, arrays)
         elif path.suffix == ".json":
             path.write_text(json.dumps(self.to_dict(), indent=2))

@@ -1,0 +1,79 @@
+"""The cheap cache key: a warm run loads without building; a changed setting or source file rebuilds."""
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from hsv_casadi.control.controller import ControllerSettings, build_controller
+import hsv_casadi.core.codegen as codegen
+from hsv_casadi.core.codegen import CodegenOptions, compiled_by_key, source_fingerprint
+from sims.closed_loop import chunk_key
+
+
+@pytest.fixture(autouse=True)
+def fresh_process(monkeypatch):
+    """Each test starts like a new process: no library loaded yet (loaded ones are keyed by content only)."""
+    monkeypatch.setattr(codegen, "_LOADED", {})
+
+
+def _builder(calls, scale):
+    def build():
+        calls.append(scale)
+        x = ca.SX.sym("x", 2)
+        return ca.Function("hsv_key_fn", [x], [scale * ca.sin(x[0]) * x[1]])
+    return build
+
+
+def test_same_inputs_load_without_building_and_a_changed_input_rebuilds(tmp_path):
+    opts = CodegenOptions(cache_dir=str(tmp_path), verbose=False)
+    calls = []
+    f = compiled_by_key("hsv_key_fn", ("setting=1",), _builder(calls, 2.0), opts)
+    assert calls == [2.0] and float(f([0.3, -1.2])) == pytest.approx(2.0 * np.sin(0.3) * -1.2)
+    codegen._LOADED.clear()  # act as a new process
+    g = compiled_by_key("hsv_key_fn", ("setting=1",), _builder(calls, 2.0), opts)
+    assert calls == [2.0]  # warm: neither the graph nor the C was built again
+    assert float(g([0.3, -1.2])) == pytest.approx(float(f([0.3, -1.2])), rel=1e-15)
+    h = compiled_by_key("hsv_key_fn", ("setting=2",), _builder(calls, 3.0), opts)  # changed setting
+    assert calls == [2.0, 3.0] and float(h([0.3, -1.2])) == pytest.approx(3.0 * np.sin(0.3) * -1.2)
+
+
+def test_a_changed_source_file_changes_the_key_and_rebuilds(tmp_path):
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "a.py").write_text("X = 1\n")
+    before = source_fingerprint([pkg])
+    assert source_fingerprint([pkg]) == before  # deterministic
+    opts = CodegenOptions(cache_dir=str(tmp_path / "cache"), verbose=False)
+    calls = []
+    compiled_by_key("hsv_key_fn", (before,), _builder(calls, 2.0), opts)
+    (pkg / "a.py").write_text("X = 2\n")
+    after = source_fingerprint([pkg])
+    assert after != before
+    compiled_by_key("hsv_key_fn", (after,), _builder(calls, 2.0), opts)
+    assert calls == [2.0, 2.0]
+    (pkg / "b.py").write_text("")  # a new file counts too
+    assert source_fingerprint([pkg]) != after
+
+
+def test_a_corrupted_cached_library_behind_a_key_is_rebuilt(tmp_path):
+    opts = CodegenOptions(cache_dir=str(tmp_path), verbose=False)
+    calls = []
+    compiled_by_key("hsv_key_fn", ("s",), _builder(calls, 2.0), opts)
+    codegen._LOADED.clear()
+    (lib,) = tmp_path.glob("hsv_key_fn-*/*.so")
+    lib.write_bytes(lib.read_bytes()[:100])  # truncated
+    g = compiled_by_key("hsv_key_fn", ("s",), _builder(calls, 2.0), opts)
+    assert calls == [2.0, 2.0] and float(g([0.3, -1.2])) == pytest.approx(2.0 * np.sin(0.3) * -1.2)
+
+
+def test_chunk_key_follows_settings_vehicle_and_loop_shape():
+    base = build_controller()
+    key = chunk_key(base, 100, 50, 1)
+    assert chunk_key(build_controller(), 100, 50, 1) == key
+    other_dt = build_controller(ControllerSettings(dt=0.002))
+    qp = build_controller(ControllerSettings(allocator="qp"))
+    heavier = build_controller(params=dataclasses.replace(base.params, mass=base.params.mass * 1.01))
+    for changed in (chunk_key(other_dt, 100, 50, 1), chunk_key(qp, 100, 50, 1), chunk_key(heavier, 100, 50, 1),
+                    chunk_key(base, 50, 50, 1), chunk_key(base, 100, 25, 1), chunk_key(base, 100, 50, 2)):
+        assert changed != key
