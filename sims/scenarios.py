@@ -30,7 +30,7 @@ from hsv_casadi.core.progress import text_progress
 from trim import trim
 
 from .closed_loop import RunResult, run_closed_loop
-from .uncertainty import UncertaintySettings, corners, sample_uncertainty
+from .uncertainty import UncertaintySettings, corners, sample_uncertainty, sample_uncertainty_batch
 
 
 @dataclass(frozen=True)
@@ -160,10 +160,44 @@ def controller_for(point, options: SimulationOptions):
     return build_controller(options.controller, options.params, options.aero)
 
 
+#: Realizations computed ahead for a batch of runs (:func:`prefetch_uncertainty`), until :func:`clear_prefetched`.
+_PREFETCHED: dict = {}
+
+
+def prefetch_uncertainty(duration: float, options_list) -> None:
+    """Sample the random realizations of many runs at once (one recursion for all) for :func:`uncertainty_realization`.
+
+    A run with the same duration, seed and uncertainty settings then takes its realization from
+    here instead of sampling it alone (bit for bit the same values); the batch ends with
+    :func:`clear_prefetched`.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time of the runs, s.
+    options_list : sequence of SimulationOptions
+        The runs; those sharing uncertainty settings and sample interval are sampled together.
+    """
+    groups: dict = {}
+    for o in options_list:
+        groups.setdefault((o.uncertainty_interval, o.uncertainty), []).append(o)
+    for (interval, settings), group in groups.items():
+        seeds = list(dict.fromkeys(o.seed for o in group))  # corner runs share one seed
+        t, values = sample_uncertainty_batch(duration + interval, interval, seeds, settings)
+        for seed, v in zip(seeds, values):
+            _PREFETCHED[(duration, seed, interval, settings)] = (t, v)
+
+
+def clear_prefetched() -> None:
+    """Drop the realizations :func:`prefetch_uncertainty` computed and no run took."""
+    _PREFETCHED.clear()
+
+
 def uncertainty_realization(duration: float, options: SimulationOptions):
     """(t, values[n, 5]) of the Table 1 multipliers for a run (all ones if ``options.nominal``)."""
-    t, values = sample_uncertainty(duration + options.uncertainty_interval, options.uncertainty_interval,
-                                   options.seed, options.uncertainty)
+    ready = _PREFETCHED.get((duration, options.seed, options.uncertainty_interval, options.uncertainty), None)
+    t, values = ready if ready is not None else sample_uncertainty(
+        duration + options.uncertainty_interval, options.uncertainty_interval, options.seed, options.uncertainty)
     if options.nominal:
         values = np.ones_like(values)
     elif options.uncertainty_corner is not None:
@@ -200,8 +234,8 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         def exogenous(start, stop, schedule=schedule):
             t = np.arange(start, stop) * dt
             V_c, gamma_c = command_steps(t, ref)
-            p = np.vstack([np.interp(t, t_u, p_u[:, j]) for j in range(p_u.shape[1])])
-            return np.vstack([V_c, gamma_c, schedule.value(t), p])
+            p = [np.interp(t, t_u, p_u[:, j]) for j in range(p_u.shape[1])]
+            return np.vstack([V_c, gamma_c, schedule.value(t), *p])
 
         label = f"{scenario.name} run {i + 1}/{len(scenario.runs)} ({schedule.label})"
         result = run_closed_loop(ctrl, X0, exogenous, n_steps, chunk=options.chunk,

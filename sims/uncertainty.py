@@ -124,6 +124,42 @@ def sample_uncertainty(duration: float, dt: float, seed, settings: UncertaintySe
     return t, np.clip(settings.mean + x2 * settings.sigma, settings.lower, settings.upper)
 
 
+def sample_uncertainty_batch(duration: float, dt: float, seeds, settings: UncertaintySettings = UncertaintySettings()):
+    """:func:`sample_uncertainty` for many seeds at once: the same draws per seed, one recursion for all.
+
+    Bit for bit the single-seed results (every operation is per column; checked by a test).
+
+    Parameters
+    ----------
+    duration, dt, settings :
+        As :func:`sample_uncertainty`.
+    seeds : sequence of int
+        One realization per seed.
+
+    Returns
+    -------
+    t : ndarray, shape (n,)
+    values : ndarray, shape (len(seeds), n, 5)
+    """
+    seeds = list(seeds)
+    if any(s is None for s in seeds):
+        raise InputRangeError("seed must be given (an int >= 0 or a SeedSequence) so that samples are reproducible")
+    t = time_grid(duration, dt)
+    n, b = t.size, len(seeds)
+    w = np.concatenate([np.random.default_rng(s).standard_normal((n, 2, NP)) for s in seeds], axis=2)
+    Ad, L, L0 = _second_order_matrices(float(dt), settings.correlation_time)
+    e = np.einsum("ij,kjn->kin", L, w)
+    e[0] = np.einsum("ij,jn->in", L0, w[0])
+    a = Ad[0, 0]
+    x1 = _first_order_recursion(a, e[:, 0, :])
+    drive = e[:, 1, :].copy()
+    drive[1:] += Ad[1, 0] * x1[:-1]
+    x2 = _first_order_recursion(a, drive)
+    sigma, lower, upper = (np.tile(v, b) for v in (settings.sigma, settings.lower, settings.upper))
+    values = np.clip(settings.mean + x2 * sigma, lower, upper)
+    return t, values.reshape(n, b, NP).transpose(1, 0, 2)
+
+
 def _first_order_recursion(a: float, x: np.ndarray) -> np.ndarray:
     """y_k = x_k + a y_{k-1}, y_{-1} = 0, down axis 0 (all columns at once).
 

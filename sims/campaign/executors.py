@@ -145,7 +145,8 @@ def _result(fut, rid: str):
     except (KeyboardInterrupt, NotImplementedError):
         raise
     except Exception as err:
-        raise CampaignError(f"run {rid} failed: {type(err).__name__}: {err}") from err
+        label = ", ".join(rid) if isinstance(rid, (list, tuple)) else rid
+        raise CampaignError(f"run {label} failed: {type(err).__name__}: {err}") from err
 
 
 def executor_results(pool: Executor, fn: Callable, spec, ids: list, window: int = 1) -> Iterator[dict]:
@@ -163,8 +164,8 @@ def executor_results(pool: Executor, fn: Callable, spec, ids: list, window: int 
         The run function (:func:`sims.campaign.run.run_one`), picklable.
     spec : CampaignSpec
         The campaign.
-    ids : list of str
-        Run ids to compute.
+    ids : list
+        What to pass as ``fn``'s second argument: run ids, or batches (lists) of them.
     window : int
         Runs in flight at most (from :func:`open_executor`).
     """

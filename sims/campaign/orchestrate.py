@@ -12,8 +12,24 @@ from hsv_casadi.core.progress import text_progress
 
 from .executors import check_executor, default_workers, executor_results, open_executor
 from .figures import plot_campaign
-from .run import code_fingerprint, run_one, warm_up
-from .spec import CampaignSpec, check_run_count, check_thresholds
+from .run import code_fingerprint, run_batch, warm_up
+from .spec import CampaignError, CampaignSpec, check_run_count, check_thresholds
+
+#: Most runs per executor task: enough to share the set-up, few enough that a lost task costs little.
+MAX_BATCH = 16
+
+
+def default_batch(pending: int, workers: int) -> int:
+    """Runs per task: about four tasks per worker (load balance), at most :data:`MAX_BATCH`.
+
+    Parameters
+    ----------
+    pending : int
+        Runs to compute.
+    workers : int
+        Workers computing them.
+    """
+    return max(1, min(MAX_BATCH, -(-pending // (4 * max(1, workers)))))
 from .storage import Campaign, atomic_write, build_campaign_file, check_writable, load_campaign, load_run, save_run
 
 
@@ -33,7 +49,7 @@ class CampaignOutcome:
 def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", workers: Optional[int] = None,
                  scheduler: Optional[str] = None, thresholds: Optional[dict] = None, progress: bool = True,
                  plots: bool = True, on_result: Optional[Callable[[dict], None]] = None,
-                 allow_large: bool = False) -> CampaignOutcome:
+                 allow_large: bool = False, batch: Optional[int] = None) -> CampaignOutcome:
     """Run (or resume) a campaign into ``out_dir`` and build its ``campaign.npz``.
 
     Runs whose ``runs/<id>.json`` already exists and is valid are not recomputed.  An
@@ -66,8 +82,13 @@ def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", worker
         Called with each new :func:`~sims.campaign.run.run_one` result after its file is saved.
     allow_large : bool
         Allow more than :data:`~sims.campaign.spec.MAX_RUNS` runs.
+    batch : int, optional
+        Runs per executor task (:func:`~sims.campaign.run.run_batch`); None: :func:`default_batch`.
+        The campaign file is the same whatever the batching.
     """
     check_run_count(spec, allow_large)
+    if batch is not None and (isinstance(batch, bool) or not isinstance(batch, int) or batch < 1):
+        raise CampaignError(f"batch must be an integer >= 1, got {batch!r}")
     check_executor(executor, workers, scheduler)
     th = check_thresholds(thresholds)
     t_start = time.perf_counter()
@@ -94,16 +115,19 @@ def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", worker
         with open_executor(executor, n_workers, scheduler) as (pool, window):  # a bad scheduler fails before the warm-up
             if spec.backend == "compiled":
                 warm = warm_up(spec)
-            results = executor_results(pool, run_one, spec, pending, window)
+            size = batch or default_batch(len(pending), n_workers)
+            batches = [pending[i:i + size] for i in range(0, len(pending), size)]
+            results = executor_results(pool, run_batch, spec, batches, window)
             try:
-                for result in results:
-                    save_run(out, spec, result)
-                    computed.append(result["id"])
-                    timings[result["id"]] = result.get("timing", {})
-                    if bar:
-                        bar(len(skipped) + len(computed), len(ids))
-                    if on_result is not None:
-                        on_result(result)
+                for records in results:
+                    for result in records:
+                        save_run(out, spec, result)
+                        computed.append(result["id"])
+                        timings[result["id"]] = result.get("timing", {})
+                        if bar:
+                            bar(len(skipped) + len(computed), len(ids))
+                        if on_result is not None:
+                            on_result(result)
             finally:
                 results.close()
     path = build_campaign_file(out, spec, th)

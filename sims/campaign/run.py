@@ -21,7 +21,7 @@ import sims
 import trim
 from hsv_casadi.core.params import UNCERTAINTY_NAMES
 from sims.closed_loop import SimulationDiverged
-from sims.scenarios import simulate_scenario
+from sims.scenarios import clear_prefetched, prefetch_uncertainty, simulate_scenario
 from sims.uncertainty import corners as table1_corners
 
 from .spec import ENVELOPE_NAMES, ENVELOPE_WINDOW_S, CampaignSpec, parse_run_id
@@ -144,6 +144,30 @@ def run_one(spec: CampaignSpec, run_id: str) -> dict:
     record["timing"] = {"elapsed_s": elapsed, "simulation_wall_time_s": wall,
                         "worker": f"{socket.gethostname()}:{os.getpid()}", "code": code_fingerprint()}
     return record
+
+
+def run_batch(spec: CampaignSpec, run_ids) -> list:
+    """:func:`run_one` for each of ``run_ids`` in this process, their uncertainty sampled together first.
+
+    The records are those :func:`run_one` returns alone, bit for bit (the batched sampling is
+    exact), so the campaign file does not depend on how runs are grouped.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    run_ids : sequence of str
+        Ids of :meth:`CampaignSpec.run_ids`.
+    """
+    scenario = spec.scenario_object()
+    options = [spec.options(*parse_run_id(rid)) for rid in run_ids]
+    with _RUN_LOCK:
+        prefetch_uncertainty(scenario.duration, [o for o in options if not o.nominal])
+    try:
+        return [run_one(spec, rid) for rid in run_ids]
+    finally:
+        with _RUN_LOCK:
+            clear_prefetched()
 
 
 def warm_up(spec: CampaignSpec) -> float:
