@@ -22,7 +22,7 @@ import numpy as np
 
 from hsv_casadi.control.baseline import build_baseline
 from hsv_casadi.control.controller import ControllerSettings, build_controller
-from hsv_casadi.control.references import ReferenceScenario, command_steps
+from hsv_casadi.control.references import ReferenceScenario, command_steps, time_grid
 from hsv_casadi.core.options import BACKENDS, CONTROLLERS, BackendKind, ControllerKind, check_choice
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
@@ -195,9 +195,14 @@ def clear_prefetched() -> None:
 
 def uncertainty_realization(duration: float, options: SimulationOptions):
     """(t, values[n, 5]) of the Table 1 multipliers for a run (all ones if ``options.nominal``)."""
-    ready = _PREFETCHED.get((duration, options.seed, options.uncertainty_interval, options.uncertainty), None)
-    t, values = ready if ready is not None else sample_uncertainty(
-        duration + options.uncertainty_interval, options.uncertainty_interval, options.seed, options.uncertainty)
+    constant = options.nominal or options.uncertainty_corner is not None
+    if constant and options.seed is not None:  # the random draws would be discarded: only the grid is needed
+        t = time_grid(duration + options.uncertainty_interval, options.uncertainty_interval)
+        values = np.empty((len(t), len(UNCERTAINTY_NAMES)))
+    else:
+        ready = _PREFETCHED.get((duration, options.seed, options.uncertainty_interval, options.uncertainty), None)
+        t, values = ready if ready is not None else sample_uncertainty(
+            duration + options.uncertainty_interval, options.uncertainty_interval, options.seed, options.uncertainty)
     if options.nominal:
         values = np.ones_like(values)
     elif options.uncertainty_corner is not None:
@@ -224,6 +229,7 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         raise InputRangeError(f"duration = {scenario.duration:g} s is shorter than one controller period "
                               f"({dt:g} s); valid range [{dt:g}, 1e5] s")
     t_u, p_u = uncertainty_realization(scenario.duration, options)
+    p_constant = p_u[0].copy() if np.all(p_u == p_u[0]) else None  # nominal and corner runs
     ref = scenario.reference
     runs, metrics = [], []
     for i, schedule in enumerate(scenario.runs):
@@ -234,7 +240,10 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         def exogenous(start, stop, schedule=schedule):
             t = np.arange(start, stop) * dt
             V_c, gamma_c = command_steps(t, ref)
-            p = [np.interp(t, t_u, p_u[:, j]) for j in range(p_u.shape[1])]
+            if p_constant is not None:  # what np.interp returns for a constant sequence, without the search
+                p = np.broadcast_to(p_constant[:, None], (p_constant.size, t.size))
+            else:
+                p = [np.interp(t, t_u, p_u[:, j]) for j in range(p_u.shape[1])]
             return np.vstack([V_c, gamma_c, schedule.value(t), *p])
 
         label = f"{scenario.name} run {i + 1}/{len(scenario.runs)} ({schedule.label})"
@@ -314,7 +323,8 @@ def save_results(result: ScenarioResult, out_dir) -> dict:
         for k, v in run.history.items():
             arrays[f"run{i}/{k}"] = v
     arrays["labels"] = np.array([s.label for s in result.schedules])
-    np.savez_compressed(paths["histories"], **arrays)
+    # Uncompressed: the float histories deflate by a third only, and compressing took longer than the flight.
+    np.savez(paths["histories"], **arrays)
     header = "t_s," + ",".join(UNCERTAINTY_NAMES)
     np.savetxt(paths["uncertainty"], np.column_stack([result.uncertainty_t, result.uncertainty]), delimiter=",",
                header=header, comments="", fmt="%.10g")

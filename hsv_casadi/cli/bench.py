@@ -1,16 +1,22 @@
-"""``hsv bench``: wall time of the paper-case2 closed loop on each backend (a benchmark, not a test)."""
+"""``hsv bench``: wall time of the paper-case2 closed loop, the whole process, a campaign, instruction counts (a benchmark, not a test)."""
 from __future__ import annotations
 
 import json
 import os
 import platform
+import re
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 from hsv_casadi.control.controller import ControllerSettings, build_controller
-from sims.closed_loop import closed_loop_function, plant_step_function
+from sims.bookkeeping import bookkeeping_step
+from sims.closed_loop import EXOGENOUS_NAMES, closed_loop_function, plant_step_function
+
+from .python_reference import time_python_loop
 from sims.scenarios import SCENARIOS, SimulationOptions, simulate_scenario
 
 
@@ -30,8 +36,64 @@ def machine() -> dict:
             "platform": platform.platform()}
 
 
-def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool = True, campaign_runs: int = 0) -> dict:
-    """Time ``paper-case2`` (800 s of flight) per backend; best of ``repeats`` after a warm-up run.
+#: Plain-Python reference flight of the issue (11), s per 800-s flight, for comparison with this session's.
+ISSUE_NUMPY_LOOP_S = 125.0
+_CALLGRIND_SCRIPT = """
+import numpy as np
+from trim import trim
+from hsv_casadi.control.controller import build_controller
+from sims import closed_loop as cl
+point = trim(4590.28, 33528.0); ctrl = build_controller()
+X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
+F = cl.chunk_function(ctrl, {n_int}, 50, 1, "compiled")
+Z = np.zeros(F.size1_in(0)); Z[:X0.size] = X0
+si = {{n: X0.size + i for i, n in enumerate(cl.STAT_NAMES)}}
+Z[si["alive"]] = 1.0; Z[si["n_end"]] = 1e9
+F(Z, np.tile(np.r_[point.V, 0.0, 0.2, np.ones(5)][:, None], (1, {n_int} * 50)))
+"""
+
+
+def callgrind_instructions(steps: int = 5000) -> dict:
+    """Machine instructions per closed-loop step in the compiled chunk, counted by ``valgrind --tool=callgrind``.
+
+    Only the chunk call is collected (``--toggle-collect``), so the count is that of the generated
+    code and the maths library: independent of the machine's load.  Empty if valgrind is missing.
+
+    Parameters
+    ----------
+    steps : int
+        Steps of the counted call (a multiple of 50).
+    """
+    if shutil.which("valgrind") is None:
+        return {}
+    script = _CALLGRIND_SCRIPT.format(n_int=max(1, steps // 50))
+    subprocess.run([sys.executable, "-c", script], check=True, capture_output=True)  # compile outside valgrind
+    with tempfile.TemporaryDirectory() as tmp:
+        res = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={tmp}/cg.out",
+                              "--toggle-collect=hsv_closed_loop_chunk*", sys.executable, "-c", script],
+                             capture_output=True, text=True)
+    m = re.search(r"Collected\s*:\s*(\d+)", res.stderr)
+    if res.returncode != 0 or not m:
+        return {}
+    total = int(m.group(1))
+    return {"steps": steps, "instructions": total, "instructions_per_step": total / steps}
+
+
+def _best(fn, repeats: int) -> float:
+    times = []
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool = True, campaign_runs: int = 0,
+                  campaign_workers: int = 2, python_reference_s: float = 2.0, callgrind: bool = True) -> dict:
+    """Time ``paper-case2`` (800 s of flight) per backend, the whole process, a campaign and the Python reference.
+
+    Every time is the best of ``repeats`` after a warm-up run; the load average before and after
+    is recorded, since the figures are only as quiet as the machine.
 
     Parameters
     ----------
@@ -40,19 +102,26 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     backends : sequence of str
         ``"compiled"`` and/or ``"vm"``.
     process : bool
-        Also time the whole process of ``hsv simulate --no-plots``.
+        Also time the whole process of ``hsv simulate --nominal --no-plots`` (and without ``--nominal``).
     campaign_runs : int
-        If > 0, also time a ``paper-case2`` Monte Carlo campaign of this many runs on a local pool
-        of all cores and extrapolate to 1000 runs (target: <= 15 min on 2 cores).
+        If > 0, also time a ``paper-case2`` campaign of this many runs on ``campaign_workers`` local workers.
+    campaign_workers : int
+        Workers of that campaign.
+    python_reference_s : float
+        Simulated seconds of the plain-Python reference loop (:mod:`hsv_casadi.cli.python_reference`),
+        scaled linearly to 800 s (0: skip).
+    callgrind : bool
+        Count the compiled step's machine instructions with valgrind (if installed).
     """
-
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
+    load_before = os.getloadavg()
     scenario = SCENARIOS["paper-case2"]
     rows = []
-    configs = [(b, "closed-form") for b in backends] + [(b, "qp") for b in backends]
-    for backend, allocator in configs:
-        options = SimulationOptions(backend=backend, controller=ControllerSettings(allocator=allocator))
+    configs = [(b, "closed-form", True) for b in backends[:1]] + [(b, a, False) for a in ("closed-form", "qp")
+                                                                   for b in backends]
+    for backend, allocator, nominal in configs:
+        options = SimulationOptions(backend=backend, nominal=nominal, controller=ControllerSettings(allocator=allocator))
         simulate_scenario(scenario, options, progress=False)  # warm-up: code generation and compilation
         best = None
         for _ in range(max(1, repeats)):
@@ -62,7 +131,7 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
             if best is None or wall < best[0]:
                 best = (wall, res.runs[0].compute_time_s, res.runs[0].steps)
         wall, compute, steps = best
-        rows.append({"scenario": scenario.name, "backend": backend, "allocator": allocator,
+        rows.append({"scenario": scenario.name, "backend": backend, "allocator": allocator, "nominal": nominal,
                      "simulated_s": scenario.duration, "steps": steps, "wall_time_s": wall,
                      "chunk_call_time_s": compute, "python_overhead_s": wall - compute,
                      "steps_per_s": steps / wall, "real_time_factor": scenario.duration / wall,
@@ -71,49 +140,79 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     step = closed_loop_function(ctrl)
     ops = {"closed_loop_step_instructions": step.n_instructions(),
            "controller_step_instructions": ctrl.step.n_instructions(),
-           "plant_rk4_instructions": plant_step_function(ctrl.params, ctrl.aero, ctrl.settings.dt, 1).n_instructions()}
-    out = {"machine": machine(), "runs": rows, "operation_counts": ops}
+           "plant_rk4_instructions": plant_step_function(ctrl.params, ctrl.aero, ctrl.settings.dt, 1).n_instructions(),
+           "logged_step_instructions": bookkeeping_step(ctrl, len(EXOGENOUS_NAMES), 1, True).n_instructions(),
+           "lean_step_instructions": bookkeeping_step(ctrl, len(EXOGENOUS_NAMES), 1, False).n_instructions()}
+    out = {"machine": machine(), "load_average_before": load_before, "runs": rows, "operation_counts": ops}
+    if callgrind:
+        out["callgrind"] = callgrind_instructions()
+    if python_reference_s > 0:
+        ref = time_python_loop(python_reference_s)
+        per_flight = ref["wall_time_s"] * scenario.duration / ref["simulated_s"]
+        out["python_reference"] = {**{k: v for k, v in ref.items() if k != "final_state"},
+                                   "scaled_800s_flight_s": per_flight, "issue_numpy_loop_s": ISSUE_NUMPY_LOOP_S}
     if campaign_runs > 0:
-        import tempfile
         from sims.campaign import CampaignSpec, run_campaign
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            run_campaign(CampaignSpec(runs=campaign_runs, seed=1), tmp, workers=os.cpu_count(), progress=False,
-                         plots=False)
+            outcome = run_campaign(CampaignSpec(runs=campaign_runs, seed=1), tmp, workers=campaign_workers,
+                                   progress=False, plots=False)
             wall = time.perf_counter() - t0
-        out["campaign"] = {"runs": campaign_runs, "workers": os.cpu_count(), "wall_time_s": wall,
+            warm = json.loads(outcome.timing_path.read_text())["warm_up_s"]
+        out["campaign"] = {"runs": campaign_runs, "workers": campaign_workers, "wall_time_s": wall,
+                           "warm_up_s": warm, "per_run_s": wall / campaign_runs,
                            "extrapolated_1000_runs_s": wall / campaign_runs * 1000}
     if process:
-        cmd = [sys.executable, "-m", "hsv_casadi.cli", "simulate", "--no-plots", "--quiet", "--out",
-               str(Path(os.environ.get("TMPDIR", "/tmp")) / "hsv-bench-simulate")]
-        times = []
-        for _ in range(max(1, repeats)):
-            t0 = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True)
-            times.append(time.perf_counter() - t0)
-        out["process"] = {"command": "hsv simulate --no-plots", "wall_time_s": min(times)}
+        folder = str(Path(os.environ.get("TMPDIR", "/tmp")) / "hsv-bench-simulate")
+        out["process"] = {}
+        for label, extra in (("hsv simulate --nominal --no-plots", ["--nominal"]), ("hsv simulate --no-plots", [])):
+            cmd = [sys.executable, "-m", "hsv_casadi.cli", "simulate", *extra, "--no-plots", "--quiet", "--out", folder]
+            subprocess.run(cmd, check=True, capture_output=True)  # warm the cache
+            out["process"][label] = _best(lambda: subprocess.run(cmd, check=True, capture_output=True), max(3, repeats))
+        imports = [sys.executable, "-c", "import casadi, numpy, scipy.linalg"]
+        out["process"]["python -c 'import casadi, numpy, scipy.linalg'"] = _best(
+            lambda: subprocess.run(imports, check=True, capture_output=True), max(3, repeats))
+    if "python_reference" in out:
+        ref_s = out["python_reference"]["scaled_800s_flight_s"]
+        ratios = {"in_process_nominal_flight": ref_s / rows[0]["wall_time_s"]}
+        if "process" in out:
+            ratios["whole_process_nominal"] = ref_s / out["process"]["hsv simulate --nominal --no-plots"]
+        if "campaign" in out:
+            ratios["campaign_vs_numpy_flights"] = ref_s * campaign_runs / out["campaign"]["wall_time_s"]
+        out["speedup_vs_python_reference"] = ratios
+    out["load_average_after"] = os.getloadavg()
     return out
 
 
 def print_report(report: dict) -> None:
     """Human-readable table of :func:`run_benchmark` output."""
     m = report["machine"]
-    print(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, CasADi {m['casadi']}")
-    print(f"  {'scenario':<12} {'backend':<9} {'allocator':<12} {'wall s':>8} {'in C/VM s':>10} "
+    print(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, CasADi {m['casadi']}; load average "
+          f"{report['load_average_before'][0]:.1f} before, {report['load_average_after'][0]:.1f} after")
+    print(f"  {'scenario':<12} {'backend':<9} {'allocator':<12} {'nominal':<8} {'wall s':>8} {'in C/VM s':>10} "
           f"{'steps/s':>11} {'x real time':>12} {'us/step':>8}")
     for r in report["runs"]:
-        print(f"  {r['scenario']:<12} {r['backend']:<9} {r['allocator']:<12} {r['wall_time_s']:>8.3f} "
-              f"{r['chunk_call_time_s']:>10.3f} {r['steps_per_s']:>11.3g} {r['real_time_factor']:>12.0f} "
-              f"{r['us_per_step']:>8.3f}")
+        print(f"  {r['scenario']:<12} {r['backend']:<9} {r['allocator']:<12} {str(r['nominal']):<8} "
+              f"{r['wall_time_s']:>8.3f} {r['chunk_call_time_s']:>10.3f} {r['steps_per_s']:>11.3g} "
+              f"{r['real_time_factor']:>12.0f} {r['us_per_step']:>8.3f}")
     ops = report["operation_counts"]
-    print(f"  operations per step: closed loop {ops['closed_loop_step_instructions']}, controller "
-          f"{ops['controller_step_instructions']}, plant RK4 {ops['plant_rk4_instructions']}")
+    print(f"  CasADi operations per step: closed loop {ops['closed_loop_step_instructions']}, controller "
+          f"{ops['controller_step_instructions']}, plant RK4 {ops['plant_rk4_instructions']}; with bookkeeping: "
+          f"logged step {ops['logged_step_instructions']}, lean step {ops['lean_step_instructions']}")
+    if report.get("callgrind"):
+        print(f"  machine instructions per step (callgrind): {report['callgrind']['instructions_per_step']:.0f}")
+    if "python_reference" in report:
+        r = report["python_reference"]
+        print(f"  plain-Python loop: {r['us_per_step']:.1f} us/step ({r['simulated_s']:g} s flown) -> "
+              f"{r['scaled_800s_flight_s']:.1f} s per 800-s flight (scaled linearly)")
     if "campaign" in report:
         c = report["campaign"]
         print(f"  campaign: {c['runs']} runs on {c['workers']} workers in {c['wall_time_s']:.1f} s "
-              f"-> 1000 runs ~ {c['extrapolated_1000_runs_s'] / 60:.1f} min")
-    if "process" in report:
-        print(f"  whole process, {report['process']['command']}: {report['process']['wall_time_s']:.2f} s")
+              f"(warm-up {c['warm_up_s']:.1f} s) -> 1000 runs ~ {c['extrapolated_1000_runs_s'] / 60:.1f} min")
+    for label, wall in report.get("process", {}).items():
+        print(f"  whole process, {label}: {wall:.2f} s")
+    for label, ratio in report.get("speedup_vs_python_reference", {}).items():
+        print(f"  speed-up vs the plain-Python loop, {label}: {ratio:.0f}x")
 
 
 def save_report(report: dict, path) -> Path:

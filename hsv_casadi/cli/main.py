@@ -213,7 +213,13 @@ def cmd_export_c(args) -> int:
 
 def cmd_bench(args) -> int:
     from .bench import print_report, run_benchmark, save_report
-    report = run_benchmark(repeats=args.repeats, process=not args.no_process, campaign_runs=args.campaign_runs)
+    if args.repeats < 1 or args.campaign_runs < 0 or args.campaign_workers < 1 or not 0 <= args.python_reference_s <= 800:
+        raise UsageError(f"bench: --repeats ({args.repeats}) and --campaign-workers ({args.campaign_workers}) must "
+                         f"be >= 1, --campaign-runs ({args.campaign_runs}) >= 0, --python-reference-s "
+                         f"({args.python_reference_s:g}) in [0, 800]")
+    report = run_benchmark(repeats=args.repeats, process=not args.no_process, campaign_runs=args.campaign_runs,
+                           campaign_workers=args.campaign_workers, python_reference_s=args.python_reference_s,
+                           callgrind=not args.no_callgrind)
     print_report(report)
     print(f"wrote {save_report(report, args.out)}")
     return 0
@@ -321,6 +327,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-process", action="store_true", help="skip the whole-process timing of hsv simulate")
     p.add_argument("--campaign-runs", type=int, default=0, metavar="N",
                    help="also time an N-run Monte Carlo campaign and extrapolate to 1000 runs (default: skip)")
+    p.add_argument("--campaign-workers", type=int, default=2, metavar="N", help="workers of that campaign (default 2)")
+    p.add_argument("--python-reference-s", type=float, default=2.0, metavar="S",
+                   help="simulated seconds of the plain-Python reference loop, scaled to 800 s (default 2; 0 skips)")
+    p.add_argument("--no-callgrind", action="store_true", help="skip the valgrind instruction count")
     p.add_argument("--out", default="results/bench.json", metavar="FILE", help="JSON report")
     p.set_defaults(func=cmd_bench)
 

@@ -162,7 +162,7 @@ def run_batch(spec: CampaignSpec, run_ids) -> list:
     scenario = spec.scenario_object()
     options = [spec.options(*parse_run_id(rid)) for rid in run_ids]
     with _RUN_LOCK:
-        prefetch_uncertainty(scenario.duration, [o for o in options if not o.nominal])
+        prefetch_uncertainty(scenario.duration, [o for o in options if not o.nominal and o.uncertainty_corner is None])
     try:
         return [run_one(spec, rid) for rid in run_ids]
     finally:
