@@ -4,7 +4,9 @@ from __future__ import annotations
 import json
 import os
 import platform
+import math
 import re
+import resource
 import shutil
 import subprocess
 import sys
@@ -79,21 +81,29 @@ def callgrind_instructions(steps: int = 5000) -> dict:
     return {"steps": steps, "instructions": total, "instructions_per_step": total / steps}
 
 
-def _best(fn, repeats: int) -> float:
-    times = []
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _best_process(cmd, repeats: int) -> dict:
+    """Best wall time and best CPU time (user + system, load-robust) of running ``cmd``."""
+    walls, cpus = [], []
     for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        c0, t0 = _children_cpu(), time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(_children_cpu() - c0)
+    return {"wall_time_s": min(walls), "cpu_time_s": min(cpus)}
 
 
 def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool = True, campaign_runs: int = 0,
                   campaign_workers: int = 2, python_reference_s: float = 2.0, callgrind: bool = True) -> dict:
     """Time ``paper-case2`` (800 s of flight) per backend, the whole process, a campaign and the Python reference.
 
-    Every time is the best of ``repeats`` after a warm-up run; the load average before and after
-    is recorded, since the figures are only as quiet as the machine.
+    Every time is the best of ``repeats`` after a warm-up run, as wall time and as CPU time (user +
+    system: what a loaded, shared machine distorts least); the load average before and after is
+    recorded, since the wall times are only as quiet as the machine.
 
     Parameters
     ----------
@@ -123,17 +133,17 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     for backend, allocator, nominal in configs:
         options = SimulationOptions(backend=backend, nominal=nominal, controller=ControllerSettings(allocator=allocator))
         simulate_scenario(scenario, options, progress=False)  # warm-up: code generation and compilation
-        best = None
+        best, best_cpu = None, math.inf
         for _ in range(max(1, repeats)):
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             res = simulate_scenario(scenario, options, progress=False)
-            wall = time.perf_counter() - t0
+            wall, best_cpu = time.perf_counter() - t0, min(best_cpu, time.process_time() - c0)
             if best is None or wall < best[0]:
                 best = (wall, res.runs[0].compute_time_s, res.runs[0].steps)
         wall, compute, steps = best
         rows.append({"scenario": scenario.name, "backend": backend, "allocator": allocator, "nominal": nominal,
                      "simulated_s": scenario.duration, "steps": steps, "wall_time_s": wall,
-                     "chunk_call_time_s": compute, "python_overhead_s": wall - compute,
+                     "cpu_time_s": best_cpu, "chunk_call_time_s": compute, "python_overhead_s": wall - compute,
                      "steps_per_s": steps / wall, "real_time_factor": scenario.duration / wall,
                      "us_per_step": 1e6 * wall / steps})
     ctrl = build_controller()
@@ -148,19 +158,22 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
         out["callgrind"] = callgrind_instructions()
     if python_reference_s > 0:
         ref = time_python_loop(python_reference_s)
-        per_flight = ref["wall_time_s"] * scenario.duration / ref["simulated_s"]
+        scale = scenario.duration / ref["simulated_s"]
         out["python_reference"] = {**{k: v for k, v in ref.items() if k != "final_state"},
-                                   "scaled_800s_flight_s": per_flight, "issue_numpy_loop_s": ISSUE_NUMPY_LOOP_S}
+                                   "scaled_800s_flight_wall_s": ref["wall_time_s"] * scale,
+                                   "scaled_800s_flight_cpu_s": ref["cpu_time_s"] * scale,
+                                   "issue_numpy_loop_s": ISSUE_NUMPY_LOOP_S}
     if campaign_runs > 0:
         from sims.campaign import CampaignSpec, run_campaign
         with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
+            c0, p0, t0 = _children_cpu(), time.process_time(), time.perf_counter()
             outcome = run_campaign(CampaignSpec(runs=campaign_runs, seed=1), tmp, workers=campaign_workers,
                                    progress=False, plots=False)
             wall = time.perf_counter() - t0
+            cpu = _children_cpu() - c0 + time.process_time() - p0  # workers (reaped at shutdown) + this process
             warm = json.loads(outcome.timing_path.read_text())["warm_up_s"]
         out["campaign"] = {"runs": campaign_runs, "workers": campaign_workers, "wall_time_s": wall,
-                           "warm_up_s": warm, "per_run_s": wall / campaign_runs,
+                           "cpu_time_s": cpu, "warm_up_s": warm, "per_run_s": wall / campaign_runs,
                            "extrapolated_1000_runs_s": wall / campaign_runs * 1000}
     if process:
         folder = str(Path(os.environ.get("TMPDIR", "/tmp")) / "hsv-bench-simulate")
@@ -168,17 +181,20 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
         for label, extra in (("hsv simulate --nominal --no-plots", ["--nominal"]), ("hsv simulate --no-plots", [])):
             cmd = [sys.executable, "-m", "hsv_casadi.cli", "simulate", *extra, "--no-plots", "--quiet", "--out", folder]
             subprocess.run(cmd, check=True, capture_output=True)  # warm the cache
-            out["process"][label] = _best(lambda: subprocess.run(cmd, check=True, capture_output=True), max(3, repeats))
+            out["process"][label] = _best_process(cmd, max(3, repeats))
         imports = [sys.executable, "-c", "import casadi, numpy, scipy.linalg"]
-        out["process"]["python -c 'import casadi, numpy, scipy.linalg'"] = _best(
-            lambda: subprocess.run(imports, check=True, capture_output=True), max(3, repeats))
+        out["process"]["python -c 'import casadi, numpy, scipy.linalg'"] = _best_process(imports, max(3, repeats))
     if "python_reference" in out:
-        ref_s = out["python_reference"]["scaled_800s_flight_s"]
-        ratios = {"in_process_nominal_flight": ref_s / rows[0]["wall_time_s"]}
-        if "process" in out:
-            ratios["whole_process_nominal"] = ref_s / out["process"]["hsv simulate --nominal --no-plots"]
-        if "campaign" in out:
-            ratios["campaign_vs_numpy_flights"] = ref_s * campaign_runs / out["campaign"]["wall_time_s"]
+        ratios = {}
+        for kind in ("wall", "cpu"):  # CPU time is the load-robust one on a shared machine
+            ref_s = out["python_reference"][f"scaled_800s_flight_{kind}_s"]
+            ratios[f"in_process_nominal_flight_{kind}"] = ref_s / rows[0][f"{kind}_time_s"]
+            if "process" in out:
+                ratios[f"whole_process_nominal_{kind}"] = ref_s / out["process"]["hsv simulate --nominal --no-plots"][
+                    f"{kind}_time_s"]
+            if "campaign" in out:
+                # wall: 100 flights one after another against the campaign's wall time on its workers
+                ratios[f"campaign_vs_python_flights_{kind}"] = ref_s * campaign_runs / out["campaign"][f"{kind}_time_s"]
         out["speedup_vs_python_reference"] = ratios
     out["load_average_after"] = os.getloadavg()
     return out
@@ -204,13 +220,15 @@ def print_report(report: dict) -> None:
     if "python_reference" in report:
         r = report["python_reference"]
         print(f"  plain-Python loop: {r['us_per_step']:.1f} us/step ({r['simulated_s']:g} s flown) -> "
-              f"{r['scaled_800s_flight_s']:.1f} s per 800-s flight (scaled linearly)")
+              f"{r['scaled_800s_flight_wall_s']:.1f} s wall, {r['scaled_800s_flight_cpu_s']:.1f} s CPU per 800-s "
+              f"flight (scaled linearly)")
     if "campaign" in report:
         c = report["campaign"]
         print(f"  campaign: {c['runs']} runs on {c['workers']} workers in {c['wall_time_s']:.1f} s "
-              f"(warm-up {c['warm_up_s']:.1f} s) -> 1000 runs ~ {c['extrapolated_1000_runs_s'] / 60:.1f} min")
-    for label, wall in report.get("process", {}).items():
-        print(f"  whole process, {label}: {wall:.2f} s")
+              f"({c['cpu_time_s']:.1f} s CPU, warm-up {c['warm_up_s']:.2f} s) -> 1000 runs ~ "
+              f"{c['extrapolated_1000_runs_s'] / 60:.1f} min")
+    for label, t in report.get("process", {}).items():
+        print(f"  whole process, {label}: {t['wall_time_s']:.2f} s wall, {t['cpu_time_s']:.2f} s CPU")
     for label, ratio in report.get("speedup_vs_python_reference", {}).items():
         print(f"  speed-up vs the plain-Python loop, {label}: {ratio:.0f}x")
 

@@ -64,7 +64,7 @@ def python_step(fn: ca.Function):
 def time_python_loop(duration: float = 2.0) -> dict:
     """Fly nominal ``paper-case2`` for ``duration`` s with the plain-Python loop; time it.
 
-    Returns ``{"simulated_s", "steps", "wall_time_s", "us_per_step", "final_state"}``.
+    Returns ``{"simulated_s", "steps", "wall_time_s", "cpu_time_s", "us_per_step", "final_state"}``.
 
     Parameters
     ----------
@@ -82,9 +82,9 @@ def time_python_loop(duration: float = 2.0) -> dict:
     t = np.arange(n) * dt
     V_c, gamma_c = command_steps(t, ref)
     W = np.column_stack([V_c, gamma_c, schedule.value(t), np.ones((n, 5))]).tolist()
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     for k in range(n):
         X, _ = step(X, W[k])
-    wall = time.perf_counter() - t0
-    return {"simulated_s": n * dt, "steps": n, "wall_time_s": wall, "us_per_step": 1e6 * wall / n,
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"simulated_s": n * dt, "steps": n, "wall_time_s": wall, "cpu_time_s": cpu, "us_per_step": 1e6 * wall / n,
             "final_state": X}
