@@ -213,10 +213,11 @@ def cmd_export_c(args) -> int:
 
 def cmd_bench(args) -> int:
     from .bench import print_report, run_benchmark, save_report
-    if args.repeats < 1 or args.campaign_runs < 0 or args.campaign_workers < 1 or not 0 <= args.python_reference_s <= 800:
-        raise UsageError(f"bench: --repeats ({args.repeats}) and --campaign-workers ({args.campaign_workers}) must "
-                         f"be >= 1, --campaign-runs ({args.campaign_runs}) >= 0, --python-reference-s "
-                         f"({args.python_reference_s:g}) in [0, 800]")
+    for name, value, lo, hi in (("repeats", args.repeats, 1, 1000), ("campaign-runs", args.campaign_runs, 0, 100000),
+                                ("campaign-workers", args.campaign_workers, 1, 1024),
+                                ("python-reference-s", args.python_reference_s, 0, 800)):
+        if not lo <= value <= hi:
+            raise UsageError(f"--{name} = {value:g} is outside the valid range [{lo}, {hi}]")
     report = run_benchmark(repeats=args.repeats, process=not args.no_process, campaign_runs=args.campaign_runs,
                            campaign_workers=args.campaign_workers, python_reference_s=args.python_reference_s,
                            callgrind=not args.no_callgrind)
