@@ -57,3 +57,10 @@ def test_default_batch_keeps_every_worker_busy_and_bounds_a_task():
     assert mc.default_batch(3, 2) == 1
     assert mc.default_batch(100_000, 2) == 16
     assert mc.default_batch(1, 1) == 1
+
+
+def test_cli_batch_flag_is_checked_before_anything_is_written(tmp_path, capsys):
+    from hsv_casadi.cli import main
+    out = tmp_path / "mc"
+    assert main(["montecarlo", "--runs", "2", "--duration", "1", "--batch", "0", "--quiet", "--out", str(out)]) == 2
+    assert "--batch must be an integer >= 1, got 0" in capsys.readouterr().err and not out.exists()

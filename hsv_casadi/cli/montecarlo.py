@@ -71,6 +71,8 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     add_choice(p, "--executor", EXECUTORS)
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address tcp://host:port or host:port "
                    "(--executor dask; default: start a local cluster)")
+    p.add_argument("--batch", type=int, metavar="N", help="runs per executor task (default: about four tasks "
+                   "per worker, at most 16); the campaign file is the same for any value")
     p.add_argument("--duration", type=float, help="simulated time per run, s (default: the scenario's)")
     add_choice(p, "--backend", BACKENDS)
     add_vehicle_flags(p)
@@ -113,6 +115,8 @@ def cmd_montecarlo(args) -> int:
                                backend=args.backend, vehicle=_parse_vehicle(args.set))
         mc.check_run_count(spec, args.allow_large)
         mc.check_executor(args.executor, args.workers, args.scheduler)
+        if args.batch is not None and args.batch < 1:
+            raise mc.CampaignError(f"--batch must be an integer >= 1, got {args.batch}")
         out = mc.check_writable(args.out or f"results/montecarlo-{spec.scenario}")
         if not args.quiet:
             where = ("local pool" if args.executor == "local" else
@@ -121,7 +125,7 @@ def cmd_montecarlo(args) -> int:
         try:
             outcome = mc.run_campaign(spec, out, executor=args.executor, workers=args.workers,
                                       scheduler=args.scheduler, thresholds=th, progress=not args.quiet, plots=False,
-                                      allow_large=args.allow_large)
+                                      allow_large=args.allow_large, batch=args.batch)
         except NotImplementedError as err:
             raise mc.CampaignError(str(err)) from None
         except KeyboardInterrupt:
