@@ -22,7 +22,7 @@ import numpy as np
 
 from hsv_casadi.control.baseline import build_baseline
 from hsv_casadi.control.controller import ControllerSettings, build_controller
-from hsv_casadi.control.references import ReferenceScenario, command_steps
+from hsv_casadi.control.references import ReferenceScenario, command_steps, time_grid
 from hsv_casadi.control.scheduled import ScheduleSettings, build_scheduled_controller
 from hsv_casadi.core.options import BACKENDS, CONTROLLERS, STARTS, BackendKind, ControllerKind, StartKind, check_choice
 from hsv_casadi.core.errors import InputRangeError
@@ -31,7 +31,7 @@ from hsv_casadi.core.progress import text_progress
 from trim import trim
 
 from .closed_loop import RunResult, run_closed_loop
-from .uncertainty import UncertaintySettings, corners, sample_uncertainty
+from .uncertainty import UncertaintySettings, corners, sample_uncertainty, sample_uncertainty_batch
 
 
 @dataclass(frozen=True)
@@ -174,10 +174,49 @@ def controller_for(point, options: SimulationOptions):
     return build_controller(options.controller, options.params, options.aero)
 
 
+#: Realizations computed ahead for a batch of runs (:func:`prefetch_uncertainty`), until :func:`clear_prefetched`.
+_PREFETCHED: dict = {}
+
+
+def prefetch_uncertainty(duration: float, options_list) -> None:
+    """Sample the random realizations of many runs at once (one recursion for all) for :func:`uncertainty_realization`.
+
+    A run with the same duration, seed and uncertainty settings then takes its realization from
+    here instead of sampling it alone (bit for bit the same values); the batch ends with
+    :func:`clear_prefetched`.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time of the runs, s.
+    options_list : sequence of SimulationOptions
+        The runs; those sharing uncertainty settings and sample interval are sampled together.
+    """
+    groups: dict = {}
+    for o in options_list:
+        groups.setdefault((o.uncertainty_interval, o.uncertainty), []).append(o)
+    for (interval, settings), group in groups.items():
+        seeds = list(dict.fromkeys(o.seed for o in group))  # corner runs share one seed
+        t, values = sample_uncertainty_batch(duration + interval, interval, seeds, settings)
+        for seed, v in zip(seeds, values):
+            _PREFETCHED[(duration, seed, interval, settings)] = (t, v)
+
+
+def clear_prefetched() -> None:
+    """Drop the realizations :func:`prefetch_uncertainty` computed and no run took."""
+    _PREFETCHED.clear()
+
+
 def uncertainty_realization(duration: float, options: SimulationOptions):
     """(t, values[n, 5]) of the Table 1 multipliers for a run (all ones if ``options.nominal``)."""
-    t, values = sample_uncertainty(duration + options.uncertainty_interval, options.uncertainty_interval,
-                                   options.seed, options.uncertainty)
+    constant = options.nominal or options.uncertainty_corner is not None
+    if constant and options.seed is not None:  # the random draws would be discarded: only the grid is needed
+        t = time_grid(duration + options.uncertainty_interval, options.uncertainty_interval)
+        values = np.empty((len(t), len(UNCERTAINTY_NAMES)))
+    else:
+        ready = _PREFETCHED.get((duration, options.seed, options.uncertainty_interval, options.uncertainty), None)
+        t, values = ready if ready is not None else sample_uncertainty(
+            duration + options.uncertainty_interval, options.uncertainty_interval, options.seed, options.uncertainty)
     if options.nominal:
         values = np.ones_like(values)
     elif options.uncertainty_corner is not None:
@@ -204,6 +243,7 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         raise InputRangeError(f"duration = {scenario.duration:g} s is shorter than one controller period "
                               f"({dt:g} s); valid range [{dt:g}, 1e5] s")
     t_u, p_u = uncertainty_realization(scenario.duration, options)
+    p_constant = p_u[0].copy() if np.all(p_u == p_u[0]) else None  # nominal and corner runs
     ref = scenario.reference
     runs, metrics = [], []
     # uncertain-trim: the plant is trimmed at its own t = 0 multipliers (a cruising vehicle is trimmed).
@@ -217,8 +257,11 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         def exogenous(start, stop, schedule=schedule):
             t = np.arange(start, stop) * dt
             V_c, gamma_c = command_steps(t, ref)
-            p = np.vstack([np.interp(t, t_u, p_u[:, j]) for j in range(p_u.shape[1])])
-            return np.vstack([V_c, gamma_c, schedule.value(t), p])
+            if p_constant is not None:  # what np.interp returns for a constant sequence, without the search
+                p = np.broadcast_to(p_constant[:, None], (p_constant.size, t.size))
+            else:
+                p = [np.interp(t, t_u, p_u[:, j]) for j in range(p_u.shape[1])]
+            return np.vstack([V_c, gamma_c, schedule.value(t), *p])
 
         label = f"{scenario.name} run {i + 1}/{len(scenario.runs)} ({schedule.label})"
         result = run_closed_loop(ctrl, X0, exogenous, n_steps, chunk=options.chunk,
@@ -336,7 +379,8 @@ def save_results(result: ScenarioResult, out_dir) -> dict:
         for k, v in run.history.items():
             arrays[f"run{i}/{k}"] = v
     arrays["labels"] = np.array([s.label for s in result.schedules])
-    np.savez_compressed(paths["histories"], **arrays)
+    # Uncompressed: the float histories deflate by a third only, and compressing took longer than the flight.
+    np.savez(paths["histories"], **arrays)
     header = "t_s," + ",".join(UNCERTAINTY_NAMES)
     np.savetxt(paths["uncertainty"], np.column_stack([result.uncertainty_t, result.uncertainty]), delimiter=",",
                header=header, comments="", fmt="%.10g")
