@@ -36,15 +36,48 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# Fast test subsets per area (seconds each, not the whole suite).
-T_MODEL = ("tests/test_model.py", "tests/test_partials.py", "tests/test_linearize.py")
+# Test subsets per area: the files whose tests should catch a mutant there, fastest-failing first
+# (pytest -x stops at the first failure, so a killed mutant costs only its first failing test).
+T_MODEL = ("tests/test_partials.py", "tests/test_model.py", "tests/test_linearize.py")
+T_EFF = ("tests/test_allocation_closed_form.py", "tests/test_allocation_qp.py", "tests/test_partials.py",
+         "tests/test_model.py")
 T_L1 = ("tests/test_l1_blocks.py", "tests/test_loop_step.py", "tests/test_controller.py")
-T_CTRL = ("tests/test_loop_step.py", "tests/test_controller.py", "tests/test_wiring.py", "tests/test_simulation.py")  # + closed-loop goldens
+T_LOOP = ("tests/test_loop_step.py", "tests/test_controller.py", "tests/test_wiring.py", "tests/test_simulation.py")
+T_CTRL = ("tests/test_controller.py", "tests/test_loop_step.py", "tests/test_wiring.py", "tests/test_simulation.py")
+T_CTRL_QP = ("tests/test_compare_allocation.py",) + T_CTRL
 T_ALLOC = ("tests/test_allocation_closed_form.py", "tests/test_allocation_qp.py")
 T_UNC = ("tests/test_uncertainty.py", "tests/test_wiring.py")
 T_SIM = ("tests/test_wiring.py", "tests/test_simulation.py")
 T_EXPORT = ("tests/test_export.py",)
-T_CLI = ("tests/test_cli.py", "tests/test_entry_points.py", "tests/test_wiring.py")
+T_FMU = ("tests/test_fmu.py",)
+T_CLI = ("tests/test_cli.py", "tests/test_cli_errors.py", "tests/test_entry_points.py",
+         "tests/test_cli_entry_points.py", "tests/test_wiring.py")
+T_CLI_SIM = T_CLI + ("tests/test_simulation.py",)
+T_CLI_MISC = ("tests/test_cli_errors.py", "tests/test_cli.py", "tests/test_cli_fuzz.py", "tests/test_entry_points.py",
+              "tests/test_fmu.py::test_cli_bad_inputs_are_one_line_exit_2")
+T_MC = ("tests/test_montecarlo.py",)
+
+MODEL = "hsv_casadi/core/model.py"
+EFF = "hsv_casadi/core/effectiveness.py"
+L1 = "hsv_casadi/control/l1.py"
+LOOP = "hsv_casadi/control/loop.py"
+CTRL = "hsv_casadi/control/controller.py"
+LTI = "hsv_casadi/core/lti.py"
+CF = "allocation/closed_form.py"
+QP = "allocation/qp.py"
+OSQP = "allocation/osqp_allocator.py"
+UNC = "sims/uncertainty.py"
+SCN = "sims/scenarios.py"
+CL = "sims/closed_loop.py"
+API_C = "hsv_casadi/export/templates/hsv_api.c.in"
+MAIN_C = "hsv_casadi/export/templates/main.c.in"
+CLIB = "hsv_casadi/export/c_library.py"
+FMU = "hsv_casadi/export/fmu.py"
+CLI = "hsv_casadi/cli/main.py"
+BOUNDARY = "hsv_casadi/cli/boundary.py"
+GUARDS = "hsv_casadi/cli/guards.py"
+MC = "hsv_casadi/cli/montecarlo.py"
+PARAMS = "hsv_casadi/core/params.py"
 
 
 @dataclass(frozen=True)
@@ -60,151 +93,338 @@ class Mutant:
 
 M = Mutant
 MUTANTS: tuple[Mutant, ...] = (
-    # --- model: eqs. (1)-(11), (27)-(28)
-    M("model-ct-branch-le", "hsv_casadi/model.py", "return ca.if_else(beta < 1, aero.thrust_lean_slope * beta,",
+    # --- model: eqs. (1)-(11), (27)-(28), and the effectiveness model (2)-(5)
+    M("model-ct-branch-le", EFF, "return ca.if_else(beta < 1, aero.thrust_lean_slope * beta,",
       "return ca.if_else(beta <= 1, aero.thrust_lean_slope * beta,", "C_T fit: rich branch from beta > 1 "
       "(same value, continuous fit; its derivative at beta = 1 is not the documented rich slope)", T_MODEL),
-    M("model-slope-branch-flip", "hsv_casadi/model.py",
-      "return ca.if_else(beta < 1, aero.thrust_lean_slope, aero.thrust_rich_slope)",
+    M("model-slope-branch-flip", EFF, "return ca.if_else(beta < 1, aero.thrust_lean_slope, aero.thrust_rich_slope)",
       "return ca.if_else(beta > 1, aero.thrust_lean_slope, aero.thrust_rich_slope)", "dC_T/dbeta branches swapped",
       T_MODEL),
-    M("model-slope-always-lean", "hsv_casadi/model.py",
-      "return ca.if_else(beta < 1, aero.thrust_lean_slope, aero.thrust_rich_slope)",
+    M("model-slope-always-lean", EFF, "return ca.if_else(beta < 1, aero.thrust_lean_slope, aero.thrust_rich_slope)",
       "return aero.thrust_lean_slope + 0 * beta", "dT/dbeta always from the lean branch", T_MODEL),
-    M("model-qbar-V", "hsv_casadi/model.py", "dynamic_pressure = 0.5 * rho * V**2", "dynamic_pressure = 0.5 * rho * V",
+    M("model-qbar-V", MODEL, "dynamic_pressure = 0.5 * rho * V**2", "dynamic_pressure = 0.5 * rho * V",
       "q_bar with V instead of V^2", T_MODEL),
-    M("model-cq-2V", "hsv_casadi/model.py", "C_M_q = eps_CMq * q * P.mean_chord / (2 * V)",
+    M("model-cq-2V", MODEL, "C_M_q = eps_CMq * q * P.mean_chord / (2 * V)",
       "C_M_q = eps_CMq * q * P.mean_chord / V", "C_M(q) without the factor 1/2", T_MODEL),
-    M("model-ce-no-eps", "hsv_casadi/model.py", "c_e = eps_CMde * P.elevator_coefficient",
+    M("model-ce-no-eps", MODEL, "c_e = eps_CMde * P.elevator_coefficient",
       "c_e = P.elevator_coefficient", "Table 1 multiplier on c_e dropped", T_MODEL),
-    M("model-eps-order", "hsv_casadi/model.py",
+    M("model-eps-order", MODEL,
       "eps_CL, eps_CD, eps_CMa, eps_CMq, eps_CMde = (p[i] for i in range(NP))",
       "eps_CL, eps_CD, eps_CMq, eps_CMa, eps_CMde = (p[i] for i in range(NP))",
       "multipliers eps_CMa and eps_CMq swapped", T_MODEL),
-    M("model-nozzle-cos", "hsv_casadi/model.py", "nozzle_moment = thrust * P.nozzle_arm * ca.sin(phi)",
+    M("model-lift-eps", MODEL, "C_L = eps_CL * A.lift_alpha * alpha", "C_L = eps_CD * A.lift_alpha * alpha",
+      "lift scaled by the drag multiplier", T_MODEL),
+    M("model-nozzle-cos", MODEL, "nozzle_moment = thrust * P.nozzle_arm * ca.sin(phi)",
       "nozzle_moment = thrust * P.nozzle_arm * ca.cos(phi)", "nozzle moment with cos", T_MODEL),
-    M("model-vdot-alpha-minus-phi", "hsv_casadi/model.py", "V_dot = (thrust * ca.cos(alpha + phi) - drag)",
-      "V_dot = (thrust * ca.cos(alpha - phi) - drag)", "thrust direction alpha - phi", T_MODEL),
-    M("model-alphadot-sign", "hsv_casadi/model.py", "alpha_dot = q - gamma_dot", "alpha_dot = q + gamma_dot",
+    M("model-vdot-alpha-minus-phi", MODEL, "V_dot = (thrust * ca.cos(alpha + phi) - drag)",
+      "V_dot = (thrust * ca.cos(alpha - phi) - drag)", "thrust direction alpha - phi in V_dot", T_MODEL),
+    M("model-gammadot-alpha-minus-phi", MODEL, "gamma_dot = (lift + thrust * ca.sin(alpha + phi))",
+      "gamma_dot = (lift + thrust * ca.sin(alpha - phi))", "thrust direction alpha - phi in gamma_dot", T_MODEL),
+    M("model-alphadot-sign", MODEL, "alpha_dot = q - gamma_dot", "alpha_dot = q + gamma_dot",
       "alpha_dot sign", T_MODEL),
-    M("model-engine-wn", "hsv_casadi/model.py", "- wn**2 * beta + wn**2 * beta_c", "- wn * beta + wn**2 * beta_c",
+    M("model-engine-wn", MODEL, "- wn**2 * beta + wn**2 * beta_c", "- wn * beta + wn**2 * beta_c",
       "engine stiffness wn instead of wn^2", T_MODEL),
-    M("model-gravity-r", "hsv_casadi/model.py", "- mu * ca.sin(gamma) / r**2\n", "- mu * ca.sin(gamma) / r\n",
+    M("model-gravity-r", MODEL, "- mu * ca.sin(gamma) / r**2\n", "- mu * ca.sin(gamma) / r\n",
       "gravity along the path over r, not r^2", T_MODEL),
-    M("model-mq-eps-index", "hsv_casadi/model.py", 'p[3] * t["pitch_damping_poly"])',
+    M("model-radius-no-h", MODEL, "r = h + P.earth_radius", "r = P.earth_radius + 0 * h",
+      "radius without the altitude", T_MODEL),
+    M("model-output-index", MODEL, "ca.vertcat(x[0], x[3])], [\"x\"], [\"y\"])",
+      "ca.vertcat(x[0], x[2])], [\"x\"], [\"y\"])", "output y = [V, alpha] instead of [V, gamma]", T_MODEL),
+    M("model-mq-eps-index", MODEL, 'p[3] * t["pitch_damping_poly"])',
       'p[2] * t["pitch_damping_poly"])', "M_q with eps_CMa instead of eps_CMq", T_MODEL),
-    M("model-sigma-gamma-sign", "hsv_casadi/model.py",
+    M("model-sigma-gamma-sign", MODEL,
       "sigma_gamma = gamma_dot + T_over_mV * gamma - T_over_mV * theta",
       "sigma_gamma = gamma_dot - T_over_mV * gamma + T_over_mV * theta", "sigma_gamma signs", T_MODEL),
-    M("model-sigma-v-const", "hsv_casadi/model.py", "+ 2 * mu * ca.sin(gamma) / r**2 * V_e",
+    M("model-sigma-v-const", MODEL, "+ 2 * mu * ca.sin(gamma) / r**2 * V_e",
       "+ mu * ca.sin(gamma) / r**2 * V_e", "sigma_V: factor 2 dropped", T_MODEL),
-    M("model-mstar-sign", "hsv_casadi/model.py", '(t["C_M_alpha"] + t["C_M_de0"])', '(t["C_M_alpha"] - t["C_M_de0"])',
+    M("model-mstar-sign", MODEL, '(t["C_M_alpha"] + t["C_M_de0"])', '(t["C_M_alpha"] - t["C_M_de0"])',
       "M*: C_M(delta_e = 0) subtracted", T_MODEL),
-    # --- L1 laws and loops
-    M("l1-proj-quadratic", "hsv_casadi/l1.py", "y * (1.0 - f), y)", "y * (1.0 - f * f), y)",
+    M("eff-ct-numpy-branch", EFF, "return np.where(beta < 1, aero.thrust_lean_slope * beta,",
+      "return np.where(beta < 10, aero.thrust_lean_slope * beta,",
+      "numeric C_T fit: lean branch up to beta = 10", T_EFF + ("tests/test_trim.py",)),
+    M("eff-elevator-no-ce", EFF,
+      "return dynamic_pressure * params.reference_area * params.mean_chord * params.elevator_coefficient",
+      "return dynamic_pressure * params.reference_area * params.mean_chord",
+      "elevator effectiveness without c_e", T_EFF),
+    M("eff-delivered-cos", EFF, "sin = ca.sin if _is_symbolic(phi) else np.sin",
+      "sin = ca.cos if _is_symbolic(phi) else np.cos", "delivered moment with cos(phi)", T_EFF),
+    M("eff-density-scale", EFF, "exp(-h / params.density_scale_height)",
+      "exp(-h / (2 * params.density_scale_height))", "density scale height doubled", T_EFF),
+    # --- L1 laws (15), (24), (31) and the loop steps
+    M("l1-proj-quadratic", L1, "y * (1.0 - f), y)", "y * (1.0 - f * f), y)",
       "projection: outward update scaled by 1 - f^2", T_L1),
-    M("l1-proj-direction", "hsv_casadi/l1.py", "y * z > 0), y * (1.0 - f), y)", "y * z < 0), y * (1.0 - f), y)",
+    M("l1-proj-direction", L1, "y * z > 0), y * (1.0 - f), y)", "y * z < 0), y * (1.0 - f), y)",
       "projection scales inward instead of outward updates", T_L1),
-    M("l1-proj-f-ge", "hsv_casadi/l1.py", "ca.logic_and(f > 0, y * z > 0)", "ca.logic_and(f >= 0, y * z > 0)",
+    M("l1-proj-f-ge", L1, "ca.logic_and(f > 0, y * z > 0)", "ca.logic_and(f >= 0, y * z > 0)",
       "projection active from f = 0", T_L1, equivalent="at f = 0 the scaled update y (1 - f) equals y"),
-    M("l1-proj-eps", "hsv_casadi/l1.py", "f = ((1.0 + eps) * z * z - 1.0) / eps",
+    M("l1-proj-eps", L1, "f = ((1.0 + eps) * z * z - 1.0) / eps",
       "f = ((1.0 + eps) * z * z - 1.0) / (1.0 + eps)", "projection: wrong layer normalisation", T_L1),
-    M("l1-update-no-sat", "hsv_casadi/l1.py", "return ca.fmin(ca.fmax(theta + step, lo), hi)", "return theta + step",
+    M("l1-proj-centre", L1, "centre = 0.5 * hi + 0.5 * lo", "centre = 0.5 * hi - 0.5 * lo",
+      "projection centred on (hi - lo) / 2", T_L1),
+    M("l1-update-no-sat", L1, "return ca.fmin(ca.fmax(theta + step, lo), hi)", "return theta + step",
       "projected update without the saturation safeguard", T_L1),
-    M("l1-ffgain-sign", "hsv_casadi/l1.py", "return -1.0 / dc", "return 1.0 / dc", "k_g sign", T_L1),
-    M("ctrl-y-sign", "hsv_casadi/controller.py", "y = -ca.mtimes((s[\"x_hat\"] - xm).T, Pb)",
-      "y = ca.mtimes((s[\"x_hat\"] - xm).T, Pb)", "adaptation direction sign", T_CTRL),
-    M("ctrl-chi-input", "hsv_casadi/controller.py", 'chi = l1.projected_update(s["chi"], y * nrm,',
-      'chi = l1.projected_update(s["chi"], y * u_applied,', "chi law regresses on u, not ||x||", T_CTRL),
-    M("ctrl-norm-fmin", "hsv_casadi/controller.py", 'nrm = ca.fmax(s["norm"], xnorm)', 'nrm = ca.fmin(s["norm"], xnorm)',
-      "truncated norm: running min instead of max", T_CTRL),
-    M("ctrl-eta-sigma-sign", "hsv_casadi/controller.py", "eta = omega * u_applied + chi * nrm + sigma",
-      "eta = omega * u_applied + chi * nrm - sigma", "eta: sigma subtracted", T_CTRL),
-    M("ctrl-kg-sign", "hsv_casadi/controller.py", "ca.mtimes(Bd_D, eta - k_g * r)", "ca.mtimes(Bd_D, eta + k_g * r)",
-      "reference enters D(s) with the wrong sign", T_CTRL),
-    M("ctrl-throttle-clip", "hsv_casadi/controller.py",
+    M("l1-ffgain-sign", LTI, "return -1.0 / dc", "return 1.0 / dc", "k_g sign", T_L1),
+    M("loop-y-sign", LOOP, "y = -ca.mtimes((s[\"x_hat\"] - xm).T, Pb)",
+      "y = ca.mtimes((s[\"x_hat\"] - xm).T, Pb)", "adaptation direction sign", T_LOOP),
+    M("loop-chi-input", LOOP, 'chi = l1.projected_update(s["chi"], y * nrm,',
+      'chi = l1.projected_update(s["chi"], y * u_applied,', "chi law regresses on u, not ||x||", T_LOOP),
+    M("loop-omega-bounds", LOOP, "y * u_applied, G, dt, B.omega, eps)", "y * u_applied, G, dt, B.sigma, eps)",
+      "omega_hat projected onto the sigma bounds", T_LOOP),
+    M("loop-norm-fmin", LOOP, 'nrm = ca.fmax(s["norm"], xnorm)', 'nrm = ca.fmin(s["norm"], xnorm)',
+      "truncated norm: running min instead of max", T_LOOP),
+    M("loop-norm-flag-ignored", LOOP, 'nrm = ca.fmax(s["norm"], xnorm) if norm == "truncated" else xnorm',
+      'nrm = ca.fmax(s["norm"], xnorm)', "norm='instantaneous' silently ignored", T_LOOP),
+    M("loop-eta-sigma-sign", LOOP, "eta = omega * u_applied + chi * nrm + sigma",
+      "eta = omega * u_applied + chi * nrm - sigma", "eta: sigma subtracted", T_LOOP),
+    M("loop-kg-sign", LOOP, "ca.mtimes(Bd_D, eta - k_g * r)", "ca.mtimes(Bd_D, eta + k_g * r)",
+      "reference enters D(s) with the wrong sign", T_LOOP),
+    M("loop-predictor-old-eta", LOOP, 'ca.mtimes(Bd_p, eta),  # predictor',
+      'ca.mtimes(Bd_p, s["omega"] * u_applied + s["chi"] * nrm + s["sigma"]),  # predictor',
+      "predictor driven by the previous estimates (plain forward Euler)", T_LOOP),
+    M("ctrl-throttle-clip", CTRL,
       "beta_c = ca.fmin(ca.fmax(beta_c_raw, params.throttle_min), params.throttle_max)", "beta_c = beta_c_raw",
       "throttle command not clipped", T_CTRL),
-    # --- allocation
-    M("alloc-cf-share", "allocation/closed_form.py", "elevator_share = (1 - kappa) * dM", "elevator_share = kappa * dM",
+    M("ctrl-sat-throttle-flag", CTRL, "sat_throttle=ca.if_else(beta_c != beta_c_raw, 1.0, 0.0)",
+      "sat_throttle=ca.if_else(beta_c != beta_c_raw, 0.0, 0.0)", "throttle saturation never flagged", T_CTRL),
+    M("ctrl-moment-inertia", CTRL, "delta_M = params.pitch_inertia * delta_M_c  # (34)",
+      "delta_M = delta_M_c  # (34)", "eq. (34): Delta M without I_yy", T_CTRL),
+    M("ctrl-kappa-unfiltered", CTRL, "(delta_M, fe.kappa_f, qbar, T)  # (35)", "(delta_M, fe.kappa_c, qbar, T)  # (35)",
+      "allocation with the unfiltered kappa command", T_CTRL),
+    M("ctrl-qp-prev-swap", CTRL, "delta_M, fe.kappa_f, qbar, T, prev[0], prev[1], settings.dt)",
+      "delta_M, fe.kappa_f, qbar, T, prev[1], prev[0], settings.dt)",
+      "QP allocator: previous delta_e and phi swapped", T_CTRL_QP),
+    M("ctrl-adaptation-input-ignored", CTRL, 'applied = settings.adaptation_input == "applied"', "applied = True",
+      "adaptation_input='commanded' silently ignored", T_CTRL),
+    M("ctrl-velocity-reference-ignored", CTRL,
+      'v_ref = 0.0 if settings.velocity_reference == "error" else fe.V_r', "v_ref = 0.0",
+      "velocity_reference='literal' silently ignored", T_CTRL),
+    M("ctrl-pitch-state", CTRL, "ca.vertcat(alpha + gamma, q), theta_c,", "ca.vertcat(alpha, q), theta_c,",
+      "pitch loop measures alpha instead of theta", T_CTRL),
+    M("ctrl-init-omega-index", CTRL, "J[3, 2] / S.flight_path.b[0]", "J[3, 3] / S.flight_path.b[0]",
+      "initial flight-path omega_hat from dgamma_dot/dgamma", T_CTRL),
+    M("ctrl-init-alloc-prev", CTRL, 'parts["alloc_prev"] = u0[1:3]', 'parts["alloc_prev"] = u0[0:2]',
+      "QP rate state starts from [beta_c, delta_e]", T_CTRL_QP),
+    M("ctrl-aux-prev-swap", CTRL, 'act["prev"][0], act["prev"][1])', 'act["prev"][1], act["prev"][0])',
+      "aux delta_e_prev and phi_prev swapped", T_CTRL_QP),
+    # --- allocation: closed form (35), exact QP, OSQP allocator
+    M("alloc-cf-share", CF, "elevator_share = (1 - kappa) * dM", "elevator_share = kappa * dM",
       "eq. (35): elevator gets kappa", T_ALLOC),
-    M("alloc-cf-no-phi-clip", "allocation/closed_form.py",
-      "phi = ca.fmin(ca.fmax(phi_raw, -P.nozzle_limit), P.nozzle_limit)", "phi = phi_raw",
-      "nozzle not clipped to its limit", T_ALLOC),
-    M("alloc-cf-guard-ge", "allocation/closed_form.py", "has_elevator = effectiveness > G.min_elevator_effectiveness",
+    M("alloc-cf-nozzle-share", CF, "nozzle_share = kappa * dM", "nozzle_share = (1 - kappa) * dM",
+      "eq. (35): nozzle gets 1 - kappa", T_ALLOC),
+    M("alloc-cf-no-phi-clip", CF, "phi = ca.fmin(ca.fmax(phi_raw, -P.nozzle_limit), P.nozzle_limit)",
+      "phi = phi_raw", "nozzle not clipped to its limit", T_ALLOC),
+    M("alloc-cf-no-de-clip", CF, "de = ca.fmin(ca.fmax(de_raw, -P.elevator_limit), P.elevator_limit)",
+      "de = ca.fmin(de_raw, P.elevator_limit)", "elevator not clipped at its lower limit", T_ALLOC),
+    M("alloc-cf-guard-ge", CF, "has_elevator = effectiveness > G.min_elevator_effectiveness",
       "has_elevator = effectiveness >= G.min_elevator_effectiveness", "elevator guard inclusive", T_ALLOC,
       equivalent="differs only at q_bar S c_bar c_e == 1e-6 N m/rad exactly, where both branches give a "
                  "deflection within 1e-6 N m of the same moment; no test input hits the guard exactly"),
-    M("alloc-cf-sat-flag", "allocation/closed_form.py", "ca.fabs(de_raw) > P.elevator_limit, ca.fabs(elevator_share) > 0)",
-      "ca.fabs(de_raw) > 2 * P.elevator_limit, ca.fabs(elevator_share) > 0)", "elevator flag at twice the limit", T_ALLOC),
-    M("alloc-delivered-cos", "allocation/closed_form.py", "+ thrust * params.nozzle_arm * sin(phi))",
-      "+ thrust * params.nozzle_arm * cos(phi))", "delivered moment with cos(phi)", T_ALLOC),
-    M("alloc-qp-rate-box", "allocation/qp.py", "hi = ops.fmax(ops.fmin(limit, prev + rate * dt), -limit)",
+    M("alloc-cf-sat-flag", CF, "ca.fabs(de_raw) > P.elevator_limit, ca.fabs(elevator_share) > 0)",
+      "ca.fabs(de_raw) > 2 * P.elevator_limit, ca.fabs(elevator_share) > 0)", "elevator flag at twice the limit",
+      T_ALLOC),
+    M("alloc-cf-zero-thrust-flag", CF, "ca.fabs(phi_raw) > P.nozzle_limit, ca.fabs(nozzle_share) > 0)",
+      "ca.fabs(phi_raw) > P.nozzle_limit, 0.0)", "nozzle flag not set when T = 0 and a share is asked", T_ALLOC),
+    M("alloc-cf-args-swap", CF, "rows = [a.reshape(1, -1) for a in (dM, k, qbar, T)]",
+      "rows = [a.reshape(1, -1) for a in (dM, k, T, qbar)]", "allocate(): q_bar and T swapped", T_ALLOC),
+    M("alloc-cf-flags-swap", CF, "sat_e > 0.5, sat_n > 0.5, np.abs(s_raw) > 1.0",
+      "sat_n > 0.5, sat_e > 0.5, np.abs(s_raw) > 1.0", "allocate(): saturation flags swapped", T_ALLOC),
+    M("alloc-qp-rate-box", QP, "hi = ops.fmax(ops.fmin(limit, prev + rate * dt), -limit)",
       "hi = ops.fmax(ops.fmin(limit, prev + rate * 2 * dt), -limit)", "upper rate bound twice the rate", T_ALLOC),
-    M("alloc-qp-de-star", "allocation/qp.py", "de_star = ops.where(has_e, (1.0 - kappa) * delta_M",
+    M("alloc-qp-rate-box-unclipped", QP, "lo = ops.fmin(ops.fmax(-limit, prev - rate * dt), limit)",
+      "lo = ops.fmax(-limit, prev - rate * dt)", "lower rate bound not clipped into the position box", T_ALLOC),
+    M("alloc-qp-rate-ignored", QP, "    if math.isinf(rate):", "    if True:", "rate limits silently ignored",
+      T_ALLOC),
+    M("alloc-qp-de-star", QP, "de_star = ops.where(has_e, (1.0 - kappa) * delta_M",
       "de_star = ops.where(has_e, kappa * delta_M", "QP preferred elevator share kappa", T_ALLOC),
-    M("alloc-qp-bound-tol", "allocation/qp.py", "_BOUND_TOL = 1e-9", "_BOUND_TOL = 1e-3",
+    M("alloc-qp-s-star", QP, "s_star = ops.where(has_n, kappa * delta_M", "s_star = ops.where(has_n, (1.0 - kappa) * delta_M",
+      "QP preferred nozzle share 1 - kappa", T_ALLOC),
+    M("alloc-qp-bound-tol", QP, "_BOUND_TOL = 1e-9", "_BOUND_TOL = 1e-3",
       "bound tolerance 1e-3 of the limit", T_ALLOC),
-    M("alloc-qp-kkt-select", "allocation/qp.py", "better = v < best_v", "better = v > best_v",
+    M("alloc-qp-inside", QP, "inside = ops.and_(ops.and_(de_u >= p.de_lo, de_u <= p.de_hi), ops.and_(s_u >= p.s_lo, s_u <= p.s_hi))",
+      "inside = ops.and_(de_u >= p.de_lo, de_u <= p.de_hi)", "unconstrained point taken with s outside its box",
+      T_ALLOC),
+    M("alloc-qp-kkt-select", QP, "better = v < best_v", "better = v > best_v",
       "active-set selection picks the worst candidate", T_ALLOC),
-    M("alloc-osqp-no-repair", "allocation/osqp_allocator.py", "            if not verified:", "            if False:",
+    M("alloc-qp-command-swap", QP, "_command(_CA, C, p, de, s, args[2], args[3])",
+      "_command(_CA, C, p, de, s, args[3], args[2])", "QP Function: achieved moment with q_bar and T swapped",
+      T_ALLOC),
+    M("alloc-qp-flags-swap", QP, "[de, phi, achieved, ca.if_else(sat_e, 1.0, 0.0), ca.if_else(sat_n, 1.0, 0.0)]",
+      "[de, phi, achieved, ca.if_else(sat_n, 1.0, 0.0), ca.if_else(sat_e, 1.0, 0.0)]",
+      "QP Function: saturation flags swapped", T_ALLOC),
+    M("alloc-osqp-no-repair", OSQP, "            if not verified:", "            if False:",
       "OSQP answer accepted without the KKT check", T_ALLOC),
-    M("alloc-osqp-snap", "allocation/osqp_allocator.py",
+    M("alloc-osqp-snap", OSQP,
       "de = p.de_lo if de <= p.de_lo + tol_e else p.de_hi if de >= p.de_hi - tol_e else de",
       "de = p.de_lo if de <= p.de_lo - tol_e else p.de_hi if de >= p.de_hi + tol_e else de",
       "OSQP elevator not snapped to its bound", T_ALLOC),
-    # --- uncertainty and scenario wiring
-    M("unc-shared-stream", "sims/uncertainty.py", "w = rng.standard_normal((n, 2, NP))",
+    M("alloc-osqp-P01-sign", OSQP, "P01 = 2.0 * C.wm * p.c1 * p.c2", "P01 = -2.0 * C.wm * p.c1 * p.c2",
+      "OSQP Hessian cross term sign (every answer then repaired)", T_ALLOC),
+    M("alloc-osqp-fallback-rate", OSQP, "de = min(max(de_cf, p.de_lo), p.de_hi)", "de = de_cf",
+      "fallback elevator not clipped into the rate box", T_ALLOC),
+    # --- uncertainty process and scenario / closed-loop wiring
+    M("unc-shared-stream", UNC, "w = rng.standard_normal((n, 2, NP))",
       "w = np.repeat(rng.standard_normal((n, 2, 1)), NP, axis=2)", "one noise stream for all five multipliers", T_UNC),
-    M("unc-sigma-nsigma", "sims/uncertainty.py", "return (self.upper - self.lower) / (2.0 * self.n_sigma)",
+    M("unc-seed-ignored", UNC, "rng = np.random.default_rng(seed)", "rng = np.random.default_rng(1)",
+      "seed ignored", T_UNC),
+    M("unc-sigma-nsigma", UNC, "return (self.upper - self.lower) / (2.0 * self.n_sigma)",
       "return (self.upper - self.lower) / self.n_sigma", "sigma twice as large", T_UNC),
-    M("unc-T-tau", "sims/uncertainty.py", "T = tau / 2.0", "T = tau", "lag time constant = tau", T_UNC),
-    M("unc-no-stationary-start", "sims/uncertainty.py", 'e[0] = np.einsum("ij,jn->in", L0, w[0])', "e[0] = e[0]",
+    M("unc-T-tau", UNC, "T = tau / 2.0", "T = tau", "lag time constant = tau", T_UNC),
+    M("unc-no-stationary-start", UNC, 'e[0] = np.einsum("ij,jn->in", L0, w[0])', "e[0] = e[0]",
       "process not started from its stationary distribution", T_UNC),
-    M("unc-drive-off-by-one", "sims/uncertainty.py", "drive[1:] += Ad[1, 0] * x1[:-1]", "drive[1:] += Ad[1, 0] * x1[1:]",
+    M("unc-drive-off-by-one", UNC, "drive[1:] += Ad[1, 0] * x1[:-1]", "drive[1:] += Ad[1, 0] * x1[1:]",
       "second lag driven by x1 one step late", T_UNC),
-    M("unc-no-clip", "sims/uncertainty.py",
+    M("unc-drive-index", UNC, "drive[1:] += Ad[1, 0] * x1[:-1]", "drive[1:] += Ad[0, 1] * x1[:-1]",
+      "second lag driven through Ad[0, 1] (= 0): first lag disconnected", T_UNC),
+    M("unc-lag-pole-index", UNC, "a = Ad[0, 0]", "a = Ad[1, 1]", "recursion pole from Ad[1, 1]", T_UNC,
+      equivalent="the two lags are identical, so Ad[0, 0] = Ad[1, 1] = exp(-dt / T) exactly (the lower "
+                 "triangular exp of a matrix with equal diagonal entries)"),
+    M("unc-no-clip", UNC,
       "return t, np.clip(settings.mean + x2 * settings.sigma, settings.lower, settings.upper)",
       "return t, settings.mean + x2 * settings.sigma", "multipliers not clipped to Table 1", T_UNC),
-    M("unc-corners-reversed", "sims/uncertainty.py", "return np.array(list(itertools.product(*settings.bounds)))",
+    M("unc-corners-reversed", UNC, "return np.array(list(itertools.product(*settings.bounds)))",
       "return np.array(list(itertools.product(*settings.bounds[::-1])))[:, ::-1]",
       "corners with the last multiplier slowest", T_UNC),
-    M("scn-reversed-stack", "sims/scenarios.py", "for j in range(p_u.shape[1])", "for j in reversed(range(p_u.shape[1]))",
+    M("scn-reversed-stack", SCN, "for j in range(p_u.shape[1])", "for j in reversed(range(p_u.shape[1]))",
       "multipliers fed to the plant in reversed order", T_SIM),
-    M("scn-corner-off-by-one", "sims/scenarios.py", "corners(options.uncertainty)[options.uncertainty_corner]",
+    M("scn-corner-off-by-one", SCN, "corners(options.uncertainty)[options.uncertainty_corner]",
       "corners(options.uncertainty)[options.uncertainty_corner - 1]", "--corner K runs corner K - 1", T_SIM),
-    M("scn-nominal-ignored", "sims/scenarios.py", "    if options.nominal:\n        values = np.ones_like(values)",
+    M("scn-nominal-ignored", SCN, "    if options.nominal:\n        values = np.ones_like(values)",
       "    if False:\n        values = np.ones_like(values)", "nominal flag ignored", T_SIM),
-    M("scn-time-off-by-one", "sims/scenarios.py", "t = np.arange(start, stop) * dt", "t = np.arange(start + 1, stop + 1) * dt",
+    M("scn-time-off-by-one", SCN, "t = np.arange(start, stop) * dt", "t = np.arange(start + 1, stop + 1) * dt",
       "commands and multipliers one step early", T_SIM),
-    M("cl-p-reversed", "sims/closed_loop.py", "p = w[3:]", "p = w[3:][::-1]",
+    M("scn-kappa-schedule-ignored", SCN, "return np.vstack([V_c, gamma_c, schedule.value(t), p])",
+      "return np.vstack([V_c, gamma_c, schedule.initial + 0 * t, p])", "kappa schedule steps ignored", T_SIM),
+    M("scn-substeps-ignored", SCN, "substeps=options.substeps, backend=options.backend",
+      "substeps=1, backend=options.backend", "SimulationOptions.substeps ignored by the scenario", T_SIM),
+    M("cl-p-reversed", CL, "p = w[3:]", "p = w[3:][::-1]",
       "closed loop passes the multipliers reversed", T_SIM),
-    M("cl-substeps-ignored", "sims/closed_loop.py", "plant = plant_step_function(controller.params, controller.aero, dt, substeps)",
+    M("cl-substeps-ignored", CL, "plant = plant_step_function(controller.params, controller.aero, dt, substeps)",
       "plant = plant_step_function(controller.params, controller.aero, dt, 1)", "substeps ignored", T_SIM),
-    # --- export
-    M("export-allocate-swap", "hsv_casadi/export.py", "arg_[2] = &dynamic_pressure, arg_[3] = &thrust),",
+    M("cl-rk4-stage", CL, "k3 = model.dynamics(xk + h / 2 * k2, u, p)", "k3 = model.dynamics(xk + h / 2 * k1, u, p)",
+      "RK4 third stage from k1", T_SIM),
+    M("cl-out-qbar-thrust-swap", CL, "ca.vertcat(u, aux, forces[5], forces[2], forces[4])",
+      "ca.vertcat(u, aux, forces[2], forces[5], forces[4])", "logged dynamic pressure and thrust swapped",
+      T_SIM + ("tests/test_fmu.py",)),
+    # --- export: C API templates, C library, FMU
+    M("export-allocate-swap", API_C, "arg_[2] = &dynamic_pressure, arg_[3] = &thrust),",
       "arg_[2] = &thrust, arg_[3] = &dynamic_pressure),", "hsv_allocate with q_bar and T swapped", T_EXPORT),
-    M("export-plant-step-fn", "hsv_casadi/export.py", "HSV_CALL(hsv_plant_rk4, (arg_[0] = x, arg_[1] = u, arg_[2] = p)",
-      "HSV_CALL(hsv_plant_rk4, (arg_[0] = x, arg_[1] = u, arg_[2] = u)", "hsv_plant_step passes u as p", T_EXPORT),
-    M("export-main-p", "hsv_casadi/export.py", "const double p[HSV_NP] = {{1.0, 1.0, 1.0, 1.0, 1.0}};",
-      "const double p[HSV_NP] = {{1.0, 1.0, 1.0, 1.0, 1.05}};", "example main.c not nominal", T_EXPORT),
-    # --- CLI
-    M("cli-corner-ignored", "hsv_casadi/cli.py", "uncertainty_corner=args.corner", "uncertainty_corner=None",
+    M("export-allocate-flags-swap", API_C, "res_[4] = out + 4,\n              res_[5] = out + 5));",
+      "res_[4] = out + 5,\n              res_[5] = out + 4));", "hsv_allocate: saturation flags swapped", T_EXPORT),
+    M("export-qp-prev-swap", API_C, "arg_[4] = &delta_e_prev, arg_[5] = &phi_prev",
+      "arg_[4] = &phi_prev, arg_[5] = &delta_e_prev", "hsv_allocate_qp: previous deflections swapped", T_EXPORT),
+    M("export-plant-step-fn", API_C, "HSV_CALL(hsv_plant_rk4,", "HSV_CALL(hsv_dynamics,",
+      "hsv_plant_step returns the derivative, not the RK4 step", T_EXPORT),
+    M("export-ctrl-cmd-swap", API_C, "arg_[2] = &V_c, arg_[3] = &gamma_c", "arg_[2] = &gamma_c, arg_[3] = &V_c",
+      "hsv_controller_step: V_c and gamma_c swapped", T_EXPORT),
+    M("export-init-args-swap", API_C, "arg_[3] = &V0, arg_[4] = &gamma0", "arg_[3] = &gamma0, arg_[4] = &V0",
+      "hsv_controller_init: V0 and gamma0 swapped", T_EXPORT),
+    M("export-ctrl-no-commit", API_C, "if (status == 0) memcpy(ctrl->c, c_next, sizeof c_next);",
+      "if (status != 0) memcpy(ctrl->c, c_next, sizeof c_next);", "controller state never advanced", T_EXPORT),
+    M("export-main-p", MAIN_C, "const double p[HSV_NP] = {1.0, 1.0, 1.0, 1.0, 1.0};",
+      "const double p[HSV_NP] = {1.0, 1.0, 1.0, 1.0, 1.05};", "example main.c not nominal", T_EXPORT),
+    M("export-limits-swap", CLIB,
+      '(("elevator_limit", params.elevator_limit), ("nozzle_limit", params.nozzle_limit),',
+      '(("elevator_limit", params.nozzle_limit), ("nozzle_limit", params.elevator_limit),',
+      "header and README state the elevator and nozzle limits swapped", T_EXPORT),
+    M("export-render-check", CLIB, "    if wanted != set(values):", "    if False:",
+      "template placeholders not checked against the values", T_EXPORT),
+    M("fmu-plant-qbar-thrust-swap", FMU, "y = ca.vertcat(s, s[2] + s[3], forces[5], forces[2])",
+      "y = ca.vertcat(s, s[2] + s[3], forces[2], forces[5])", "plant FMU: dynamic_pressure and thrust outputs swapped",
+      T_FMU),
+    M("fmu-ctrl-cmd-swap", FMU, "ctrl.step(s, x, v[npar + 5], v[npar + 6], v[npar + 7])",
+      "ctrl.step(s, x, v[npar + 6], v[npar + 5], v[npar + 7])", "controller FMU: V_cmd and gamma_cmd swapped", T_FMU),
+    M("fmu-max-error-signed", FMU, "ca.fmax(s[nX], ca.fabs(V_err))", "ca.fmax(s[nX], V_err)",
+      "closed-loop FMU: max |V error| takes the signed error", T_FMU),
+    M("fmu-command-reversed", FMU, "p = [float(np.interp(time, t_u, p_u[:, j])) for j in range(p_u.shape[1])]",
+      "p = [float(np.interp(time, t_u, p_u[:, j])) for j in reversed(range(p_u.shape[1]))]",
+      "command file: multipliers in reversed order", T_FMU),
+    M("fmu-period-check", FMU, "if abs(periods - round(periods)) > 1e-9 * max(1.0, periods) or round(periods) < 1:",
+      "if False:", "export-fmu: duration not a whole number of periods accepted",
+      ("tests/test_fmu.py::test_cli_bad_inputs_are_one_line_exit_2", "tests/test_fmu.py")),
+    # --- CLI: flags reaching the library, range checks, exit codes
+    M("cli-corner-ignored", CLI, "uncertainty_corner=args.corner", "uncertainty_corner=None",
       "hsv simulate --corner ignored", T_CLI),
-    M("cli-duration-check", "hsv_casadi/cli.py", "if not 0 < args.duration <= 1e5:", "if False:",
+    M("cli-duration-check", CLI, "if not 0 < args.duration <= 1e5:", "if False:",
       "--duration range check removed", T_CLI),
-    M("cli-seed-ignored", "hsv_casadi/cli.py", "options = SimulationOptions(seed=args.seed,",
-      "options = SimulationOptions(seed=1,", "--seed ignored", T_CLI),
-    M("cli-exit-code", "hsv_casadi/cli.py", "        return 2\n", "        return 1\n", "usage error exits 1", T_CLI),
-    M("cli-stderr", "hsv_casadi/cli.py", 'print(f"hsv {args.command}: error: {msg}", file=sys.stderr)',
-      'print(f"hsv {args.command}: error: {msg}", file=sys.stdout)', "error printed on stdout", T_CLI),
-    M("cli-set-name-check", "hsv_casadi/cli.py", "if name not in field_names(VehicleParams):", "if False:",
+    M("cli-seed-ignored", CLI, "SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings",
+      "SimulationOptions(seed=1, nominal=args.nominal, controller=settings", "--seed ignored", T_CLI),
+    M("cli-nominal-ignored", CLI, "SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings",
+      "SimulationOptions(seed=args.seed, nominal=False, controller=settings", "hsv simulate --nominal ignored",
+      T_CLI_SIM),
+    M("cli-allocator-ignored", CLI, "adaptation_input=args.adaptation_input, allocator=args.allocator)",
+      "adaptation_input=args.adaptation_input)", "hsv simulate --allocator ignored", T_CLI_SIM),
+    M("cli-norm-ignored", CLI, "ControllerSettings(dt=args.dt, norm=args.norm,",
+      "ControllerSettings(dt=args.dt, norm=\"truncated\",", "hsv simulate --norm ignored", T_CLI_SIM),
+    M("cli-dt-ignored", CLI, "ControllerSettings(dt=args.dt, norm=args.norm,", "ControllerSettings(dt=1e-3, norm=args.norm,",
+      "hsv simulate --dt ignored", T_CLI_SIM),
+    M("cli-controller-ignored", CLI, "controller_kind=args.controller,\n                                uncertainty_corner",
+      "controller_kind=\"l1\",\n                                uncertainty_corner", "hsv simulate --controller ignored",
+      T_CLI_SIM),
+    M("cli-exit-code", BOUNDARY, "EXIT_OK, EXIT_CHECK_FAILED, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3",
+      "EXIT_OK, EXIT_CHECK_FAILED, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 1, 3", "usage error exits 1", T_CLI),
+    M("cli-interrupt-code", BOUNDARY, "EXIT_INTERRUPTED = 130", "EXIT_INTERRUPTED = 1", "Ctrl-C exits 1", T_CLI_MISC),
+    M("cli-oserror-internal", BOUNDARY, "EXPECTED = (HsvError, ValueError, KeyError, OSError, MemoryError)",
+      "EXPECTED = (HsvError, ValueError, KeyError, MemoryError)", "an OSError reported as an internal error",
+      T_CLI_MISC),
+    M("cli-stderr", BOUNDARY, 'print(f"{command}: error: {first}{where}", file=sys.stderr)',
+      'print(f"{command}: error: {first}{where}", file=sys.stdout)', "error printed on stdout", T_CLI),
+    M("cli-set-name-check", PARAMS, "        if name not in names:", "        if False:",
       "--set accepts unknown names", T_CLI),
-    M("cli-gamma-radians", "hsv_casadi/cli.py", "trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa,",
-      "trim(args.V, args.h, args.gamma_deg, args.kappa,", "--gamma-deg passed as radians", T_CLI),
-    M("cli-substeps-check", "hsv_casadi/cli.py", "if not (1 <= args.substeps <= 100):", "if False:",
+    M("cli-gamma-radians", CLI, "trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa, fix_elevator",
+      "trim(args.V, args.h, args.gamma_deg, args.kappa, fix_elevator", "--gamma-deg passed as radians", T_CLI),
+    M("cli-substeps-check", CLI, "if not (1 <= args.substeps <= 100):", "if False:",
       "CLI --substeps range check removed", T_CLI),
+    M("cli-run-size-override", GUARDS, "if steps > MAX_INTEGRATION_STEPS and not allow_long:",
+      "if steps > MAX_INTEGRATION_STEPS:", "--allow-long silently ignored", T_CLI_MISC),
+    M("cli-grid-min", GUARDS, "        if n < 2:", "        if n < 1:", "trim-map accepts one grid point per axis",
+      T_CLI_MISC),
+    M("cli-count-upper", GUARDS, "    if not lo <= value <= hi:", "    if not lo <= value:",
+      "bench --repeats / --campaign-runs upper bound removed", T_CLI_MISC),
+    M("cli-l1check-exit", CLI, "return EXIT_OK if cond.holds else EXIT_CHECK_FAILED", "return EXIT_OK",
+      "l1-check exits 0 when (18) fails", T_CLI_MISC + ("tests/test_simulation.py::test_l1_check_cli",)),
+    M("cli-simulate-json-exit", CLI,
+      "print(json.dumps(result.to_json()))\n        return EXIT_CHECK_FAILED if diverged else EXIT_OK",
+      "print(json.dumps(result.to_json()))\n        return EXIT_OK", "simulate --json exits 0 on a diverged run",
+      T_CLI_MISC),
+    M("cli-linearize-out-check", CLI, 'check_output_file(path, "--out", LINEARIZATION_SUFFIXES)', "pass",
+      "linearize --out not checked before the work", T_CLI_MISC),
+    M("cli-fmu-duration-check", CLI, "if not 0.001 <= args.duration <= 1e5:", "if False:",
+      "export-fmu --duration range check removed", T_CLI_MISC),
+    M("cli-compare-limit-check", CLI, "if not 0 < args.elevator_limit_deg <= 20:", "if False:",
+      "compare-allocation --elevator-limit-deg range check removed", T_CLI_MISC),
+    M("cli-mc-threshold-check", MC, "if value is not None and not (math.isfinite(value) and value >= 0):",
+      "if False:", "montecarlo --max-...-error threshold check removed", T_MC),
+    M("cli-mc-set-ignored", MC, "backend=args.backend, vehicle=_parse_vehicle(args.set))",
+      "backend=args.backend, vehicle=())", "montecarlo --set silently ignored", T_MC),
+    M("cli-mc-exit", MC, "return 1 if campaign.n_failed else 0", "return 0",
+      "montecarlo exits 0 when runs failed", T_MC),
 )
+
+
+def check_mutants(mutants) -> list[str]:
+    """Problems with the mutant list: a missing file, a snippet not found exactly once, a no-op.
+
+    A mutant whose snippet no longer matches the code would otherwise measure nothing; it is an
+    error, reported before any mutant runs, never skipped.
+    """
+    problems, seen = [], set()
+    for m in mutants:
+        if m.id in seen:
+            problems.append(f"{m.id}: duplicate id")
+        seen.add(m.id)
+        path = ROOT / m.file
+        if not path.is_file():
+            problems.append(f"{m.id}: file {m.file} not found")
+            continue
+        n = path.read_text().count(m.old)
+        if n != 1:
+            problems.append(f"{m.id}: snippet found {n} times in {m.file} (must be exactly once): {m.old[:60]!r}")
+        if m.old == m.new:
+            problems.append(f"{m.id}: the mutation changes nothing")
+        for t in m.tests:
+            if not (ROOT / t.split("::")[0]).is_file():
+                problems.append(f"{m.id}: test file {t} not found")
+    return problems
 
 
 def _report_path(arg) -> Path:
@@ -253,8 +473,10 @@ def summary(results: dict) -> dict:
     survived = [m.id for m, r in done if r["status"] == "survived" and not m.equivalent]
     equivalent = [m.id for m, r in done if r["status"] == "survived" and m.equivalent]
     denominator = killed + len(survived)
+    unscored = {i: r["status"] for i, r in results.items() if i in by_id and r["status"] not in ("killed", "survived")}
     return {"run": len(done), "killed": killed, "survived_non_equivalent": survived,
-            "survived_equivalent": equivalent,
+            "survived_equivalent": equivalent, "not_scored": unscored,
+            "not_run": [m.id for m in MUTANTS if m.id not in results],
             "score": killed / denominator if denominator else None}
 
 
@@ -268,8 +490,10 @@ def markdown(results: dict) -> str:
     s = summary(results)
     score = "n/a" if s["score"] is None else f"{100 * s['score']:.1f} %"
     rows.append("")
-    rows.append(f"{s['run']} mutants run, {s['killed']} killed, {len(s['survived_equivalent'])} equivalent survivors, "
-                f"{len(s['survived_non_equivalent'])} non-equivalent survivors; score {score}")
+    rows.append(f"{s['run']} of {len(MUTANTS)} mutants run, {s['killed']} killed, "
+                f"{len(s['survived_equivalent'])} equivalent survivors, "
+                f"{len(s['survived_non_equivalent'])} non-equivalent survivors; score {score}"
+                + (f"; not scored (error/invalid): {', '.join(sorted(s['not_scored']))}" if s["not_scored"] else ""))
     return "\n".join(rows)
 
 
@@ -278,7 +502,7 @@ def main(argv=None) -> int:
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--only", action="append", default=[], metavar="ID[,ID...]", help="run only these mutants")
     ap.add_argument("--rerun", action="store_true", help="run again even if in the report (all, or the --only ones)")
-    ap.add_argument("--timeout", type=float, default=600.0, help="seconds per pytest run (default 600)")
+    ap.add_argument("--timeout", type=float, default=400.0, help="seconds per pytest run (default 400)")
     ap.add_argument("--tests", nargs="+", help="pytest arguments replacing every mutant's own subset")
     ap.add_argument("--report", help="JSON report (default results/mutation/report.json)")
     ap.add_argument("--markdown", action="store_true", help="print the report as a Markdown table and exit")
@@ -293,6 +517,13 @@ def main(argv=None) -> int:
         print(f"mutate: error: --timeout must be > 0 s, got {args.timeout:g}", file=sys.stderr)
         return 2
     selected = [m for m in MUTANTS if not ids or m.id in ids]
+    _restore_leftovers()  # before checking: a leftover mutated file would hide its snippet
+    problems = check_mutants(MUTANTS)  # the whole list: a stale snippet is an error, never a skip
+    if problems:
+        print(f"mutate: error: {len(problems)} mutant(s) do not match the code; update MUTANTS:", file=sys.stderr)
+        for line in problems:
+            print(f"  {line}", file=sys.stderr)
+        return 2
     if args.list:
         for m in selected:
             print(f"{m.id:<28} {m.file:<30} {m.description}" + (" [equivalent]" if m.equivalent else ""))
@@ -305,7 +536,6 @@ def main(argv=None) -> int:
     if args.markdown:
         print(markdown(results))
         return 0
-    _restore_leftovers()
     report.parent.mkdir(parents=True, exist_ok=True)
     todo = [m for m in selected if m.id not in results]
     for n, m in enumerate(todo, 1):
@@ -316,8 +546,8 @@ def main(argv=None) -> int:
         os.replace(tmp, report)
         print(f"[{n}/{len(todo)}] {m.id}: {r['status']} ({r.get('seconds', 0)} s) {r['detail']}", flush=True)
     s = summary(results)
-    print(json.dumps(s, indent=1))
-    return 0
+    print(json.dumps({k: v for k, v in s.items() if k != "not_run"} | {"not_run": len(s["not_run"])}, indent=1))
+    return 1 if any(v == "invalid" for v in s["not_scored"].values()) else 0
 
 
 if __name__ == "__main__":
