@@ -43,14 +43,15 @@ T_EFF = ("tests/test_allocation_closed_form.py", "tests/test_allocation_qp.py", 
          "tests/test_model.py")
 T_L1 = ("tests/test_l1_blocks.py", "tests/test_loop_step.py", "tests/test_controller.py")
 T_LOOP = ("tests/test_loop_step.py", "tests/test_controller.py", "tests/test_wiring.py", "tests/test_simulation.py")
-T_CTRL = ("tests/test_controller.py", "tests/test_loop_step.py", "tests/test_wiring.py", "tests/test_simulation.py")
+T_FLAGS = ("tests/test_flag_wiring.py",)  # flags and settings reaching the code (fast)
+T_CTRL = T_FLAGS + ("tests/test_controller.py", "tests/test_loop_step.py", "tests/test_wiring.py", "tests/test_simulation.py")
 T_CTRL_QP = ("tests/test_compare_allocation.py",) + T_CTRL
 T_ALLOC = ("tests/test_allocation_closed_form.py", "tests/test_allocation_qp.py")
 T_UNC = ("tests/test_uncertainty.py", "tests/test_wiring.py")
 T_SIM = ("tests/test_wiring.py", "tests/test_simulation.py")
 T_EXPORT = ("tests/test_export.py",)
 T_FMU = ("tests/test_fmu.py",)
-T_CLI = ("tests/test_cli.py", "tests/test_cli_errors.py", "tests/test_entry_points.py",
+T_CLI = T_FLAGS + ("tests/test_cli.py", "tests/test_cli_errors.py", "tests/test_entry_points.py",
          "tests/test_cli_entry_points.py", "tests/test_wiring.py")
 T_CLI_SIM = T_CLI + ("tests/test_simulation.py",)
 T_CLI_MISC = ("tests/test_cli_errors.py", "tests/test_cli.py", "tests/test_cli_fuzz.py", "tests/test_entry_points.py",
