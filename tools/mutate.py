@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -417,7 +418,7 @@ def check_mutants(mutants) -> list[str]:
         if not path.is_file():
             problems.append(f"{m.id}: file {m.file} not found")
             continue
-        n = path.read_text().count(m.old)
+        n = _source(m).count(m.old)
         if n != 1:
             problems.append(f"{m.id}: snippet found {n} times in {m.file} (must be exactly once): {m.old[:60]!r}")
         if m.old == m.new:
@@ -430,6 +431,25 @@ def check_mutants(mutants) -> list[str]:
 
 def _report_path(arg) -> Path:
     return Path(arg) if arg else ROOT / "results" / "mutation" / "report.json"
+
+
+LOCK = ROOT / ".mutate.lock"  # pid of the run in progress: one run at a time mutates the tree
+
+
+def _active_run() -> int:
+    """Pid of a mutation run still in progress in this tree, else 0."""
+    try:
+        pid = int(LOCK.read_text())
+        os.kill(pid, 0)
+        return pid
+    except (OSError, ValueError):
+        return 0
+
+
+def _source(m) -> str:
+    """The file as it is outside a mutation: its backup while a run has it mutated."""
+    backup = ROOT / (m.file + ".mutate-orig")
+    return (backup if backup.exists() else ROOT / m.file).read_text()
 
 
 def _restore_leftovers() -> None:
@@ -463,7 +483,7 @@ def run_mutant(m: Mutant, timeout: float, tests) -> dict:
             status, detail = "killed", f"timeout after {timeout:g} s"
     finally:
         path.write_text(original)
-        backup.unlink()
+        backup.unlink(missing_ok=True)
     return {"status": status, "detail": detail[:300], "seconds": round(time.perf_counter() - t0, 1)}
 
 
@@ -518,7 +538,6 @@ def main(argv=None) -> int:
         print(f"mutate: error: --timeout must be > 0 s, got {args.timeout:g}", file=sys.stderr)
         return 2
     selected = [m for m in MUTANTS if not ids or m.id in ids]
-    _restore_leftovers()  # before checking: a leftover mutated file would hide its snippet
     problems = check_mutants(MUTANTS)  # the whole list: a stale snippet is an error, never a skip
     if problems:
         print(f"mutate: error: {len(problems)} mutant(s) do not match the code; update MUTANTS:", file=sys.stderr)
@@ -537,6 +556,20 @@ def main(argv=None) -> int:
     if args.markdown:
         print(markdown(results))
         return 0
+    other = _active_run()
+    if other:
+        print(f"mutate: error: another mutation run (pid {other}) is mutating this tree; wait for it", file=sys.stderr)
+        return 2
+    LOCK.write_text(str(os.getpid()))
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # kill PID: the finally blocks restore the file
+    try:
+        return _run(selected, results, report, args)
+    finally:
+        LOCK.unlink(missing_ok=True)
+
+
+def _run(selected, results, report, args) -> int:
+    _restore_leftovers()  # only here, under the lock: a leftover is never another run's live mutant
     report.parent.mkdir(parents=True, exist_ok=True)
     todo = [m for m in selected if m.id not in results]
     for n, m in enumerate(todo, 1):
