@@ -537,7 +537,8 @@ def main(argv=None) -> int:
     if not (args.timeout > 0):
         print(f"mutate: error: --timeout must be > 0 s, got {args.timeout:g}", file=sys.stderr)
         return 2
-    selected = [m for m in MUTANTS if not ids or m.id in ids]
+    by_id = {m.id: m for m in MUTANTS}
+    selected = [by_id[i] for i in dict.fromkeys(ids)] if ids else list(MUTANTS)  # --only: in the order given
     problems = check_mutants(MUTANTS)  # the whole list: a stale snippet is an error, never a skip
     if problems:
         print(f"mutate: error: {len(problems)} mutant(s) do not match the code; update MUTANTS:", file=sys.stderr)
