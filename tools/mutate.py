@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -474,9 +475,10 @@ def run_mutant(m: Mutant, timeout: float, tests) -> dict:
         try:
             r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
             status = "survived" if r.returncode == 0 else "killed"
-            lines = [ln for ln in r.stdout.splitlines() if ln.startswith("FAILED") or ln.startswith("ERROR")]
+            # pytest's summary lines name a test file; a solver's own "ERROR in ..." output does not count.
+            lines = [ln for ln in r.stdout.splitlines() if re.match(r"(FAILED|ERROR) \S+\.py", ln)]
             detail = lines[0] if lines else (r.stdout.strip().splitlines() or [""])[-1]
-            if lines and lines[0].startswith("ERROR"):  # a collection/setup error: keep why
+            if lines and all(ln.startswith("ERROR") for ln in lines):  # only collection/setup errors: keep why
                 status = "error"
                 detail += " | " + " / ".join((r.stdout + r.stderr).strip().splitlines()[-6:])
         except subprocess.TimeoutExpired:
