@@ -130,3 +130,20 @@ def test_qp_controller_rate_state_starts_and_is_logged_as_delta_e_phi(trim_point
     assert aux[AUX_NAMES.index("delta_e_prev")] == u0[1]
     assert aux[AUX_NAMES.index("phi_prev")] == u0[2]
     np.testing.assert_array_equal(c_next[ctrl.layout["alloc_prev"]], u[1:3])  # the next rate state is the command
+
+
+@pytest.mark.parametrize("flags, expected", [
+    ([], dict(runs=100, seed=1, corners=False, allocator="closed-form", controller_kind="l1", duration=None,
+              backend="compiled", vehicle=())),
+    (["--runs", "3", "--seed", "9", "--corners", "--allocator", "qp", "--controller", "baseline", "--duration", "2",
+      "--backend", "vm", "--set", "nozzle_arm=20", "--set", "mass=130000"],
+     dict(runs=3, seed=9, corners=True, allocator="qp", controller_kind="baseline", duration=2.0, backend="vm",
+          vehicle=(("mass", 130000.0), ("nozzle_arm", 20.0)))),
+])
+def test_every_montecarlo_flag_reaches_the_campaign_spec(flags, expected, monkeypatch, tmp_path, capsys):
+    import sims.campaign
+    calls = _captured(monkeypatch, sims.campaign, "run_campaign")
+    code = main(["montecarlo", "--quiet", "--no-plots", "--workers", "1", "--out", str(tmp_path / "mc"), *flags])
+    assert code == 130, capsys.readouterr().err
+    (spec, _), _ = calls[0]
+    assert {k: getattr(spec, k) for k in expected} == expected

@@ -58,7 +58,7 @@ T_CLI = T_FLAGS + ("tests/test_cli.py", "tests/test_cli_errors.py", "tests/test_
 T_CLI_SIM = T_CLI + ("tests/test_simulation.py",)
 T_CLI_MISC = ("tests/test_cli_errors.py", "tests/test_cli.py", "tests/test_cli_fuzz.py", "tests/test_entry_points.py",
               "tests/test_fmu.py::test_cli_bad_inputs_are_one_line_exit_2")
-T_MC = ("tests/test_montecarlo.py",)
+T_MC = T_FLAGS + ("tests/test_montecarlo.py", "tests/test_cli_entry_points.py")
 
 MODEL = "hsv_casadi/core/model.py"
 EFF = "hsv_casadi/core/effectiveness.py"
