@@ -147,3 +147,15 @@ def test_every_montecarlo_flag_reaches_the_campaign_spec(flags, expected, monkey
     assert code == 130, capsys.readouterr().err
     (spec, _), _ = calls[0]
     assert {k: getattr(spec, k) for k in expected} == expected
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "20.5", "nan", "inf"])
+def test_compare_allocation_refuses_an_elevator_limit_outside_its_range(value, monkeypatch, tmp_path, capsys):
+    """--elevator-limit-deg in (0, 20] deg, checked before any work (the comparison would start at exit 130)."""
+    import sims.compare_allocation
+    calls = _captured(monkeypatch, sims.compare_allocation, "run_comparison")
+    code = main(["compare-allocation", "--elevator-limit-deg", value, "--quiet", "--out", str(tmp_path / "cmp")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and not calls
+    assert err == [f"hsv compare-allocation: error: --elevator-limit-deg must be in (0, 20] deg, got {float(value):g}"]
+    assert not (tmp_path / "cmp").exists()

@@ -56,7 +56,7 @@ T_FMU = ("tests/test_fmu.py",)
 T_CLI = T_FLAGS + ("tests/test_cli.py", "tests/test_cli_errors.py", "tests/test_entry_points.py",
          "tests/test_cli_entry_points.py", "tests/test_wiring.py")
 T_CLI_SIM = T_CLI + ("tests/test_simulation.py",)
-T_CLI_MISC = ("tests/test_cli_errors.py", "tests/test_cli.py", "tests/test_cli_fuzz.py", "tests/test_entry_points.py",
+T_CLI_MISC = T_FLAGS + ("tests/test_cli_errors.py", "tests/test_cli.py", "tests/test_cli_fuzz.py", "tests/test_entry_points.py",
               "tests/test_fmu.py::test_cli_bad_inputs_are_one_line_exit_2")
 T_MC = T_FLAGS + ("tests/test_montecarlo.py", "tests/test_cli_entry_points.py")
 
