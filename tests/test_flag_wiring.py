@@ -159,3 +159,14 @@ def test_compare_allocation_refuses_an_elevator_limit_outside_its_range(value, m
     assert code == 2 and not calls
     assert err == [f"hsv compare-allocation: error: --elevator-limit-deg must be in (0, 20] deg, got {float(value):g}"]
     assert not (tmp_path / "cmp").exists()
+
+
+@pytest.mark.parametrize("flag", ["--max-gamma-error-deg", "--max-V-error-mps"])
+@pytest.mark.parametrize("value", ["-1", "nan", "inf"])
+def test_montecarlo_refuses_a_bad_threshold_before_any_run(flag, value, monkeypatch, tmp_path, capsys):
+    import sims.campaign
+    calls = _captured(monkeypatch, sims.campaign, "run_campaign")
+    code = main(["montecarlo", "--quiet", "--no-plots", "--runs", "2", "--out", str(tmp_path / "mc"), flag, value])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and not calls
+    assert len(err) == 1 and flag in err[0] and "valid range: a finite number >= 0" in err[0], err
