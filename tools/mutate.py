@@ -5,19 +5,22 @@ Each mutant replaces one exact, unique snippet of one source file (an operator s
 off-by-one, swapped arguments, a changed constant, a removed check).  For each mutant the script
 writes the mutated file, runs its pytest subset (``-x -q``, with a timeout), restores the file and
 records "killed" (a test failed or the subset timed out), "survived" (it passed), "error" (pytest
-could not collect or set up the tests: looked at by hand, not scored) or "invalid" (the snippet is
-not found exactly once: the list needs updating after a code change).
+could not collect or set up the tests: looked at by hand, not scored).  A mutant whose file is missing
+or whose snippet is not found exactly once is an error before anything runs: the script lists every
+such mutant and exits 2 (the list needs updating after a code change; nothing is skipped silently).
 
 Usage (from the repository root, with the project's venv active)::
 
     python tools/mutate.py --list                 # ids, files and descriptions
     python tools/mutate.py                        # run every mutant not yet in the report
-    python tools/mutate.py --only model-cq-2V,cli-corner-ignored
-    python tools/mutate.py --rerun                # ignore the report, start again
+    python tools/mutate.py --only model-cq-2V,cli-corner-ignored   # these, in this order
+    python tools/mutate.py --rerun                # ignore the report, start again (or --only ... --rerun)
 
 Resumable: the report (default ``results/mutation/report.json``) is rewritten after every mutant,
 and mutants already in it are skipped.  A crash mid-mutant leaves ``FILE.mutate-orig`` next to the
-mutated file; the next start restores it before doing anything else.  ``--markdown`` prints the
+mutated file; the next run restores it before doing anything else (SIGTERM restores at once).
+One run at a time: ``.mutate.lock`` holds the running pid, and ``--list`` / ``--markdown`` never
+touch the tree.  ``--markdown`` prints the
 summary table that ``docs/TESTING.md`` records.
 
 Mutants marked ``equivalent`` are believed to change no observable behaviour; they are run like
