@@ -29,6 +29,7 @@ from hsv_casadi.control.controller import Controller
 from hsv_casadi.core.codegen import compiled_by_key, source_fingerprint
 from hsv_casadi.core.errors import HsvError
 from hsv_casadi.core.model import NP, NX, STATE_NAMES, vehicle_model
+from hsv_casadi.core.options import BACKENDS, check_choice
 
 from .bookkeeping import (CONTROL_NAMES, DIVERGENCE_LIMITS, OUTPUT_NAMES, SATURATION_NAMES, STAT_NAMES,
                           interval_chunk, plant_step_function)
@@ -66,9 +67,6 @@ def closed_loop_function(controller: Controller, substeps: int = 1) -> ca.Functi
                        ["X_next", "out"])
 
 
-BACKENDS = ("compiled", "vm")
-
-
 @lru_cache(maxsize=32)
 def chunk_function(controller: Controller, n_intervals: int, log_every: int, substeps: int = 1,
                    backend: str = "compiled") -> ca.Function:
@@ -79,8 +77,7 @@ def chunk_function(controller: Controller, n_intervals: int, log_every: int, sub
     cheap key (:func:`hsv_casadi.core.codegen.compiled_by_key`: a warm run neither builds the
     graph nor generates C); ``"vm"`` evaluates it in CasADi's virtual machine.
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    check_choice("backend", backend, BACKENDS)
 
     def build():
         return interval_chunk(controller, len(EXOGENOUS_NAMES), n_intervals, log_every, substeps)

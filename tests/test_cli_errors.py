@@ -193,3 +193,23 @@ def test_override_flags_pass_the_ceiling(capsys, tmp_path, monkeypatch, argv):
     monkeypatch.chdir(tmp_path)
     code, _, err = run(capsys, *argv)
     assert code == 130 and err.endswith("interrupted\n")
+
+
+def test_cli_scenario_choices_are_the_scenario_registry():
+    """The CLI lists the scenarios without importing sims (start-up time): the two lists must stay equal."""
+    from hsv_casadi.cli.main import SCENARIO_NAMES
+    from sims.scenarios import SCENARIOS
+    assert SCENARIO_NAMES == tuple(SCENARIOS)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["l1-check", "--plot", "x.png"], "--plot"),
+    (["l1-check", "--h-max", "50000"], "--h-max"),
+    (["l1-check", "--controller", "l1-scheduled", "--L-chi", "5"], "--L-chi"),
+])
+def test_l1_check_refuses_flags_of_the_other_check(argv, needle, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
+    assert not (tmp_path / "x.png").exists()

@@ -182,3 +182,16 @@ def test_a_foreign_manifest_is_not_an_export(tmp_path):
     (tmp_path / MANIFEST).write_text("{not json")
     assert read_manifest(tmp_path) is None
     assert os.listdir(tmp_path) == [MANIFEST]
+
+
+def test_one_kind_of_export_never_removes_another(tmp_path, capsys):
+    """export-fmu into an export-c folder (or back) is refused before any work, even with --force."""
+    out = tmp_path / "both"
+    assert main(["export-c", "--out", str(out)]) == 0
+    before = snapshot(out)
+    capsys.readouterr()
+    for extra in ([], ["--force"]):
+        assert main(["export-fmu", "--out", str(out), "--nominal", "--duration", "1", *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "'hsv export-c' export" in err[0]
+        assert snapshot(out) == before

@@ -11,7 +11,8 @@ import numpy as np
 
 from hsv_casadi import __version__
 from hsv_casadi.core.errors import UsageError
-from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, CONTROLLERS, DESCRIPTIONS, NORMS,
+from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, CONTROLLERS, DESCRIPTIONS,
+                                     EXPORTABLE_CONTROLLERS, NORMS,
                                      VELOCITY_REFERENCES)
 from hsv_casadi.core.params import parse_assignments
 from hsv_casadi.core.validation import check_flight_condition, check_output_dir, check_output_file
@@ -24,7 +25,7 @@ from .montecarlo import add_montecarlo_parser
 
 NOMINAL_V = 4590.28  # m/s, paper Section 2 / 4.1 trim condition
 NOMINAL_H = 33528.0  # m
-EXPORTABLE_CONTROLLERS = ("l1", "l1-scheduled")  # the baseline is designed at a trim: not a standalone library
+SCENARIO_NAMES = ("paper-case1", "paper-case2")  # sims.scenarios.SCENARIOS (a test keeps them equal; importing sims here costs start-up)
 LINEARIZATION_SUFFIXES = (".npz", ".mat", ".json")  # what LinearModel.save writes
 
 
@@ -221,8 +222,15 @@ def cmd_l1_check_scheduled(args) -> int:
 
 
 def cmd_l1_check(args) -> int:
+    scheduled_only = [f for f, v in (("--plot", args.plot), ("--V-min", args.V_min != 4500.0), ("--V-max", args.V_max != 5250.0),
+                                     ("--h-min", args.h_min != 28000.0), ("--h-max", args.h_max != 60000.0)) if v]
     if args.controller == "l1-scheduled":
+        if args.L_chi is not None:
+            raise UsageError("--L-chi applies to the paper's pitch loop (--controller l1); l1-scheduled checks its "
+                             "projection bounds at every trim of the grid")
         return cmd_l1_check_scheduled(args)
+    if scheduled_only:
+        raise UsageError(f"{', '.join(scheduled_only)}: only with --controller l1-scheduled (the grid and plot of the schedule)")
     from hsv_casadi.control.design import OMEGA_C_THETA, pitch_loop
     from hsv_casadi.control.l1_check import l1_condition
 
@@ -373,7 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_trim_map)
 
     p = sub.add_parser("simulate", help="run the paper's Section 4 simulation studies")
-    p.add_argument("--scenario", choices=("paper-case1", "paper-case2"), default="paper-case2",
+    p.add_argument("--scenario", choices=SCENARIO_NAMES, default="paper-case2",
                    help="paper-case1: kappa = 0, 0.3, 0.6, 1; paper-case2: mode transitions (default)")
     p.add_argument("--seed", type=int, default=1, help="seed of the Table 1 uncertainty realization (default 1)")
     which = p.add_mutually_exclusive_group()
@@ -406,7 +414,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export-fmu", help="write plant, controller and closed loop as FMI 2.0 co-simulation FMUs")
     add_export_folder_flags(p)
-    p.add_argument("--scenario", choices=("paper-case1", "paper-case2"), default="paper-case2",
+    p.add_argument("--scenario", choices=SCENARIO_NAMES, default="paper-case2",
                    help="initial trim, command file and stop time (default paper-case2)")
     p.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1 in the command file")
     p.add_argument("--seed", type=int, default=1, help="seed of the multipliers in the command file (default 1)")

@@ -22,6 +22,8 @@ ALLOCATORS: tuple[str, ...] = get_args(AllocatorKind)
 BACKENDS: tuple[str, ...] = get_args(BackendKind)
 CONTROLLERS: tuple[str, ...] = get_args(ControllerKind)
 STARTS: tuple[str, ...] = get_args(StartKind)
+#: Controllers ``export-c`` writes as a standalone library (the baseline's gains are designed at one trim).
+EXPORTABLE_CONTROLLERS: tuple[str, ...] = ("l1", "l1-scheduled")
 NORMS: tuple[str, ...] = get_args(NormKind)
 VELOCITY_REFERENCES: tuple[str, ...] = get_args(VelocityReferenceKind)
 ADAPTATION_INPUTS: tuple[str, ...] = get_args(AdaptationInputKind)

@@ -147,7 +147,7 @@ def _rename_dir(staging: Path, target: Path) -> bool:
         return False
 
 
-def _plan(target: Path, resolved: Path, names: list[str], force: bool) -> _Plan:
+def _plan(target: Path, resolved: Path, names: list[str], force: bool, command: Optional[str] = None) -> _Plan:
     """Check the target against the files to be written; raise :class:`ExportTargetError` if it must be refused."""
     if resolved == Path(resolved.anchor):
         raise ExportTargetError(f"--out {target}: refusing to write an export into the filesystem root")
@@ -158,6 +158,10 @@ def _plan(target: Path, resolved: Path, names: list[str], force: bool) -> _Plan:
         return _Plan(True, [], [])
     previous = read_manifest(resolved)
     owned = dict(previous["files"]) if previous else {}
+    if previous is not None and command is not None and previous.get("command", command) != command:
+        # Another kind of export owns these files: replacing it would delete them, even with --force.
+        raise ExportTargetError(f"--out {target}: holds an 'hsv {previous.get('command')}' export; an 'hsv {command}' "
+                                f"export would remove its files; choose another folder")
     if previous is None and not force:
         raise ExportTargetError(f"--out {target}: folder is not empty and is not an hsv export (no valid {MANIFEST}); "
                                 f"choose a new or empty folder, or add --force to add the export's files "
@@ -177,7 +181,8 @@ def _plan(target: Path, resolved: Path, names: list[str], force: bool) -> _Plan:
     return _Plan(False, stale, kept)
 
 
-def prepare_export(target, names: Optional[list[str]] = None, force: bool = False) -> StagedExport:
+def prepare_export(target, names: Optional[list[str]] = None, force: bool = False,
+                   command: Optional[str] = None) -> StagedExport:
     """Check ``target`` and create the staging folder beside it, before any generation work.
 
     Parameters
@@ -188,6 +193,9 @@ def prepare_export(target, names: Optional[list[str]] = None, force: bool = Fals
         File names the export will write, if known in advance (checked now as well as at commit).
     force : bool
         Accept a non-empty folder that is not an export, and replace edited owned files.
+    command : str, optional
+        The export's kind (``"export-c"``, ``"export-fmu"``), recorded in its manifest; a folder that
+        holds another kind of export is refused (its files would be removed), whatever ``force``.
 
     Raises
     ------
@@ -196,7 +204,7 @@ def prepare_export(target, names: Optional[list[str]] = None, force: bool = Fals
     """
     target = Path(target)
     resolved = target.expanduser().resolve()
-    _plan(target, resolved, list(names or []), force)
+    _plan(target, resolved, list(names or []), force, command)
     anchor = resolved.parent
     while not anchor.exists():
         anchor = anchor.parent

@@ -32,7 +32,7 @@ from trim import trim
 
 from hsv_casadi.control.controller import AUX_NAMES, ControllerSettings, build_controller, init_function
 from hsv_casadi.control.scheduled import build_scheduled_controller
-from hsv_casadi.core.errors import UsageError
+from hsv_casadi.core.options import EXPORTABLE_CONTROLLERS, check_choice
 from hsv_casadi.core.codegen import generate_c
 from hsv_casadi.core.model import INPUT_NAMES, STATE_NAMES, vehicle_model
 from hsv_casadi.core.output_folder import ExportReport, prepare_export
@@ -141,9 +141,8 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
     hsv_casadi.core.output_folder.ExportTargetError
         The folder cannot take the export without destroying something (nothing was written).
     """
-    if controller not in ("l1", "l1-scheduled"):
-        raise UsageError(f"controller must be 'l1' or 'l1-scheduled' (the baseline is designed at a trim), got {controller!r}")
-    stage = prepare_export(out_dir, list(EXPORT_FILES), force)
+    check_choice("controller", controller, EXPORTABLE_CONTROLLERS)  # the baseline is designed at a trim
+    stage = prepare_export(out_dir, list(EXPORT_FILES), force, command="export-c")
     try:
         manifest = _write_export(stage.path, settings, params, aero, controller)
     except BaseException:

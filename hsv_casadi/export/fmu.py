@@ -520,7 +520,7 @@ def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = Simula
     if abs(periods - round(periods)) > 1e-9 * max(1.0, periods) or round(periods) < 1:
         raise UsageError(f"--duration = {scenario.duration:g} s must be a whole number (>= 1) of controller periods "
                          f"of {dt:g} s: doStep advances whole periods")
-    stage = prepare_export(out_dir, names, force)
+    stage = prepare_export(out_dir, names, force, command="export-fmu")
     try:
         _write_fmus(stage.path, scenario, options, runs)
     except BaseException:

@@ -21,9 +21,10 @@ from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExe
 from contextlib import contextmanager
 from typing import Callable, Iterator, Optional
 
+from hsv_casadi.core.options import EXECUTORS
+
 from .spec import CampaignError
 
-EXECUTORS = ("local", "dask")
 #: Seconds allowed for connecting to a dask scheduler given by address (a wrong address fails this fast).
 CONNECT_TIMEOUT_S = 5.0
 #: ``tcp://host:port`` or ``host:port`` (host a name, an IPv4 address or a bracketed IPv6 address).
