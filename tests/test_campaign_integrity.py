@@ -289,3 +289,12 @@ def test_executor_results_keeps_a_bounded_window_and_yields_before_submitting_mo
                       "submit seed-00002", "submit seed-00003", "got seed-00002"]
     with pytest.raises(mc.CampaignError, match="run seed-00003 failed: RuntimeError: boom"):
         list(executors.executor_results(executors.InProcessExecutor(), fn, None, ids, window=1))
+
+
+def test_run_size_guard_applies_to_campaigns(tmp_path, capsys):
+    """A campaign of runs above 2e7 steps each is refused before any run, like hsv simulate (--allow-long)."""
+    out = tmp_path / "long"
+    assert main(["montecarlo", "--runs", "1", "--duration", "50000", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--allow-long" in err[0]
+    assert not out.exists()

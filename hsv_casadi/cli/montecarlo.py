@@ -15,6 +15,7 @@ from hsv_casadi.core.options import ALLOCATORS, BACKENDS, CONTROLLERS, EXECUTORS
 from hsv_casadi.core.params import VehicleParams, parse_assignments
 
 from .flags import add_choice, add_run_flags, add_vehicle_flags, parse_timescale
+from .guards import check_run_size
 
 #: Threshold flags: (option, attribute, scalar name in sims.campaign.SCALARS).
 THRESHOLD_FLAGS = (("--max-gamma-error-deg", "max_gamma_error_deg", "max_abs_gamma_error_deg"),
@@ -62,6 +63,7 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, default=100,
                    help="random realizations N (default 100; refused above sims.campaign.MAX_RUNS unless --allow-large)")
     p.add_argument("--allow-large", action="store_true", help="allow a campaign above the run-count ceiling")
+    p.add_argument("--allow-long", action="store_true", help="allow runs above 2e7 integration steps each")
     p.add_argument("--seed", type=int, default=1, help="base seed S: realization i uses seed S+i (default 1)")
     p.add_argument("--corners", action="store_true", help="also run the 32 constant corners of the Table 1 box")
     add_choice(p, "--allocator", ALLOCATORS)
@@ -115,6 +117,7 @@ def cmd_montecarlo(args) -> int:
                                backend=args.backend, vehicle=_parse_vehicle(args.set), start=args.start,
                                uncertainty_timescale=parse_timescale(args.uncertainty_timescale))
         mc.check_run_count(spec, args.allow_large)
+        check_run_size(spec.effective_duration, spec.options("seed", spec.seed).controller.dt, 1, args.allow_long)
         mc.check_executor(args.executor, args.workers, args.scheduler)
         if args.batch is not None and args.batch < 1:
             raise mc.CampaignError(f"--batch must be an integer >= 1, got {args.batch}")
