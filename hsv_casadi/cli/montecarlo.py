@@ -11,7 +11,8 @@ import math
 import sys
 from pathlib import Path
 
-from hsv_casadi.core.options import ALLOCATORS, BACKENDS, CONTROLLERS, EXECUTORS
+from hsv_casadi.core.errors import UsageError
+from hsv_casadi.core.options import ALLOCATORS, BACKENDS, EXECUTORS
 from hsv_casadi.core.params import VehicleParams, parse_assignments
 
 from .flags import add_choice, add_run_flags, add_vehicle_flags, parse_timescale
@@ -20,10 +21,6 @@ from .guards import check_run_size
 #: Threshold flags: (option, attribute, scalar name in sims.campaign.SCALARS).
 THRESHOLD_FLAGS = (("--max-gamma-error-deg", "max_gamma_error_deg", "max_abs_gamma_error_deg"),
                    ("--max-V-error-mps", "max_V_error_mps", "max_abs_V_error_mps"))
-
-
-class MontecarloUsageError(ValueError):
-    """A flag value refused before any work (reported as one line, exit 2)."""
 
 
 def _parse_vehicle(pairs) -> tuple:
@@ -38,7 +35,7 @@ def _thresholds(args) -> dict:
     for flag, attr, scalar in THRESHOLD_FLAGS:
         value = getattr(args, attr)
         if value is not None and not (math.isfinite(value) and value >= 0):
-            raise MontecarloUsageError(f"{flag} {value!r}: not a valid limit; valid range: a finite number >= 0")
+            raise UsageError(f"{flag} {value!r}: not a valid limit; valid range: a finite number >= 0")
         th[scalar] = value
     return th
 

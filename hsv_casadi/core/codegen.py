@@ -316,6 +316,25 @@ def _library_problem(lib: Path) -> Optional[str]:
     return None if actual == expected else "does not match its checksum (truncated or corrupted)"
 
 
+def run_compiler(command: Sequence[str], what: str, cwd: Optional[Path] = None) -> None:
+    """Run a C compiler command line (``command[0]`` the compiler); :class:`CompilationError` if it is missing or fails.
+
+    Parameters
+    ----------
+    command : sequence of str
+        The compiler and its arguments.
+    what : str
+        What is compiled, for the error message.
+    cwd : path, optional
+        Working folder of the compiler.
+    """
+    if shutil.which(command[0]) is None:
+        raise CompilationError(f"C compiler {command[0]!r} not found; install gcc or set CC")
+    res = subprocess.run(list(command), cwd=cwd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise CompilationError(f"compiling {what} failed:\n{res.stderr.strip()[:2000]}")
+
+
 def _build(name: str, source: str, digest: str, folder: Path, lib: Path, options: CodegenOptions,
            announce: bool = True) -> None:
     """Compile ``source`` into ``lib`` (aside, then renamed into place: safe for concurrent processes)."""
@@ -326,15 +345,13 @@ def _build(name: str, source: str, digest: str, folder: Path, lib: Path, options
                                f"set {CACHE_ENV} to a writable folder") from None
     src = folder / f"{name}.{os.getpid()}.c"  # per process: another one may be compiling too
     src.write_text(source)
-    if shutil.which(options.compiler) is None:
+    if shutil.which(options.compiler) is None:  # before announcing a compilation that cannot run
         raise CompilationError(f"C compiler {options.compiler!r} not found; install gcc or set CC")
     if options.verbose and announce:
         print(f"hsv: compiling {name} ({len(source) // 1024} kB of C, hash {digest}) "
               f"with {options.compiler} {' '.join(options.flags)}", file=sys.stderr)
     tmp = folder / f".{lib.name}.{os.getpid()}.tmp"
-    res = subprocess.run(options.command(src, tmp), capture_output=True, text=True)
-    if res.returncode != 0:
-        raise CompilationError(f"compiling {src} failed:\n{res.stderr.strip()[:2000]}")
+    run_compiler(options.command(src, tmp), str(src))
     # Checksum first, then the library: a reader never sees a library without its (matching) checksum.
     stamp_tmp = folder / f".{lib.name}.{os.getpid()}.sha256.tmp"
     stamp_tmp.write_text(_stamp(tmp.read_bytes()))

@@ -25,8 +25,6 @@ import importlib.metadata
 import math
 import os
 import platform
-import shutil
-import subprocess
 import tempfile
 import zipfile
 from dataclasses import dataclass
@@ -40,7 +38,7 @@ import numpy as np
 
 from hsv_casadi.control.controller import AUX_NAMES, Controller
 from hsv_casadi.control.references import command_steps
-from hsv_casadi.core.codegen import CompilationError, generate_c
+from hsv_casadi.core.codegen import CompilationError, generate_c, run_compiler
 from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.model import NX, STATE_NAMES, vehicle_model
 from hsv_casadi.core.output_folder import ExportReport, prepare_export
@@ -395,17 +393,13 @@ def build_fmu(model: FmuModel, path: Path, stop_time: float, dt: float, compiler
     sources = {WRAPPER_SOURCE: wrapper, "hsv_fmu_vars.h": _vars_header(model, guid, dt), **generated,
                **{h: (TEMPLATES / "fmi2" / h).read_text() for h in FMI_HEADERS}}
     cc = compiler or os.environ.get("CC", "gcc")
-    if shutil.which(cc) is None:
-        raise CompilationError(f"C compiler {cc!r} not found; install gcc or set CC")
     folder = platform_folder()
     with tempfile.TemporaryDirectory() as tmp:
         for name, text in sources.items():
             (Path(tmp) / name).write_text(text)
         lib = Path(tmp) / f"{model.identifier}.so"
-        res = subprocess.run([cc, *CFLAGS, "-I", tmp, WRAPPER_SOURCE, "hsv_fmu_generated.c", "-o", str(lib), "-lm"],
-                             cwd=tmp, capture_output=True, text=True)
-        if res.returncode != 0:
-            raise CompilationError(f"compiling {model.identifier} failed:\n{res.stderr.strip()[:2000]}")
+        run_compiler([cc, *CFLAGS, "-I", tmp, WRAPPER_SOURCE, "hsv_fmu_generated.c", "-o", str(lib), "-lm"],
+                     model.identifier, cwd=Path(tmp))
         entries = {"modelDescription.xml": model_description(model, guid, stop_time, dt).encode(),
                    f"binaries/{folder}/{model.identifier}.so": lib.read_bytes(),
                    **{f"sources/{n}": t.encode() for n, t in sorted(sources.items())}}
