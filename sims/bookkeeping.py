@@ -36,6 +36,10 @@ STAT_NAMES: tuple[str, ...] = (
     "sum_V_err2", "sum_gamma_err2", "max_moment_err", "sum_moment_err2", "max_moment_demand",
     *(f"min_{n}" for n in CONTROL_NAMES), *(f"max_{n}" for n in CONTROL_NAMES), *SATURATION_NAMES,
     "bad_step", "zero")
+#: Common-subexpression elimination when building a step: the controller and the plant each form the
+#: same dynamic pressure, density and sines; merging them removes 8 of 18 sin and 1 of 5 exp calls per
+#: step and leaves every value bit-identical (the same operations on the same operands).
+_CSE = {"cse": True}
 
 
 @lru_cache(maxsize=16)
@@ -136,10 +140,11 @@ def bookkeeping_step(controller: Controller, n_w: int, substeps: int, full: bool
     nxt["bad_step"] = ca.if_else(fails, s["k"], s["bad_step"])
     Z_next = ca.vertcat(x_next, c_next, *[nxt[n] for n in STAT_NAMES])
     if not full:
-        return ca.Function("hsv_closed_loop_lean_step", [Z, w], [Z_next], ["Z", "w"], ["Z_next"])
+        return ca.Function("hsv_closed_loop_lean_step", [Z, w], [Z_next], ["Z", "w"], ["Z_next"], _CSE)
     forces = vehicle_model(controller.params, controller.aero).forces(x, u, p)
     sample = ca.vertcat(x, out, forces[5], forces[2], forces[4])
-    return ca.Function("hsv_closed_loop_logged_step", [Z, w], [Z_next, sample], ["Z", "w"], ["Z_next", "sample"])
+    return ca.Function("hsv_closed_loop_logged_step", [Z, w], [Z_next, sample], ["Z", "w"], ["Z_next", "sample"],
+                       _CSE)
 
 
 def interval_chunk(controller: Controller, n_w: int, n_intervals: int, log_every: int, substeps: int) -> ca.Function:
