@@ -3,39 +3,33 @@
 One closed-loop step of period ``dt``: the controller samples the plant state, produces
 [beta_c, delta_e, phi], which is held (zero-order hold) while the plant equations (1), (4)
 are integrated over ``dt`` by ``substeps`` classical Runge-Kutta steps with the Table 1
-multipliers of that step.  One CasADi call rolls a chunk of such steps with the run's
+multipliers of that step.  One compiled call rolls a chunk of such steps with the run's
 bookkeeping (statistics, divergence monitor, decimation to the log rate) inside the generated
-code (:mod:`sims.bookkeeping`); Python touches each chunk once (commands in, the accumulated
-vector and the logged samples out, progress).
+code (:mod:`sims.bookkeeping`) and, for a :class:`~sims.exogenous.RunInputs`, the exogenous inputs
+evaluated in C too (:mod:`sims.driver`); Python touches each chunk once (the accumulated vector
+and the logged samples out, progress).
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import time
 import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
-from pathlib import Path
 from typing import Callable, Optional
 
 import casadi as ca
 import numpy as np
 
-import allocation
-import hsv_casadi
-import sims
 from hsv_casadi.control.controller import Controller
-from hsv_casadi.core.codegen import compiled_by_key, source_fingerprint
 from hsv_casadi.core.errors import HsvError
-from hsv_casadi.core.model import NP, NX, STATE_NAMES, vehicle_model
+from hsv_casadi.core.model import NX, STATE_NAMES, vehicle_model
 from hsv_casadi.core.options import BACKENDS, check_choice
 
 from .bookkeeping import (CONTROL_NAMES, DIVERGENCE_LIMITS, OUTPUT_NAMES, SATURATION_NAMES, STAT_NAMES,
                           interval_chunk, plant_step_function)
-
-#: Exogenous inputs per step.
-EXOGENOUS_NAMES: tuple[str, ...] = ("V_c", "gamma_c", "kappa_c") + tuple(f"p{i}" for i in range(NP))
+from .driver import flight_library
+from .exogenous import EXOGENOUS_NAMES, RunInputs
 
 
 class SimulationDiverged(HsvError, RuntimeError):
@@ -68,36 +62,14 @@ def closed_loop_function(controller: Controller, substeps: int = 1) -> ca.Functi
 
 
 @lru_cache(maxsize=32)
-def chunk_function(controller: Controller, n_intervals: int, log_every: int, substeps: int = 1,
-                   backend: str = "compiled") -> ca.Function:
-    """``n_intervals`` log intervals of ``log_every`` steps in one call, bookkeeping included (:mod:`sims.bookkeeping`).
+def vm_chunk_function(controller: Controller, n_intervals: int, log_every: int, substeps: int = 1) -> ca.Function:
+    """``n_intervals`` log intervals of ``log_every`` steps in one call of CasADi's virtual machine (``backend="vm"``).
 
-    ``(Z0, W[n_w x n_intervals log_every]) -> (Z after each interval, sample at each interval's start)``.
-    ``backend="compiled"`` returns the same Function as generated C, compiled and cached under a
-    cheap key (:func:`hsv_casadi.core.codegen.compiled_by_key`: a warm run neither builds the
-    graph nor generates C); ``"vm"`` evaluates it in CasADi's virtual machine.
+    ``(Z0, W[n_w x n_intervals log_every]) -> (Z after each interval, sample at each interval's start)``:
+    the same step Functions as the compiled flight (:mod:`sims.driver`), rolled by ``fold`` and
+    ``mapaccum`` instead of the C driver; for debugging and as the compiled flight's reference.
     """
-    check_choice("backend", backend, BACKENDS)
-
-    def build():
-        return interval_chunk(controller, len(EXOGENOUS_NAMES), n_intervals, log_every, substeps)
-
-    if backend == "vm":
-        return build()
-    return compiled_by_key("hsv_closed_loop_chunk", chunk_key(controller, n_intervals, log_every, substeps), build)
-
-
-def chunk_key(controller: Controller, n_intervals: int, log_every: int, substeps: int) -> tuple:
-    """What the chunk's generated code depends on: the source of the packages that build it, the
-    controller step (its serialized graph: settings, gains, allocator), the vehicle and the loop shape."""
-    return (_package_sources(), hashlib.sha256(controller.step.serialize().encode()).hexdigest(),
-            repr(controller.params), repr(controller.aero), repr(controller.settings), controller.kind,
-            f"{n_intervals}x{log_every}", str(substeps))
-
-
-@lru_cache(maxsize=1)
-def _package_sources() -> str:
-    return source_fingerprint([Path(m.__file__).parent for m in (hsv_casadi, allocation, sims)])
+    return interval_chunk(controller, len(EXOGENOUS_NAMES), n_intervals, log_every, substeps)
 
 
 @dataclass
@@ -136,9 +108,8 @@ class RunResult:
     diverged_at_s: Optional[float] = None  # simulated time of the first bad step, s (None: no divergence)
 
 
-def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[[int, int], np.ndarray],
-                    n_steps: int, *, chunk: int = 5000, log_every: int = 50, substeps: int = 1,
-                    backend: str = "compiled", on_divergence: str = "raise",
+def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous, n_steps: int, *, chunk: int = 5000,
+                    log_every: int = 50, substeps: int = 1, backend: str = "compiled", on_divergence: str = "raise",
                     progress: Optional[Callable[[int, int], None]] = None) -> RunResult:
     """Run ``n_steps`` closed-loop steps from ``X0``.
 
@@ -148,8 +119,10 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
         From :func:`hsv_casadi.control.controller.build_controller`.
     X0 : ndarray
         Initial [plant state; controller state].
-    exogenous : callable(start, stop) -> ndarray (n_w, stop - start)
-        Commands and uncertainty multipliers for steps ``start .. stop - 1``.
+    exogenous : RunInputs or callable(start, stop) -> ndarray (n_w, stop - start)
+        Commands and uncertainty multipliers for steps ``start .. stop - 1``.  A
+        :class:`~sims.exogenous.RunInputs` is evaluated inside the compiled flight; a callable is
+        called per chunk.
     n_steps : int
         Number of controller periods.
     chunk : int
@@ -166,26 +139,20 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
     progress : callable(done, total), optional
         Called after each chunk.
     """
+    check_choice("backend", backend, BACKENDS)
     dt = controller.settings.dt
     n_int = max(1, chunk // log_every)
     steps_per_call = n_int * log_every
-    F = chunk_function(controller, n_int, log_every, substeps, backend)
+    evaluate = exogenous.evaluate if isinstance(exogenous, RunInputs) else exogenous
     nX = NX + controller.n_state
     si = {n: nX + i for i, n in enumerate(STAT_NAMES)}
-    # Zero-copy evaluation: CasADi is column-major, so an (n x m) matrix is a C-order (m, n) array.
-    Z_in = np.zeros(F.size1_in(0))
-    Z_in[:nX] = np.asarray(X0, dtype=float)
-    Z_in[si["alive"]], Z_in[si["n_end"]], Z_in[si["bad_step"]] = 1.0, float(n_steps), -1.0
+    Z = np.zeros(nX + len(STAT_NAMES))
+    Z[:nX] = np.asarray(X0, dtype=float)
+    Z[si["alive"]], Z[si["n_end"]], Z[si["bad_step"]] = 1.0, float(n_steps), -1.0
     for n in CONTROL_NAMES:
-        Z_in[si[f"min_{n}"]], Z_in[si[f"max_{n}"]] = math.inf, -math.inf
-    W_buf = np.zeros((steps_per_call, F.size1_in(1)))
-    Z_buf = np.zeros((n_int, F.size1_out(0)))
-    S_buf = np.zeros((n_int, F.size1_out(1)))
-    buf, evaluate = F.buffer()
-    for i, a in enumerate((Z_in, W_buf)):
-        buf.set_arg(i, memoryview(a))
-    for i, a in enumerate((Z_buf, S_buf)):
-        buf.set_res(i, memoryview(a))
+        Z[si[f"min_{n}"]], Z[si[f"max_{n}"]] = math.inf, -math.inf
+    call = (_compiled_call(controller, substeps, exogenous, evaluate, n_int, log_every) if backend == "compiled"
+            else _vm_call(controller, substeps, evaluate, n_int, log_every))
     kept_samples, kept_w = [], []
     t_start = time.perf_counter()
     diverged = diverged_at_s = None
@@ -193,36 +160,72 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Callable[
     done = 0
     while done < n_steps:
         m = min(steps_per_call, n_steps - done)
-        W = exogenous(done, done + m)
-        W_buf[:m] = W.T
-        W_buf[m:] = W[:, -1]  # padding of the last call: run, but not counted (k >= n_end)
-        Z_in[si["k"]] = float(done)
-        Z_start = Z_in.copy()
+        Z[si["k"]] = float(done)
+        Z_start = Z.copy()
         t0 = time.perf_counter()
-        evaluate()
+        Z_hist, samples, w = call(Z, done, m)  # Z updated in place
         compute += time.perf_counter() - t0
-        Z_in[:] = Z_buf[-1]
-        if Z_in[si["alive"]] == 0.0:
-            bad = int(Z_in[si["bad_step"]])
+        if Z[si["alive"]] == 0.0:
+            bad = int(Z[si["bad_step"]])
             diverged_at_s = (bad + 1) * dt
-            j = (bad - done) // log_every  # the failing interval starts from Z_buf[j - 1]
+            j = (bad - done) // log_every  # the failing interval starts from Z_hist[j - 1]
             first = done + j * log_every
-            diverged = _divergence_message(controller, substeps, (Z_buf[j - 1] if j else Z_start)[:nX],
-                                           W[:, first - done:], first, bad, dt)
+            diverged = _divergence_message(controller, substeps, (Z_hist[j - 1] if j else Z_start)[:nX],
+                                           evaluate(first, bad + 1), first, bad, dt)
             if on_divergence == "raise":
                 raise SimulationDiverged(diverged, diverged_at_s)
             m = bad - done  # keep the steps before the failure
             n_steps = bad
         kept = -(-m // log_every)  # intervals starting before the end
-        kept_samples.append(S_buf[:kept].copy())
-        kept_w.append(W[:, :m:log_every])
+        kept_samples.append(samples[:kept].copy())
+        kept_w.append(w[:kept].T.copy())
         done += m
         if progress:
             progress(done, n_steps)
         if diverged:
             break
     wall = time.perf_counter() - t_start
-    return _result(Z_in, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, diverged, diverged_at_s)
+    return _result(Z, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, diverged, diverged_at_s)
+
+
+def _compiled_call(controller: Controller, substeps: int, exogenous, evaluate, n_int: int, log_every: int):
+    """``call(Z, start, m) -> (Z after each interval, samples, w of each sample)`` on the compiled flight."""
+    lib = flight_library(controller, substeps)
+    tables = exogenous.tables() if isinstance(exogenous, RunInputs) else None
+    Z_hist = np.zeros((n_int, lib.n_Z))
+    out = np.zeros((n_int, lib.n_sample + lib.n_w))
+
+    def call(Z, start, m):
+        W = None if tables is not None else np.ascontiguousarray(evaluate(start, start + m).T, dtype=float)
+        lib.run(Z, start, m, log_every, W, tables, Z_hist, out)
+        return Z_hist, out[:, :lib.n_sample], out[:, lib.n_sample:]
+
+    return call
+
+
+def _vm_call(controller: Controller, substeps: int, evaluate, n_int: int, log_every: int):
+    """The same ``call`` in CasADi's virtual machine: whole padded chunks of ``n_int`` intervals."""
+    F = vm_chunk_function(controller, n_int, log_every, substeps)
+    steps = n_int * log_every
+    # Zero-copy evaluation: CasADi is column-major, so an (n x m) matrix is a C-order (m, n) array.
+    Z_in, W_buf = np.zeros(F.size1_in(0)), np.zeros((steps, F.size1_in(1)))
+    Z_buf, S_buf = np.zeros((n_int, F.size1_out(0))), np.zeros((n_int, F.size1_out(1)))
+    buf, run = F.buffer()
+    for i, a in enumerate((Z_in, W_buf)):
+        buf.set_arg(i, memoryview(a))
+    for i, a in enumerate((Z_buf, S_buf)):
+        buf.set_res(i, memoryview(a))
+
+    def call(Z, start, m, buf=buf):  # buf must outlive every run(): it holds the evaluation's memory
+        W = evaluate(start, start + m)
+        W_buf[:m] = W.T
+        W_buf[m:] = W[:, -1]  # padding of the last call: run, but not counted (k >= n_end)
+        Z_in[:] = Z
+        run()
+        Z[:] = Z_buf[-1]
+        return Z_buf, S_buf, W_buf[::log_every]
+
+    return call
 
 
 def _result(Z, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, diverged, diverged_at_s) -> RunResult:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Optional
 
@@ -31,6 +32,7 @@ from hsv_casadi.core.progress import text_progress
 from trim import trim
 
 from .closed_loop import RunResult, run_closed_loop
+from .exogenous import RunInputs
 from .uncertainty import UncertaintySettings, corners, sample_uncertainty, sample_uncertainty_batch
 
 
@@ -243,7 +245,7 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         raise InputRangeError(f"duration = {scenario.duration:g} s is shorter than one controller period "
                               f"({dt:g} s); valid range [{dt:g}, 1e5] s")
     t_u, p_u = uncertainty_realization(scenario.duration, options)
-    p_constant = p_u[0].copy() if np.all(p_u == p_u[0]) else None  # nominal and corner runs
+    p_constant = bool(np.all(p_u == p_u[0]))  # nominal and corner runs
     ref = scenario.reference
     runs, metrics = [], []
     # uncertain-trim: the plant is trimmed at its own t = 0 multipliers (a cruising vehicle is trimmed).
@@ -254,14 +256,8 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         ctrl = controller_for(point, options)
         X0 = np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)])
 
-        def exogenous(start, stop, schedule=schedule):
-            t = np.arange(start, stop) * dt
-            V_c, gamma_c = command_steps(t, ref)
-            if p_constant is not None:  # what np.interp returns for a constant sequence, without the search
-                p = np.broadcast_to(p_constant[:, None], (p_constant.size, t.size))
-            else:
-                p = [np.interp(t, t_u, p_u[:, j]) for j in range(p_u.shape[1])]
-            return np.vstack([V_c, gamma_c, schedule.value(t), *p])
+        exogenous = RunInputs(dt, partial(command_steps, scenario=ref), ref.V_step_times, ref.gamma_step_times,
+                              schedule.value, schedule.step_times, t_u, p_u, constant=p_constant)
 
         label = f"{scenario.name} run {i + 1}/{len(scenario.runs)} ({schedule.label})"
         result = run_closed_loop(ctrl, X0, exogenous, n_steps, chunk=options.chunk,

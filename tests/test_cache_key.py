@@ -8,7 +8,8 @@ import pytest
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 import hsv_casadi.core.codegen as codegen
 from hsv_casadi.core.codegen import CodegenOptions, compiled_by_key, source_fingerprint
-from sims.closed_loop import chunk_key
+import sims.driver as driver
+from sims.driver import flight_key
 
 
 @pytest.fixture(autouse=True)
@@ -67,13 +68,27 @@ def test_a_corrupted_cached_library_behind_a_key_is_rebuilt(tmp_path):
     assert calls == [2.0, 2.0] and float(g([0.3, -1.2])) == pytest.approx(2.0 * np.sin(0.3) * -1.2)
 
 
-def test_chunk_key_follows_settings_vehicle_and_loop_shape():
+def test_flight_key_follows_settings_vehicle_and_substeps():
     base = build_controller()
-    key = chunk_key(base, 100, 50, 1)
-    assert chunk_key(build_controller(), 100, 50, 1) == key
+    key = flight_key(base, 1)
+    assert flight_key(build_controller(), 1) == key
     other_dt = build_controller(ControllerSettings(dt=0.002))
     qp = build_controller(ControllerSettings(allocator="qp"))
     heavier = build_controller(params=dataclasses.replace(base.params, mass=base.params.mass * 1.01))
-    for changed in (chunk_key(other_dt, 100, 50, 1), chunk_key(qp, 100, 50, 1), chunk_key(heavier, 100, 50, 1),
-                    chunk_key(base, 50, 50, 1), chunk_key(base, 100, 25, 1), chunk_key(base, 100, 50, 2)):
+    for changed in (flight_key(other_dt, 1), flight_key(qp, 1), flight_key(heavier, 1), flight_key(base, 2)):
         assert changed != key
+
+
+def test_flight_key_follows_the_driver_template(tmp_path, monkeypatch):
+    """The C driver is not a .py file: its bytes are in the key all the same."""
+    key = flight_key(build_controller(), 1)
+    edited = tmp_path / "flight_driver.c"
+    edited.write_text(driver.TEMPLATE.read_text() + "/* edited */\n")
+    monkeypatch.setattr(driver, "TEMPLATE", edited)
+    driver._package_sources.cache_clear()
+    try:
+        assert flight_key(build_controller(), 1) != key
+    finally:
+        monkeypatch.undo()
+        driver._package_sources.cache_clear()
+    assert flight_key(build_controller(), 1) == key

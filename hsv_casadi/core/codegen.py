@@ -35,7 +35,7 @@ import tempfile
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import casadi as ca
 
@@ -70,7 +70,7 @@ class CodegenOptions:
     """How generated C is compiled (in the spirit of acados' code-generation options)."""
 
     compiler: str = field(default_factory=lambda: os.environ.get("CC", "gcc"))
-    flags: tuple = ("-O3", "-fPIC", "-shared")
+    flags: tuple = ("-O3", "-fno-semantic-interposition", "-fPIC", "-shared")
     cache_dir: Optional[str] = None  # None: default_cache_dir() at call time
     verbose: bool = True  # say on stderr what is compiled
 
@@ -78,7 +78,7 @@ class CodegenOptions:
         return [self.compiler, *self.flags, str(source), "-o", str(target), "-lm"]
 
 
-_LOADED: dict[str, ca.Function] = {}
+_LOADED: dict[str, Any] = {}  # loaded libraries by content key, per process
 
 
 @dataclass(frozen=True)
@@ -167,36 +167,45 @@ def compiled(fn: ca.Function, options: CodegenOptions = CodegenOptions()) -> ca.
 
 def _compiled(fn: ca.Function, options: CodegenOptions) -> tuple[ca.Function, str]:
     """(loaded Function, cache key ``<name>-<content hash>``) of ``fn``."""
-    source = generate_source(fn)
+    name = fn.name()
+    return _compiled_source(name, generate_source(fn), lambda lib: ca.external(name, str(lib)), options)
+
+
+#: What a loader raises for a library that does not load: casadi.external RuntimeError, ctypes OSError.
+_LOAD_ERRORS = (RuntimeError, OSError)
+
+
+def _compiled_source(name: str, source: str, load: Callable[[Path], Any], options: CodegenOptions) -> tuple[Any, str]:
+    """(``load(library)``, cache key ``<name>-<content hash>``) of the C ``source``, compiled once per content hash."""
     digest = source_hash(source, options)
-    key = f"{fn.name()}-{digest}"
+    key = f"{name}-{digest}"
     if key in _LOADED:
         return _LOADED[key], key
     folder = Path(options.cache_dir or default_cache_dir()) / key
     lib = folder / f"{key}.so"
     built = False
     if not lib.exists():
-        _build(fn.name(), source, digest, folder, lib, options)
+        _build(name, source, digest, folder, lib, options)
         built = True
     else:
         # dlopen of a truncated file can die with SIGBUS instead of failing, so check before loading.
         problem = _library_problem(lib)
         if problem:
             print(f"hsv: cached library {lib} {problem}; rebuilding it", file=sys.stderr)
-            _build(fn.name(), source, digest, folder, lib, options, announce=False)
+            _build(name, source, digest, folder, lib, options, announce=False)
             built = True
     try:
-        loaded = ca.external(fn.name(), str(lib))
-    except RuntimeError as err:
+        loaded = load(lib)
+    except _LOAD_ERRORS as err:
         if built:  # a library compiled just now that does not load: rebuilding would not help
             raise CompilationError(f"library {lib} does not load: {_last_line(err)}") from None
         # Intact bytes that still fail to load (e.g. a foreign file under our name): rebuild once.
         # Safe at the same path: the failed load left no handle to reuse (casadi#1361).
         print(f"hsv: cached library {lib} failed to load ({_last_line(err)}); rebuilding it", file=sys.stderr)
-        _build(fn.name(), source, digest, folder, lib, options, announce=False)
+        _build(name, source, digest, folder, lib, options, announce=False)
         try:
-            loaded = ca.external(fn.name(), str(lib))
-        except RuntimeError as err2:
+            loaded = load(lib)
+        except _LOAD_ERRORS as err2:
             raise CompilationError(f"library {lib} rebuilt but still fails to load: {_last_line(err2)}") from None
     _LOADED[key] = loaded
     return loaded, key
@@ -262,6 +271,31 @@ def compiled_by_key(name: str, parts: Sequence[str], build: Callable[[], ca.Func
     options : CodegenOptions
         Compiler, flags and cache folder.
     """
+    return library_by_key(name, parts, lambda: generate_source(build()), lambda lib: ca.external(name, str(lib)),
+                          options)
+
+
+def library_by_key(name: str, parts: Sequence[str], build_source: Callable[[], str], load: Callable[[Path], Any],
+                   options: CodegenOptions = CodegenOptions()) -> Any:
+    """``load(library)`` of the C that ``build_source()`` returns, compiled once; a warm run skips ``build_source``.
+
+    The general form of :func:`compiled_by_key` for C that is not one CasADi Function (e.g. generated
+    Functions with a hand-written driver, loaded with :mod:`ctypes`): the same input-key index, the
+    same content-keyed library folder, checksum and rebuild-once rules.
+
+    Parameters
+    ----------
+    name : str
+        Base name of the library (and of its C file).
+    parts : sequence of str
+        Everything that determines the source (see :func:`input_key`).
+    build_source : callable() -> str
+        Writes the C source (called only on a miss).
+    load : callable(path) -> object
+        Loads a library file (``RuntimeError`` or ``OSError`` if it does not load).
+    options : CodegenOptions
+        Compiler, flags and cache folder.
+    """
     cache = Path(options.cache_dir or default_cache_dir())
     index = cache / "keys" / f"{name}-{input_key(name, parts, options)}"
     try:
@@ -274,12 +308,11 @@ def compiled_by_key(name: str, parts: Sequence[str], build: Callable[[], ca.Func
         lib = cache / key / f"{key}.so"
         if lib.exists() and _library_problem(lib) is None:
             try:
-                _LOADED[key] = ca.external(name, str(lib))
+                _LOADED[key] = load(lib)
                 return _LOADED[key]
-            except RuntimeError:
+            except _LOAD_ERRORS:
                 pass  # fall through: rebuild through the content-keyed path
-    fn = build()
-    loaded, key = _compiled(fn, options)
+    loaded, key = _compiled_source(name, build_source(), load, options)
     try:
         index.parent.mkdir(parents=True, exist_ok=True)
         tmp = index.with_name(f".{index.name}.{os.getpid()}.tmp")

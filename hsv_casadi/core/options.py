@@ -33,7 +33,7 @@ EXECUTORS: tuple[str, ...] = get_args(ExecutorKind)
 DESCRIPTIONS: dict[str, str] = {
     "closed-form": "eq. (35), each effector clipped on its own",
     "qp": "position- and rate-limited QP (allocation/qp.py), solved exactly in the step",
-    "compiled": "CasADi-generated C compiled with -O3, mapaccum chunks",
+    "compiled": "CasADi-generated C compiled with -O3, rolled by a C driver",
     "vm": "CasADi SX virtual machine, mapaccum chunks",
     "l1": "the paper's three L1 adaptive loops",
     "l1-scheduled": "the paper's loops with the flight-path gain scheduled with dynamic pressure and "

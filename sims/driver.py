@@ -1,0 +1,112 @@
+"""The compiled flight: the CasADi-generated closed-loop steps rolled by a small C driver.
+
+The logged and the lean step of :mod:`sims.bookkeeping` are generated as C by CasADi, and
+``sims/templates/flight_driver.c`` is appended: a loop over log intervals that calls them with two
+state buffers in turn (no per-step copies), evaluates the exogenous inputs of each step from the
+run's tables (:mod:`sims.exogenous`) or reads them from a given array, and stops after the
+interval in which the run died.  The library is loaded with :mod:`ctypes` and cached like every
+generated library (:func:`hsv_casadi.core.codegen.library_by_key`): a warm run neither builds the
+graphs nor generates C.  Its code does not depend on the chunk length or the log interval, so one
+library serves every run of a controller.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+import allocation
+import hsv_casadi
+from hsv_casadi.control.controller import Controller
+from hsv_casadi.core.codegen import generate_c, library_by_key, source_fingerprint
+from hsv_casadi.core.errors import HsvError
+from hsv_casadi.core.model import NX
+
+from .bookkeeping import OUTPUT_NAMES, STAT_NAMES, bookkeeping_step
+from .exogenous import EXOGENOUS_NAMES
+
+#: Library and C-file name (also what ``hsv: compiling ...`` names).
+LIBRARY_NAME = "hsv_closed_loop_chunk"
+TEMPLATE = Path(__file__).with_name("templates") / "flight_driver.c"
+_POINTER = ctypes.c_void_p
+
+
+class DriverError(HsvError, RuntimeError):
+    """A generated step function reported an error inside the compiled flight."""
+
+
+@dataclass(frozen=True, eq=False)
+class FlightLibrary:
+    """The loaded driver of one controller: its layout and the C entry point ``hsv_flight_chunk``."""
+
+    n_Z: int  # [plant state; controller state; STAT_NAMES]
+    n_sample: int  # [plant state; OUTPUT_NAMES] of a logged step
+    n_w: int  # exogenous inputs per step
+    entry: object
+
+    def run(self, Z: np.ndarray, k0: int, n_steps: int, log_every: int, W: Optional[np.ndarray],
+            tables: Optional[np.ndarray], Z_hist: np.ndarray, samples: np.ndarray) -> int:
+        """Fly ``n_steps`` steps from step ``k0``, updating ``Z`` in place; the number of log intervals run.
+
+        ``W`` (steps x n_w, C order) gives the exogenous inputs, or, if None, ``tables``
+        (:meth:`sims.exogenous.RunInputs.tables`) define them.  ``Z_hist`` and ``samples`` receive
+        one row per interval (Z after it; the logged sample followed by its w).
+        """
+        intervals = ctypes.c_longlong(0)
+        for a in (Z, Z_hist, samples, *(() if W is None else (W,)), *(() if tables is None else (tables,))):
+            assert a.dtype == np.float64 and a.flags.c_contiguous  # the C side reads raw rows
+        status = self.entry(Z.ctypes.data, k0, n_steps, log_every, None if W is None else W.ctypes.data,
+                            None if tables is None else tables.ctypes.data, Z_hist.ctypes.data, samples.ctypes.data,
+                            ctypes.byref(intervals))
+        if status:
+            raise DriverError(f"a generated closed-loop step failed between steps {k0} and {k0 + n_steps}")
+        return intervals.value
+
+
+@lru_cache(maxsize=32)
+def flight_library(controller: Controller, substeps: int = 1) -> FlightLibrary:
+    """The compiled flight of ``controller`` with ``substeps`` RK4 steps per period (built once, cached on disk)."""
+    n_w = len(EXOGENOUS_NAMES)
+    n_Z = NX + controller.n_state + len(STAT_NAMES)
+    n_sample = NX + len(OUTPUT_NAMES)
+
+    def source() -> str:
+        logged = bookkeeping_step(controller, n_w, substeps, full=True)
+        lean = bookkeeping_step(controller, n_w, substeps, full=False)
+        fill = {"LOGGED": logged.name(), "LEAN": lean.name(), "NZ": n_Z, "NSAMPLE": n_sample, "NW": n_w,
+                "NP": n_w - 3, "NP_LAST": n_w - 4, "ALIVE": NX + controller.n_state + STAT_NAMES.index("alive"),
+                **{f"SZ_{k.upper()}": max(getattr(f, f"sz_{k}")() for f in (logged, lean))
+                   for k in ("arg", "res", "iw", "w")}}
+        text = TEMPLATE.read_text()
+        for k, v in fill.items():
+            text = text.replace(f"@{k}@", str(v))
+        return generate_c(LIBRARY_NAME, [logged, lean]).source + text
+
+    lib = library_by_key(LIBRARY_NAME, flight_key(controller, substeps), source, lambda path: ctypes.CDLL(str(path)))
+    sizes = (ctypes.c_longlong * 3)()
+    lib.hsv_flight_sizes(sizes)
+    if tuple(sizes) != (n_Z, n_sample, n_w):  # a library of another layout under this key: never run it
+        raise DriverError(f"compiled flight layout {tuple(sizes)} != expected {(n_Z, n_sample, n_w)}")
+    entry = lib.hsv_flight_chunk
+    entry.restype = ctypes.c_int
+    entry.argtypes = [_POINTER, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, _POINTER, _POINTER,
+                      _POINTER, _POINTER, ctypes.POINTER(ctypes.c_longlong)]
+    return FlightLibrary(n_Z, n_sample, n_w, entry)
+
+
+def flight_key(controller: Controller, substeps: int) -> tuple:
+    """What the generated flight depends on: the source of the packages that build it and the driver
+    template, the controller step (its serialized graph: settings, gains, allocator), the vehicle, substeps."""
+    return (_package_sources(), hashlib.sha256(controller.step.serialize().encode()).hexdigest(),
+            repr(controller.params), repr(controller.aero), repr(controller.settings), controller.kind, str(substeps))
+
+
+@lru_cache(maxsize=1)
+def _package_sources() -> str:
+    roots = [Path(m.__file__).parent for m in (hsv_casadi, allocation)] + [Path(__file__).parent]
+    return source_fingerprint(roots) + hashlib.sha256(TEMPLATE.read_bytes()).hexdigest()
