@@ -48,6 +48,8 @@ class FlightLibrary:
     n_sample: int  # [plant state; OUTPUT_NAMES] of a logged step
     n_w: int  # exogenous inputs per step
     entry: object
+    inputs_entry: object
+    path: str  # the shared library
 
     def run(self, Z: np.ndarray, k0: int, n_steps: int, log_every: int, W: Optional[np.ndarray],
             tables: Optional[np.ndarray], Z_hist: np.ndarray, samples: np.ndarray) -> int:
@@ -66,6 +68,13 @@ class FlightLibrary:
         if status:
             raise DriverError(f"a generated closed-loop step failed between steps {k0} and {k0 + n_steps}")
         return intervals.value
+
+    def inputs(self, tables: np.ndarray, start: int, stop: int) -> np.ndarray:
+        """w of steps ``start .. stop - 1`` as the driver evaluates them from ``tables``, shape (n_w, stop - start)."""
+        tables = np.ascontiguousarray(tables, dtype=float)
+        out = np.empty((stop - start, self.n_w))
+        self.inputs_entry(tables.ctypes.data, start, stop - start, out.ctypes.data)
+        return out.T
 
 
 @lru_cache(maxsize=32)
@@ -96,7 +105,10 @@ def flight_library(controller: Controller, substeps: int = 1) -> FlightLibrary:
     entry.restype = ctypes.c_int
     entry.argtypes = [_POINTER, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, _POINTER, _POINTER,
                       _POINTER, _POINTER, ctypes.POINTER(ctypes.c_longlong)]
-    return FlightLibrary(n_Z, n_sample, n_w, entry)
+    inputs_entry = lib.hsv_flight_inputs
+    inputs_entry.restype = None
+    inputs_entry.argtypes = [_POINTER, ctypes.c_longlong, ctypes.c_longlong, _POINTER]
+    return FlightLibrary(n_Z, n_sample, n_w, entry, inputs_entry, lib._name)
 
 
 def flight_key(controller: Controller, substeps: int) -> tuple:

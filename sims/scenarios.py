@@ -245,7 +245,6 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         raise InputRangeError(f"duration = {scenario.duration:g} s is shorter than one controller period "
                               f"({dt:g} s); valid range [{dt:g}, 1e5] s")
     t_u, p_u = uncertainty_realization(scenario.duration, options)
-    p_constant = bool(np.all(p_u == p_u[0]))  # nominal and corner runs
     ref = scenario.reference
     runs, metrics = [], []
     # uncertain-trim: the plant is trimmed at its own t = 0 multipliers (a cruising vehicle is trimmed).
@@ -256,8 +255,7 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         ctrl = controller_for(point, options)
         X0 = np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)])
 
-        exogenous = RunInputs(dt, partial(command_steps, scenario=ref), ref.V_step_times, ref.gamma_step_times,
-                              schedule.value, schedule.step_times, t_u, p_u, constant=p_constant)
+        exogenous = run_inputs(scenario, schedule, dt, t_u, p_u)
 
         label = f"{scenario.name} run {i + 1}/{len(scenario.runs)} ({schedule.label})"
         result = run_closed_loop(ctrl, X0, exogenous, n_steps, chunk=options.chunk,
@@ -267,6 +265,15 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         runs.append(result)
         metrics.append(run_metrics(result, schedule, scenario, options))
     return ScenarioResult(scenario, options, list(scenario.runs), runs, metrics, t_u, p_u)
+
+
+def run_inputs(scenario: Scenario, schedule: KappaSchedule, dt: float, t_u: np.ndarray, p_u: np.ndarray) -> RunInputs:
+    """The exogenous inputs of one run: the scenario's commands, the kappa ``schedule`` and the multipliers
+    ``p_u`` sampled on ``t_u`` (as :func:`uncertainty_realization` returns them), at controller period ``dt``."""
+    ref = scenario.reference
+    return RunInputs(dt, partial(command_steps, scenario=ref), ref.V_step_times, ref.gamma_step_times,
+                     schedule.value, schedule.step_times, t_u, p_u,
+                     constant=bool(np.all(p_u == p_u[0])))  # nominal and corner runs
 
 
 def run_metrics(run: RunResult, schedule: KappaSchedule, scenario: Scenario, options: SimulationOptions) -> dict:

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from hsv_casadi.control.controller import ControllerSettings, build_controller
+from hsv_casadi.core.codegen import CodegenOptions, run_compiler
 from sims.bookkeeping import bookkeeping_step
 from sims.closed_loop import EXOGENOUS_NAMES, closed_loop_function, plant_step_function
 
@@ -40,40 +41,77 @@ def machine() -> dict:
 
 #: Plain-Python reference flight of the issue (11), s per 800-s flight, for comparison with this session's.
 ISSUE_NUMPY_LOOP_S = 125.0
-_CALLGRIND_SCRIPT = """
-import numpy as np
-from trim import trim
-from hsv_casadi.control.controller import build_controller
-from sims import closed_loop as cl
-point = trim(4590.28, 33528.0); ctrl = build_controller()
-X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
-F = cl.chunk_function(ctrl, {n_int}, 50, 1, "compiled")
-Z = np.zeros(F.size1_in(0)); Z[:X0.size] = X0
-si = {{n: X0.size + i for i, n in enumerate(cl.STAT_NAMES)}}
-Z[si["alive"]] = 1.0; Z[si["n_end"]] = 1e9
-F(Z, np.tile(np.r_[point.V, 0.0, 0.2, np.ones(5)][:, None], (1, {n_int} * 50)))
+#: A C program that runs one call of the compiled flight from files: valgrind counts it without Python
+#: (under valgrind the controller's design numbers can differ in the last bit, which would change the
+#: cache key and count another library).
+_HARNESS_C = r"""
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+typedef int (*flight)(double*, long long, long long, long long, const double*, const double*, double*, double*,
+                      long long*);
+static double* load(const char* path, long n) {
+  double* v = malloc(n * sizeof(double));
+  FILE* f = fopen(path, "rb");
+  if (!f || fread(v, sizeof(double), n, f) != (size_t) n) exit(3);
+  fclose(f);
+  return v;
+}
+int main(int argc, char** argv) {
+  long nZ = atol(argv[4]), nt = atol(argv[5]), row = atol(argv[6]), steps = atol(argv[7]), every = atol(argv[8]);
+  void* lib = dlopen(argv[1], RTLD_NOW);
+  flight run = lib ? (flight) dlsym(lib, "hsv_flight_chunk") : 0;
+  double *Z = load(argv[2], nZ), *tables = load(argv[3], nt);
+  double *hist = calloc((steps / every + 1) * nZ, sizeof(double)), *samples = calloc((steps / every + 1) * row, sizeof(double));
+  long long intervals = 0;
+  if (!run || run(Z, 0, steps, every, 0, tables, hist, samples, &intervals)) return 4;
+  printf("%lld\n", intervals);
+  return 0;
+}
 """
 
 
 def callgrind_instructions(steps: int = 5000) -> dict:
-    """Machine instructions per closed-loop step in the compiled chunk, counted by ``valgrind --tool=callgrind``.
+    """Machine instructions per closed-loop step in the compiled flight, counted by ``valgrind --tool=callgrind``.
 
-    Only the chunk call is collected (``--toggle-collect``), so the count is that of the generated
-    code and the maths library: independent of the machine's load.  Empty if valgrind is missing.
+    One driver call of ``steps`` nominal paper-case2 steps (inputs evaluated in C, 20-Hz log), run
+    by a small C program so that only the generated code, the driver and the maths library are
+    counted (``--toggle-collect``): independent of the machine's load.  Empty if valgrind is missing.
 
     Parameters
     ----------
     steps : int
-        Steps of the counted call (a multiple of 50).
+        Steps of the counted call.
     """
     if shutil.which("valgrind") is None:
         return {}
-    script = _CALLGRIND_SCRIPT.format(n_int=max(1, steps // 50))
-    subprocess.run([sys.executable, "-c", script], check=True, capture_output=True)  # compile outside valgrind
+    import numpy as np  # noqa: PLC0415 - bench only
+    from sims.bookkeeping import STAT_NAMES  # noqa: PLC0415
+    from sims.driver import flight_library  # noqa: PLC0415
+    from sims.scenarios import run_inputs, uncertainty_realization  # noqa: PLC0415
+    from trim import trim  # noqa: PLC0415
+
+    ctrl = build_controller()
+    point = trim(4590.28, 33528.0)
+    X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
+    scenario = SCENARIOS["paper-case2"]
+    t_u, p_u = uncertainty_realization(scenario.duration, SimulationOptions(nominal=True))
+    tables = run_inputs(scenario, scenario.runs[0], ctrl.settings.dt, t_u, p_u).tables()
+    lib = flight_library(ctrl, 1)
+    Z = np.zeros(lib.n_Z)
+    Z[:X0.size] = X0
+    si = {n: X0.size + i for i, n in enumerate(STAT_NAMES)}
+    Z[si["alive"]], Z[si["n_end"]], Z[si["bad_step"]] = 1.0, 1e9, -1.0
     with tempfile.TemporaryDirectory() as tmp:
+        Z.tofile(f"{tmp}/Z")
+        tables.tofile(f"{tmp}/tables")
+        (Path(tmp) / "harness.c").write_text(_HARNESS_C)
+        run_compiler([CodegenOptions().compiler, "-O2", f"{tmp}/harness.c", "-o", f"{tmp}/harness", "-ldl"],
+                     "the callgrind harness")
         res = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={tmp}/cg.out",
-                              "--toggle-collect=hsv_closed_loop_chunk*", sys.executable, "-c", script],
-                             capture_output=True, text=True)
+                              "--toggle-collect=hsv_flight_chunk", f"{tmp}/harness", lib.path, f"{tmp}/Z",
+                              f"{tmp}/tables", str(lib.n_Z), str(tables.size), str(lib.n_sample + lib.n_w),
+                              str(steps), "50"], capture_output=True, text=True)
     m = re.search(r"Collected\s*:\s*(\d+)", res.stderr)
     if res.returncode != 0 or not m:
         return {}

@@ -62,6 +62,35 @@ static void hsv_linear_value(hsv_piecewise_linear* c, double t, double* out) {
   }
 }
 
+/* The run's exogenous inputs, parsed from its tables. */
+typedef struct { double dt; hsv_piecewise_constant V_c, gamma_c, kappa_c; hsv_piecewise_linear p; } hsv_inputs;
+
+static void hsv_parse_inputs(hsv_inputs* in, const double* tables) {
+  const double* q = tables + 1;
+  in->dt = tables[0];
+  q = hsv_parse_constant(&in->V_c, q);
+  q = hsv_parse_constant(&in->gamma_c, q);
+  q = hsv_parse_constant(&in->kappa_c, q);
+  hsv_parse_linear(&in->p, q);
+}
+
+/* w of step k (steps are visited in increasing order after a parse: the cursors only move forward). */
+static void hsv_inputs_at(hsv_inputs* in, long long k, double* w) {
+  const double t = (double) k * in->dt;  /* as np.arange(start, stop) * dt */
+  w[0] = hsv_constant_value(&in->V_c, t);
+  w[1] = hsv_constant_value(&in->gamma_c, t);
+  w[2] = hsv_constant_value(&in->kappa_c, t);
+  hsv_linear_value(&in->p, t, w + 3);
+}
+
+/* w of steps k0 .. k0 + n - 1 (rows of @NW@) as the driver evaluates them: for tests and debugging. */
+CASADI_SYMBOL_EXPORT void hsv_flight_inputs(const double* tables, long long k0, long long n, double* out) {
+  hsv_inputs in;
+  long long i;
+  hsv_parse_inputs(&in, tables);
+  for (i = 0; i < n; ++i) hsv_inputs_at(&in, k0 + i, out + i * @NW@);
+}
+
 /* The layout this library was generated for: [NZ, NSAMPLE, NW]; the loader checks it. */
 CASADI_SYMBOL_EXPORT void hsv_flight_sizes(long long* sizes) {
   sizes[0] = @NZ@;
@@ -83,19 +112,10 @@ CASADI_SYMBOL_EXPORT __attribute__((flatten)) int hsv_flight_chunk(double* Z, lo
   casadi_int iw[@SZ_IW@ + 1];
   casadi_real work[@SZ_W@ + 1];
   double state[2][@NZ@], w_k[@NW@];
-  hsv_piecewise_constant V_c, gamma_c, kappa_c;
-  hsv_piecewise_linear p;
-  double dt = 0.0;
+  hsv_inputs in;
   long long done = 0, i = 0, j;
   int cur = 0;
-  if (!W) {
-    const double* q = tables + 1;
-    dt = tables[0];
-    q = hsv_parse_constant(&V_c, q);
-    q = hsv_parse_constant(&gamma_c, q);
-    q = hsv_parse_constant(&kappa_c, q);
-    hsv_parse_linear(&p, q);
-  }
+  if (!W) hsv_parse_inputs(&in, tables);
   memcpy(state[0], Z, sizeof(state[0]));
   while (done < n_steps) {
     const long long m = n_steps - done < log_every ? n_steps - done : log_every;
@@ -105,11 +125,7 @@ CASADI_SYMBOL_EXPORT __attribute__((flatten)) int hsv_flight_chunk(double* Z, lo
       if (W) {
         w = W + (done + j) * @NW@;
       } else {
-        const double t = (double) (k0 + done + j) * dt;  /* as np.arange(start, stop) * dt */
-        w_k[0] = hsv_constant_value(&V_c, t);
-        w_k[1] = hsv_constant_value(&gamma_c, t);
-        w_k[2] = hsv_constant_value(&kappa_c, t);
-        hsv_linear_value(&p, t, w_k + 3);
+        hsv_inputs_at(&in, k0 + done + j, w_k);
         w = w_k;
       }
       arg[0] = state[cur];

@@ -1,0 +1,120 @@
+"""The compiled flight driver: its exogenous inputs are the definition's, bit for bit, and its two input modes agree.
+
+The driver evaluates w = [V_c, gamma_c, kappa_c, p] in C from the run's tables instead of Python
+building them per chunk; these tests compare it with :meth:`sims.exogenous.RunInputs.evaluate`
+(the definition: ``command_steps``, ``KappaSchedule.value``, ``np.interp``) at every step of whole
+800-s flights, so a swapped channel, an off-by-one step time or a wrong interpolation formula fails.
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hsv_casadi.control.controller import build_controller
+from hsv_casadi.control.references import ReferenceScenario
+from sims import SCENARIOS, SimulationOptions
+from sims.closed_loop import run_closed_loop
+from sims.bookkeeping import STAT_NAMES
+from sims.driver import flight_library
+from sims.exogenous import EXOGENOUS_NAMES, RunInputs
+from sims.scenarios import KappaSchedule, Scenario, run_inputs, uncertainty_realization
+from trim import trim
+
+DT = 0.001
+STEPS = 800_000  # the whole paper-case2 flight
+
+
+@pytest.fixture(scope="module")
+def library():
+    return flight_library(build_controller(), 1)
+
+
+def _inputs(scenario, schedule, options):
+    t_u, p_u = uncertainty_realization(scenario.duration, options)
+    return run_inputs(scenario, schedule, DT, t_u, p_u)
+
+
+CASES = {
+    "paper-case2 seed 3": ("paper-case2", 0, SimulationOptions(seed=3)),
+    "paper-case2 nominal": ("paper-case2", 0, SimulationOptions(nominal=True)),
+    "paper-case2 corner 17": ("paper-case2", 0, SimulationOptions(uncertainty_corner=17)),
+    "paper-case1 kappa 0.6 seed 8": ("paper-case1", 2, SimulationOptions(seed=8)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_driver_inputs_equal_the_definition_at_every_step(case, library):
+    name, run, options = CASES[case]
+    scenario = SCENARIOS[name]
+    inputs = _inputs(scenario, scenario.runs[run], options)
+    tables = inputs.tables()
+    for start in range(0, STEPS, 200_000):  # in pieces: the cursors must also restart correctly
+        stop = start + 200_000
+        expected, got = inputs.evaluate(start, stop), library.inputs(tables, start, stop)
+        for i, n in enumerate(EXOGENOUS_NAMES):
+            assert np.array_equal(got[i], expected[i]), (n, start, np.flatnonzero(got[i] != expected[i])[:5])
+    assert not inputs.constant or np.all(expected[3:] == expected[3:, :1])
+    before, after = inputs.evaluate(0, 1)[:, 0], inputs.evaluate(150_000, 150_001)[:, 0]
+    assert after[0] - before[0] == 500.0 and after[1] > before[1]  # the flight has its steps
+
+
+def test_unsorted_repeated_and_early_steps_and_inputs_past_the_last_sample(library):
+    """Kappa steps given out of order and twice at one time; a step at t = 0; steps beyond the samples' grid."""
+    ref = ReferenceScenario(V_step_times=(0.0, 0.0005, 2.0), V_step_sizes=(10.0, -3.0, 7.0),
+                            gamma_step_times=(0.3, 0.3), gamma_step_sizes=(0.01, -0.004))
+    schedule = KappaSchedule(0.5, (1.2, 0.4, 1.2), (-0.2, 0.3, 0.1))
+    scenario = Scenario("t", "t", (schedule,), reference=ref, duration=1.0)
+    rng = np.random.default_rng(4)
+    t_u = np.arange(7) * 0.17  # ends before the last step: np.interp holds the last value
+    p_u = 1.0 + 0.2 * rng.standard_normal((7, 5))
+    inputs = run_inputs(scenario, schedule, DT, t_u, p_u)
+    expected, got = inputs.evaluate(0, 3000), library.inputs(inputs.tables(), 0, 3000)
+    assert np.array_equal(got, expected)
+    assert got[0, 0] == ref.V0 + 10.0 and got[0, 1] == ref.V0 + 7.0 and got[2, 500] == pytest.approx(0.8, abs=1e-15)
+
+
+def test_tables_and_explicit_inputs_fly_the_same_run():
+    """The driver's table mode and its W mode (inputs from Python, as any callable gives them) are one flight."""
+    point = trim(4590.28, 33528.0)
+    ctrl = build_controller()
+    scenario = dataclasses.replace(SCENARIOS["paper-case2"], duration=6.0)
+    inputs = _inputs(scenario, scenario.runs[0], SimulationOptions(seed=11))
+    X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
+    a = run_closed_loop(ctrl, X0, inputs, 6000, chunk=1000, log_every=7)
+    b = run_closed_loop(ctrl, X0, inputs.evaluate, 6000, chunk=1000, log_every=7)
+    assert a.steps == b.steps == 6000 and a.stats == b.stats
+    for k in a.history:
+        assert np.array_equal(a.history[k], b.history[k]), k
+    assert np.array_equal(a.history["p2"], inputs.evaluate(0, 6000)[5, ::7])  # logged w is the step's w
+
+
+def test_one_library_serves_every_chunk_and_log_interval():
+    """The generated code does not depend on the chunk length or the log interval (one compile per controller)."""
+    ctrl = build_controller()
+    assert flight_library(ctrl, 1) is flight_library(ctrl, 1)
+    point = trim(4590.28, 33528.0)
+    X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
+    inputs = _inputs(dataclasses.replace(SCENARIOS["paper-case2"], duration=1.0), KappaSchedule(0.2),
+                     SimulationOptions(nominal=True))
+    runs = [run_closed_loop(ctrl, X0, inputs, 1000, chunk=c, log_every=e) for c, e in ((1000, 1), (300, 10), (77, 5))]
+    assert runs[0].stats == runs[1].stats == runs[2].stats
+    assert np.array_equal(runs[0].history["V"][::10], runs[1].history["V"])
+    assert np.array_equal(runs[0].history["V"][::5], runs[2].history["V"])
+
+
+def test_the_driver_stops_after_the_interval_in_which_the_run_died(library):
+    """A NaN multiplier from step 1234 kills the run there: the call ends with that interval, not the chunk."""
+    point = trim(4590.28, 33528.0)
+    ctrl = build_controller()
+    X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.0, point.V, 0.0)]
+    W = np.tile(np.r_[point.V + 50.0, 0.0, 0.0, np.ones(5)], (5000, 1))
+    W[1234:, 3] = np.nan
+    Z = np.zeros(library.n_Z)
+    Z[:X0.size] = X0
+    stats = {n: X0.size + i for i, n in enumerate(STAT_NAMES)}
+    Z[stats["alive"]], Z[stats["n_end"]], Z[stats["bad_step"]] = 1.0, 5000.0, -1.0
+    Z_hist, samples = np.zeros((50, library.n_Z)), np.zeros((50, library.n_sample + library.n_w))
+    intervals = library.run(Z, 0, 5000, 100, W, None, Z_hist, samples)
+    assert intervals == 13  # steps 1200..1299 hold the failure
+    assert Z[stats["alive"]] == 0.0 and Z[stats["bad_step"]] == 1234 and Z[stats["k"]] == 1300
+    assert np.array_equal(Z_hist[12], Z, equal_nan=True) and not np.any(Z_hist[13:])
