@@ -7,6 +7,11 @@ step's own operation list (:func:`sims.closed_loop.closed_loop_function`) writte
 Python on floats with the ``math`` module, compiled once by ``compile``; CasADi is not called
 inside the loop.  Straight scalar Python is faster than numpy on 7-element vectors (each numpy
 call costs ~1 us), so the speed-ups quoted against it are conservative.
+
+``numpy=True`` runs the same operation list on NumPy scalars (``np.float64`` arithmetic and NumPy's
+``sin``, ``exp``, ``minimum``...): the per-step arithmetic of a NumPy implementation of the loop,
+which is what issue 11's "plain numpy RK4 loop" (≈ 125 s per flight there) stands for.  Both
+references are timed in the same session by ``hsv bench``.
 """
 from __future__ import annotations
 
@@ -36,14 +41,18 @@ _UNARY = {ca.OP_NEG: "-{0}", ca.OP_EXP: "exp({0})", ca.OP_LOG: "log({0})", ca.OP
           ca.OP_SIGN: "(0.0 if {0} == 0 else copysign(1.0, {0}))", ca.OP_INV: "1.0 / {0}"}
 
 
-def python_step(fn: ca.Function):
-    """``fn`` (an SX Function of vector inputs and outputs) as a plain-Python function of float lists."""
+def python_step(fn: ca.Function, numpy: bool = False):
+    """``fn`` (an SX Function of vector inputs and outputs) as a plain-Python function of float lists.
+
+    With ``numpy`` the inputs are NumPy arrays and every value a NumPy scalar (the same operations).
+    """
     lines = [f"def step({', '.join(f'i{k}' for k in range(fn.n_in()))}):"]
     lines += [f"    o{k} = [0.0] * {fn.nnz_out(k)}" for k in range(fn.n_out())]
     for k in range(fn.n_instructions()):
         op, out, arg = fn.instruction_id(k), fn.instruction_output(k), fn.instruction_input(k)
         if op == ca.OP_CONST:
-            lines.append(f"    w{out[0]} = {float(fn.instruction_constant(k))!r}")
+            value = repr(float(fn.instruction_constant(k)))
+            lines.append(f"    w{out[0]} = " + (f"float64({value})" if numpy else value))
         elif op == ca.OP_INPUT:
             lines.append(f"    w{out[0]} = i{arg[0]}[{arg[1]}]")
         elif op == ca.OP_OUTPUT:
@@ -55,13 +64,19 @@ def python_step(fn: ca.Function):
         else:
             raise NotImplementedError(f"operation {op} of {fn.name()} has no Python form")
     lines.append(f"    return {', '.join(f'o{k}' for k in range(fn.n_out()))}")
-    namespace = {n: getattr(math, n) for n in ("exp", "log", "sqrt", "sin", "cos", "tan", "asin", "acos", "atan",
-                                                "atan2", "fabs", "floor", "ceil", "tanh", "sinh", "cosh", "copysign")}
+    names = ("exp", "log", "sqrt", "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "fabs", "floor", "ceil",
+             "tanh", "sinh", "cosh", "copysign")
+    if numpy:
+        aliases = {"asin": "arcsin", "acos": "arccos", "atan": "arctan", "atan2": "arctan2"}
+        namespace = {n: getattr(np, aliases.get(n, n)) for n in names}
+        namespace.update(min=np.minimum, max=np.maximum, float=np.float64, float64=np.float64)
+    else:
+        namespace = {n: getattr(math, n) for n in names}
     exec(compile("\n".join(lines), f"<python step of {fn.name()}>", "exec"), namespace)
     return namespace["step"]
 
 
-def time_python_loop(duration: float = 2.0) -> dict:
+def time_python_loop(duration: float = 2.0, numpy: bool = False) -> dict:
     """Fly nominal ``paper-case2`` for ``duration`` s with the plain-Python loop; time it.
 
     Returns ``{"simulated_s", "steps", "wall_time_s", "cpu_time_s", "us_per_step", "final_state"}``.
@@ -70,18 +85,23 @@ def time_python_loop(duration: float = 2.0) -> dict:
     ----------
     duration : float
         Simulated time, s (the cost is linear in it: one identical step per period).
+    numpy : bool
+        Run the step on NumPy scalars instead of Python floats (see the module docstring).
     """
     scenario, options = SCENARIOS["paper-case2"], SimulationOptions(nominal=True)
     ref, schedule = scenario.reference, scenario.runs[0]
     ctrl = build_controller(options.controller, options.params, options.aero)
     point = trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, params=options.params, aero=options.aero)
-    X = list(np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)]))
-    step = python_step(closed_loop_function(ctrl))
+    X = np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)]).tolist()
+    step = python_step(closed_loop_function(ctrl), numpy=numpy)
     dt = options.controller.dt
     n = int(round(duration / dt))
     t = np.arange(n) * dt
     V_c, gamma_c = command_steps(t, ref)
-    W = np.column_stack([V_c, gamma_c, schedule.value(t), np.ones((n, 5))]).tolist()
+    W = np.column_stack([V_c, gamma_c, schedule.value(t), np.ones((n, 5))])
+    W = list(W) if numpy else W.tolist()  # rows as arrays (NumPy scalars when indexed) or float lists
+    if numpy:
+        X = np.asarray(X)
     c0, t0 = time.process_time(), time.perf_counter()
     for k in range(n):
         X, _ = step(X, W[k])
