@@ -27,9 +27,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
 
 from hsv_casadi.core.errors import InputRangeError
+from hsv_casadi.core.linalg_memo import expm, solve_continuous_lyapunov  # SciPy's, memoized (start-up time)
 from hsv_casadi.core.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
 from hsv_casadi.control.references import time_grid
 from hsv_casadi.core.params import sourced as _f

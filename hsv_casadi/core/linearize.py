@@ -21,7 +21,6 @@ from typing import Optional, Sequence
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
 from .errors import HsvError
 from .model import INPUT_NAMES, NP, NU, NX, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
@@ -224,6 +223,8 @@ def modal_analysis(A: np.ndarray) -> tuple[np.ndarray, tuple]:
     modes : tuple of Mode
         One per real pole or complex pair.
     """
+    import scipy.linalg  # noqa: PLC0415 - modal analysis only; the closed loop's Jacobians need no SciPy (start-up time)
+
     eigenvalues, left, right = scipy.linalg.eig(A, left=True, right=True)
     # Participation factor p_ki = |w_ki v_ki| / sum_k |w_ki v_ki| (scale invariant).
     part = np.abs(np.conj(left) * right)

@@ -1,6 +1,8 @@
 """Offline LTI tools: Lyapunov matrix, DC gain, minimal realization, exact ZOH, L1 norm, filter cascades.
 
 Plain NumPy/SciPy, run once at design time; their results enter the controllers as constants.
+SciPy's ``expm`` and Lyapunov solver are called through :mod:`.linalg_memo` (the same bits, memoized
+on disk), so that ``hsv simulate`` does not import SciPy.
 Conventions: SI units; polynomials are 1-D arrays of coefficients, highest power of s first;
 a state-space system is the tuple ``(A, B, C, D)`` of 2-D float arrays.  ``scipy.signal`` is
 not imported (its import costs ~1 s of start-up): the controller-canonical form is built here.
@@ -10,8 +12,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
 
+from . import linalg_memo
 from .errors import InputRangeError
 from .validation import check_matrix as _matrix, check_polynomial as _poly, check_positive as _positive
 from .validation import check_dt, check_state_space as _state_space, check_vector as _vector
@@ -61,7 +63,7 @@ def lyapunov_P(A_m, Q=None) -> np.ndarray:
     if not q_eig.min() > 0:
         raise InputRangeError(f"Q must be positive definite; its smallest eigenvalue is {q_eig.min():g}")
     # SciPy solves a X + X a^H = q; with a = A_m^T and q = -Q that is A_m^T P + P A_m = -Q.
-    P = scipy.linalg.solve_continuous_lyapunov(A.T, -Q)
+    P = linalg_memo.solve_continuous_lyapunov(A.T, -Q)
     return 0.5 * (P + P.T)
 
 
@@ -210,7 +212,7 @@ def discretize(A, B, C, D, dt: float) -> StateSpace:
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n], M[:n, n:] = A, B
-    E = scipy.linalg.expm(M * dt)
+    E = linalg_memo.expm(M * dt)
     return E[:n, :n], E[:n, n:], C.copy(), D.copy()
 
 

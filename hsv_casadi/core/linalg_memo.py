@@ -1,0 +1,167 @@
+"""SciPy's ``expm`` and ``solve_continuous_lyapunov``, memoized on disk: ``hsv simulate`` without importing SciPy.
+
+Importing ``scipy.linalg`` costs 0.15-0.2 s, about a fifth of a whole ``hsv simulate``, for a dozen
+small design computations (the exact ZOH of the loops and command filters, the loops' Lyapunov
+matrices, the uncertainty process) whose inputs are the same on every run of the same settings.
+Each result is stored under a key hashing the function, the exact bytes of its inputs and the
+identity of everything that computes it, so an entry holds the very bits a fresh SciPy call on
+this machine returns, and no entry can go stale: another input, SciPy, NumPy, BLAS or CPU is
+another key (a miss computes with SciPy and stores the result).
+
+The identity is: the wheel RECORDs of the installed ``scipy`` and ``numpy`` (a hash of every file
+they installed, their vendored OpenBLAS among them), the CPU model and feature flags (OpenBLAS and
+NumPy pick their kernels by them), glibc, and every ``OPENBLAS_*``, ``GOTO*``, ``OMP_*``, ``MKL_*``,
+``NPY_*`` and ``SCIPY_*`` environment variable.  Without a RECORD that vendors the BLAS (a conda or
+system SciPy, whose BLAS can be swapped underneath), without ``/proc/cpuinfo`` or without a cache
+folder, the memo is off and every call is SciPy's.
+
+Entries live in ``<cache_dir>/linalg/`` (:func:`hsv_casadi.core.codegen.default_cache_dir`), one
+file each: a header with the result's dtype, order, shape and SHA-256, then its raw bytes.  A
+damaged entry fails its checksum and is recomputed; writes go aside and are renamed into place.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import platform
+import sys
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from .codegen import default_cache_dir
+from .errors import HsvError
+
+_FORMAT = b"hsv-linalg-memo 1"
+_ENV_PREFIXES = ("OPENBLAS_", "GOTO", "OMP_", "MKL_", "NPY_", "SCIPY_")
+
+
+def expm(a: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.expm(a)``, bit for bit (memoized for a float64 ``a``)."""
+    def compute():
+        import scipy.linalg  # noqa: PLC0415 - only on a miss (start-up time of hsv simulate)
+        return scipy.linalg.expm(a)
+    return _memoized("expm", (a,), compute)
+
+
+def solve_continuous_lyapunov(a: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.solve_continuous_lyapunov(a, q)`` (``a X + X a^H = q``), bit for bit (memoized for float64)."""
+    def compute():
+        import scipy.linalg  # noqa: PLC0415 - only on a miss (start-up time of hsv simulate)
+        return scipy.linalg.solve_continuous_lyapunov(a, q)
+    return _memoized("solve_continuous_lyapunov", (a, q), compute)
+
+
+def _memoized(name: str, inputs: tuple, compute: Callable[[], np.ndarray]) -> np.ndarray:
+    path = entry_path(name, inputs)
+    if path is None:
+        return compute()
+    hit = _read(path)
+    if hit is not None:
+        return hit
+    result = compute()  # the caller's own arguments, exactly as an unmemoized call would pass them
+    # A strided result would come back contiguous, and NumPy may then take another matmul path.
+    if isinstance(result, np.ndarray) and result.dtype == np.float64 and (result.flags.c_contiguous
+                                                                            or result.flags.f_contiguous):
+        _write(path, result)
+    return result
+
+
+def entry_path(name: str, inputs: tuple) -> Optional[Path]:
+    """The file holding ``name(*inputs)``, or None when the memo is off for this call."""
+    if not all(isinstance(x, np.ndarray) and x.dtype == np.float64 for x in inputs):
+        return None  # only real double arrays are keyed (all the project passes)
+    ident = library_identity()
+    if ident is None:
+        return None
+    try:
+        folder = default_cache_dir() / "linalg"
+    except HsvError:  # no cache folder (no HOME): compute every time
+        return None
+    h = hashlib.sha256(f"{name}\0{ident}\0".encode())
+    for x in inputs:
+        h.update(f"{x.shape}\0".encode())
+        h.update(np.ascontiguousarray(x).tobytes())
+    return folder / f"{name}-{h.hexdigest()[:32]}"
+
+
+@lru_cache(maxsize=1)
+def library_identity() -> Optional[str]:
+    """Hash of what determines SciPy's results here (see the module docstring), or None (memo off)."""
+    h = hashlib.sha256()
+    for dist in ("scipy", "numpy"):
+        record = _wheel_record(dist)
+        if record is None:
+            return None
+        h.update(record)
+    try:
+        blocks = Path("/proc/cpuinfo").read_text().split("\n\n")
+    except OSError:
+        return None
+    cpu = [line for line in blocks[0].splitlines()
+           if line.split(":")[0].strip() in ("vendor_id", "cpu family", "model", "model name", "stepping", "flags")]
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__  # noqa: PLC0415 - NumPy >= 2
+    except ImportError:
+        from numpy.core._multiarray_umath import __cpu_features__  # noqa: PLC0415 - NumPy 1.x
+    env = sorted((k, v) for k, v in os.environ.items() if k.startswith(_ENV_PREFIXES))
+    libc = os.confstr("CS_GNU_LIBC_VERSION") if "CS_GNU_LIBC_VERSION" in os.confstr_names else ""
+    for part in (*cpu, repr(sorted(__cpu_features__.items())), repr(env), libc, platform.machine(),
+                 sys.implementation.cache_tag or ""):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def _wheel_record(dist: str) -> Optional[bytes]:
+    """The RECORD of the one wheel that installed the importable ``dist``, if it vendors its libraries."""
+    spec = importlib.util.find_spec(dist)  # locates the package without importing it
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    site = Path(next(iter(spec.submodule_search_locations))).parent
+    records = list(site.glob(f"{dist}-*.dist-info/RECORD"))
+    if len(records) != 1:
+        return None  # none, or several installs: which files run is unclear
+    try:
+        data = records[0].read_bytes()
+    except OSError:
+        return None
+    return data if f"\n{dist}.libs/".encode() in data else None
+
+
+def _read(path: Path) -> Optional[np.ndarray]:
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    head, _, payload = data.partition(b"\n")
+    fields = head.split(b" ")
+    if len(fields) != 6 or b" ".join(fields[:2]) != _FORMAT:
+        return None
+    dtype, order, shape, digest = (f.decode("ascii", "replace") for f in fields[2:])
+    if dtype != np.dtype(np.float64).str or order not in ("C", "F") or hashlib.sha256(payload).hexdigest() != digest:
+        return None
+    try:
+        dims = tuple(int(d) for d in shape.split(",") if d)
+    except ValueError:
+        return None
+    if 8 * int(np.prod(dims)) != len(payload):
+        return None
+    return np.frombuffer(payload, dtype=np.float64).reshape(dims, order=order).copy(order=order)
+
+
+def _write(path: Path, result: np.ndarray) -> None:
+    order = "F" if np.isfortran(result) else "C"  # the layout SciPy returned, restored on a hit
+    payload = result.tobytes(order=order)
+    head = f"{_FORMAT.decode()} {result.dtype.str} {order} {','.join(map(str, result.shape))} " \
+           f"{hashlib.sha256(payload).hexdigest()}\n"
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_bytes(head.encode() + payload)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # an unwritable cache only costs the next run the SciPy import
