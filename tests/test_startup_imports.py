@@ -1,0 +1,70 @@
+"""Start-up of ``hsv simulate``: the modules a whole process imports (issue 11).
+
+Each command imports what it needs; the simulate path must leave out SciPy (its design numbers
+come from :mod:`hsv_casadi.core.linalg_memo` once warm), the campaign package and the optional
+heavy dependencies.  The check runs the real CLI in a fresh interpreter and lists ``sys.modules``
+at exit, so an import anywhere on the path (a package ``__init__``, a module top, a function run
+by the command) is caught.
+"""
+import os
+import subprocess
+import sys
+
+import pytest
+
+#: Top-level modules (and packages, with their submodules) that ``hsv simulate --no-plots`` must not import.
+FORBIDDEN = ("scipy", "sims.campaign", "matplotlib", "osqp", "distributed", "control")
+
+_WRAPPER = ("import atexit, runpy, sys; "
+            "atexit.register(lambda: print('\\nMODULES ' + ' '.join(sorted(sys.modules)), flush=True)); "
+            "sys.argv = ['hsv'] + sys.argv[1:]; runpy.run_module('hsv_casadi', run_name='__main__')")
+
+
+def _simulate_modules(args, out) -> set:
+    """Run ``hsv simulate ARGS --no-plots`` (1 s flown) in a fresh interpreter; the modules it had at exit."""
+    cmd = [sys.executable, "-c", _WRAPPER, "simulate", *args, "--no-plots", "--quiet", "--duration", "1",
+           "--out", str(out)]
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert (out / "histories.npz").is_file()
+    lines = [line for line in res.stdout.splitlines() if line.startswith("MODULES ")]
+    assert len(lines) == 1, res.stdout[-2000:]
+    return set(lines[0].split()[1:])
+
+
+def _forbidden(modules: set) -> list:
+    return sorted(m for m in modules if any(m == f or m.startswith(f + ".") for f in FORBIDDEN))
+
+
+@pytest.fixture(scope="module")
+def warm(tmp_path_factory):
+    """One seeded run first: it compiles the chunk if needed and stores every design number the runs use."""
+    return _simulate_modules(["--seed", "5"], tmp_path_factory.mktemp("warm-up"))
+
+
+@pytest.mark.parametrize("args", [["--nominal"], ["--seed", "5"], ["--corner", "3"]], ids=["nominal", "seed", "corner"])
+def test_simulate_imports_no_scipy_campaign_or_optional_packages(warm, tmp_path, args):
+    modules = _simulate_modules(args, tmp_path / "out")
+    assert "sims.scenarios" in modules and "casadi" in modules  # it did fly
+    bad = _forbidden(modules)
+    assert not bad, (f"hsv simulate {' '.join(args)} imported {bad[:10]}{' ...' if len(bad) > 10 else ''}: "
+                     "keep them off the simulate path (a SciPy import: is the linalg memo off here? see "
+                     "hsv_casadi/core/linalg_memo.py)")
+
+
+def test_forbidden_names_match_submodules_only():
+    # "control" is python-control; the project's own hsv_casadi.control must not count.
+    assert _forbidden({"hsv_casadi.control", "hsv_casadi.control.loop", "sims.campaignx", "scipyx"}) == []
+    assert _forbidden({"control", "scipy.linalg", "sims.campaign.run", "matplotlib.pyplot"}) == [
+        "control", "matplotlib.pyplot", "scipy.linalg", "sims.campaign.run"]
+
+
+def test_campaign_names_of_sims_load_on_first_use():
+    code = ("import sys, sims; assert 'sims.campaign' not in sys.modules; "
+            "from sims import run_campaign, CampaignSpec; import sims.campaign as c; "
+            "assert run_campaign is c.run_campaign and CampaignSpec is c.CampaignSpec; "
+            "assert set(sims.__all__) <= set(dir(sims)); "
+            "import pytest; pytest.raises(AttributeError, getattr, sims, 'no_such_name'); print('ok')")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
