@@ -8,17 +8,26 @@ Public API (SI units, radians):
 
 Trim lives in the sibling package :mod:`trim`.
 """
-from importlib import metadata as _metadata
-
 from .core.errors import HsvError, InputRangeError, TrimInfeasibleError
 from .core.linearize import LinearModel, Mode, linearize, linearize_trim, modal_analysis
 from .core.model import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
 from .core.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
 
-try:  # one source of truth: the version in pyproject.toml, as installed
-    __version__ = _metadata.version("hsv-casadi")
-except _metadata.PackageNotFoundError:  # a source tree that was never pip-installed
-    __version__ = "0+unknown"
+
+def __getattr__(name: str):
+    # __version__ on first use (PEP 562): importlib.metadata costs ~30 ms of every command's start-up.
+    if name == "__version__":
+        from importlib import metadata  # noqa: PLC0415
+
+        global __version__
+        try:  # one source of truth: the version in pyproject.toml, as installed
+            __version__ = metadata.version("hsv-casadi")
+        except metadata.PackageNotFoundError:  # a source tree that was never pip-installed
+            __version__ = "0+unknown"
+        return __version__
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = ["AeroCoefficients", "HsvError", "INPUT_NAMES", "InputRangeError", "LinearModel", "Mode", "OUTPUT_NAMES",
            "STATE_NAMES", "TrimInfeasibleError", "UNCERTAINTY_BOUNDS", "UNCERTAINTY_NAMES", "VehicleModel",
            "VehicleParams", "linearize", "linearize_trim", "modal_analysis", "vehicle_model"]

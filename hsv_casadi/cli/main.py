@@ -9,7 +9,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from hsv_casadi import __version__
+import hsv_casadi
 from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, CONTROLLERS, DESCRIPTIONS,
                                      EXPORTABLE_CONTROLLERS, NORMS,
@@ -345,13 +345,26 @@ def cmd_compare_allocation(args) -> int:
     return 0
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: argparse's version action, reading the version only when asked (importlib.metadata
+    costs ~30 ms of every command's start-up)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="show program's version number and exit"):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"hsv-casadi {hsv_casadi.__version__}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="hsv", description="Winged-cone hypersonic vehicle: trim, linearization "
                             "and flight-control design on CasADi.", epilog="Exit codes: 0 success, 1 the command ran "
                             "and its check failed (L1 condition (18), a diverged run), 2 bad input or environment, "
                             "3 internal error, 130 interrupted.")
     parser.add_argument("--debug", action="store_true", help="show the full traceback of an internal error")
-    parser.add_argument("--version", action="version", version=f"hsv-casadi {__version__}")
+    parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("trim", help="trim at a flight condition")
