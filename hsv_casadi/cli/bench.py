@@ -182,8 +182,9 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
             cmd = [sys.executable, "-m", "hsv_casadi.cli", "simulate", *extra, "--no-plots", "--quiet", "--out", folder]
             subprocess.run(cmd, check=True, capture_output=True)  # warm the cache
             out["process"][label] = _best_process(cmd, max(3, repeats))
-        imports = [sys.executable, "-c", "import casadi, numpy, scipy.linalg"]
-        out["process"]["python -c 'import casadi, numpy, scipy.linalg'"] = _best_process(imports, max(3, repeats))
+        # What hsv simulate imports before it flies (no SciPy: tests/test_startup_imports.py), and the floor.
+        for code in ("import hsv_casadi.cli.main, sims.scenarios", "import casadi, numpy"):
+            out["process"][f"python -c '{code}'"] = _best_process([sys.executable, "-c", code], max(3, repeats))
     if "python_reference" in out:
         ratios = {}
         for kind in ("wall", "cpu"):  # CPU time is the load-robust one on a shared machine
