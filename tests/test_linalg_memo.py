@@ -140,3 +140,12 @@ def test_an_unwritable_cache_still_computes(tmp_path, monkeypatch):
     a = np.array([[-1.0, 2.0], [0.0, -3.0]])
     assert _same_bits(linalg_memo.expm(a), scipy.linalg.expm(a))
     assert not os.path.isdir(blocker)
+
+
+def test_an_entry_keeps_the_layout_of_the_result(tmp_path):
+    x = np.asfortranarray(np.arange(12.0).reshape(3, 4) - 5.5)
+    for a in (x, np.ascontiguousarray(x)):
+        path = tmp_path / ("F" if a.flags.f_contiguous else "C")
+        linalg_memo._write(path, a)
+        back = linalg_memo._read(path)
+        assert _same_bits(back, a) and back.flags.writeable
