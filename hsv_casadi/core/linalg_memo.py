@@ -9,9 +9,9 @@ this machine returns, and no entry can go stale: another input, SciPy, NumPy, BL
 another key (a miss computes with SciPy and stores the result).
 
 The identity is: the wheel RECORDs of the installed ``scipy`` and ``numpy`` (a hash of every file
-they installed, their vendored OpenBLAS among them), the CPU model and feature flags (OpenBLAS and
-NumPy pick their kernels by them), glibc, and every ``OPENBLAS_*``, ``GOTO*``, ``OMP_*``, ``MKL_*``,
-``NPY_*`` and ``SCIPY_*`` environment variable.  Without a RECORD that vendors the BLAS (a conda or
+they installed, their vendored OpenBLAS among them), the CPU model and feature flags from
+``/proc/cpuinfo`` and NumPy (OpenBLAS and NumPy pick their kernels by them), glibc, and every
+``OPENBLAS_*``, ``GOTO*``, ``OMP_*``, ``MKL_*``, ``NPY_*`` and ``SCIPY_*`` environment variable.  Without a RECORD that vendors the BLAS (a conda or
 system SciPy, whose BLAS can be swapped underneath), without ``/proc/cpuinfo`` or without a cache
 folder, the memo is off and every call is SciPy's.
 
@@ -101,8 +101,10 @@ def library_identity() -> Optional[str]:
         blocks = Path("/proc/cpuinfo").read_text().split("\n\n")
     except OSError:
         return None
+    # The first CPU's whole entry (x86: vendor, family, model, flags; ARM: implementer, part, features)
+    # but for the fields that change while it runs (clock) or between boots (BogoMIPS).
     cpu = [line for line in blocks[0].splitlines()
-           if line.split(":")[0].strip() in ("vendor_id", "cpu family", "model", "model name", "stepping", "flags")]
+           if line.split(":")[0].strip().lower() not in ("cpu mhz", "bogomips")]
     try:
         from numpy._core._multiarray_umath import __cpu_features__  # noqa: PLC0415 - NumPy >= 2
     except ImportError:
