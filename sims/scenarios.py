@@ -384,7 +384,8 @@ def save_results(result: ScenarioResult, out_dir) -> dict:
     arrays["labels"] = np.array([s.label for s in result.schedules])
     # Uncompressed: the float histories deflate by a third only, and compressing took longer than the flight.
     np.savez(paths["histories"], **arrays)
-    header = "t_s," + ",".join(UNCERTAINTY_NAMES)
-    np.savetxt(paths["uncertainty"], np.column_stack([result.uncertainty_t, result.uncertainty]), delimiter=",",
-               header=header, comments="", fmt="%.10g")
+    table = np.column_stack([result.uncertainty_t, result.uncertainty])
+    row = ",".join(["%.10g"] * table.shape[1])  # np.savetxt's text, formatted in one pass (half its time)
+    paths["uncertainty"].write_text("\n".join(["t_s," + ",".join(UNCERTAINTY_NAMES),
+                                                *(row % tuple(r) for r in table.tolist())]) + "\n")
     return paths

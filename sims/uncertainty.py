@@ -22,12 +22,16 @@ sample.  Clipping at 3 sigma affects a fraction erfc(3 / sqrt 2) ~ 0.27 % of the
 """
 from __future__ import annotations
 
+import ctypes
 import itertools
 import math
 from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
+from hsv_casadi.core.codegen import CompilationError, library_by_key
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.linalg_memo import expm, solve_continuous_lyapunov  # SciPy's, memoized (start-up time)
 from hsv_casadi.core.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
@@ -158,11 +162,40 @@ def sample_uncertainty_batch(duration: float, dt: float, seeds, settings: Uncert
 
 
 def _first_order_recursion(a: float, x: np.ndarray) -> np.ndarray:
-    """y_k = x_k + a y_{k-1}, y_{-1} = 0, down axis 0 (all columns at once).
+    """y_k = x_k + a y_{k-1}, y_{-1} = 0, down axis 0 of a 2-D ``x`` (every column on its own).
+
+    Compiled (``templates/first_order_recursion.c``, 0.1 ms instead of ~27 ms for 8001 x 5 samples);
+    without a C compiler, the NumPy loop :func:`_first_order_recursion_numpy`.  Both give the same bits.
+    """
+    try:
+        fn = _compiled_recursion()
+    except CompilationError:
+        return _first_order_recursion_numpy(a, x)
+    x = np.ascontiguousarray(x, dtype=float)
+    y = np.empty_like(x)
+    fn(float(a), x.ctypes.data, x.shape[0], x.shape[1], y.ctypes.data)
+    return y
+
+
+_RECURSION_C = Path(__file__).with_name("templates") / "first_order_recursion.c"
+
+
+@lru_cache(maxsize=1)
+def _compiled_recursion():
+    source = _RECURSION_C.read_text()
+    lib = library_by_key("hsv_first_order_recursion", (source,), lambda: source,
+                         lambda path: ctypes.CDLL(str(path)))
+    fn = lib.hsv_first_order_recursion
+    fn.restype = None
+    fn.argtypes = [ctypes.c_double, ctypes.c_void_p, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_void_p]
+    return fn
+
+
+def _first_order_recursion_numpy(a: float, x: np.ndarray) -> np.ndarray:
+    """The recursion as a NumPy loop over time samples (every column at once): the definition.
 
     Bit for bit what ``scipy.signal.lfilter([1], [1, -a], x, axis=0)`` returns (checked by a test),
-    without importing ``scipy.signal`` (about 1 s of start-up, most of ``hsv simulate``'s).  One
-    NumPy operation per time sample, over every column: a batch of runs costs the same as one.
+    without importing ``scipy.signal`` (about 1 s of start-up, most of ``hsv simulate``'s).
     """
     y = np.empty_like(x)
     prev = np.zeros(x.shape[1:])

@@ -136,7 +136,21 @@ def test_first_order_recursion_is_lfilter_bit_for_bit():
     """The recursion that replaced scipy.signal.lfilter (start-up time) gives identical bits."""
     from scipy.signal import lfilter
 
-    from sims.uncertainty import _first_order_recursion
+    from sims.uncertainty import _first_order_recursion, _first_order_recursion_numpy
     x = np.random.default_rng(7).standard_normal((3001, 5))
     for a in (0.0, 0.5, 0.98019867330675525, 0.999999):
-        assert np.array_equal(_first_order_recursion(a, x), lfilter([1.0], [1.0, -a], x, axis=0))
+        reference = lfilter([1.0], [1.0, -a], x, axis=0)
+        assert np.array_equal(_first_order_recursion_numpy(a, x), reference)
+        assert np.array_equal(_first_order_recursion(a, x), reference)  # the compiled form
+        assert np.array_equal(_first_order_recursion(a, x[:, 1:4]), reference[:, 1:4])  # a strided view
+
+
+def test_first_order_recursion_falls_back_to_numpy_without_a_compiler(monkeypatch):
+    import sims.uncertainty as u
+    from hsv_casadi.core.codegen import CompilationError
+
+    def missing():
+        raise CompilationError("C compiler 'gcc' not found")
+    monkeypatch.setattr(u, "_compiled_recursion", missing)
+    x = np.random.default_rng(8).standard_normal((200, 3))
+    assert np.array_equal(u._first_order_recursion(0.9, x), u._first_order_recursion_numpy(0.9, x))

@@ -13,6 +13,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Optional
 
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from hsv_casadi.core.codegen import CodegenOptions, run_compiler
@@ -124,12 +125,12 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def _best_process(cmd, repeats: int) -> dict:
+def _best_process(cmd, repeats: int, env: Optional[dict] = None) -> dict:
     """Best wall time and best CPU time (user + system, load-robust) of running ``cmd``."""
     walls, cpus = [], []
     for _ in range(max(1, repeats)):
         c0, t0 = _children_cpu(), time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True)
+        subprocess.run(cmd, check=True, capture_output=True, env=env)
         walls.append(time.perf_counter() - t0)
         cpus.append(_children_cpu() - c0)
     return {"wall_time_s": min(walls), "cpu_time_s": min(cpus)}
@@ -195,12 +196,14 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     if callgrind:
         out["callgrind"] = callgrind_instructions()
     if python_reference_s > 0:
-        ref = time_python_loop(python_reference_s)
-        scale = scenario.duration / ref["simulated_s"]
-        out["python_reference"] = {**{k: v for k, v in ref.items() if k != "final_state"},
-                                   "scaled_800s_flight_wall_s": ref["wall_time_s"] * scale,
-                                   "scaled_800s_flight_cpu_s": ref["cpu_time_s"] * scale,
-                                   "issue_numpy_loop_s": ISSUE_NUMPY_LOOP_S}
+        # Two plain loops of the same operation list: on NumPy scalars (issue 11's "numpy loop") and on
+        # Python floats (the fastest plain Python; the stricter reference).
+        for key, on_numpy in (("numpy_reference", True), ("python_reference", False)):
+            ref = time_python_loop(python_reference_s, numpy=on_numpy)
+            scale = scenario.duration / ref["simulated_s"]
+            out[key] = {**{k: v for k, v in ref.items() if k != "final_state"},
+                        "scaled_800s_flight_wall_s": ref["wall_time_s"] * scale,
+                        "scaled_800s_flight_cpu_s": ref["cpu_time_s"] * scale, "issue_numpy_loop_s": ISSUE_NUMPY_LOOP_S}
     if campaign_runs > 0:
         from sims.campaign import CampaignSpec, run_campaign
         with tempfile.TemporaryDirectory() as tmp:
@@ -216,25 +219,33 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     if process:
         folder = str(Path(os.environ.get("TMPDIR", "/tmp")) / "hsv-bench-simulate")
         out["process"] = {}
+        # As this environment runs it, and with Python's bytecode cache on (a user's default; some sandboxes
+        # set PYTHONDONTWRITEBYTECODE, and every process then recompiles the project's modules).
+        bytecode = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
         for label, extra in (("hsv simulate --nominal --no-plots", ["--nominal"]), ("hsv simulate --no-plots", [])):
             cmd = [sys.executable, "-m", "hsv_casadi.cli", "simulate", *extra, "--no-plots", "--quiet", "--out", folder]
             subprocess.run(cmd, check=True, capture_output=True)  # warm the cache
             out["process"][label] = _best_process(cmd, max(3, repeats))
+            subprocess.run(cmd, check=True, capture_output=True, env=bytecode)  # writes the .pyc files
+            out["process"][label + " (bytecode cache on)"] = _best_process(cmd, max(3, repeats), env=bytecode)
         # What hsv simulate imports before it flies (no SciPy: tests/test_startup_imports.py), and the floor.
         for code in ("import hsv_casadi.cli.main, sims.scenarios", "import casadi, numpy"):
             out["process"][f"python -c '{code}'"] = _best_process([sys.executable, "-c", code], max(3, repeats))
-    if "python_reference" in out:
+    for key in ("numpy_reference", "python_reference"):
+        if key not in out:
+            continue
         ratios = {}
         for kind in ("wall", "cpu"):  # CPU time is the load-robust one on a shared machine
-            ref_s = out["python_reference"][f"scaled_800s_flight_{kind}_s"]
+            ref_s = out[key][f"scaled_800s_flight_{kind}_s"]
             ratios[f"in_process_nominal_flight_{kind}"] = ref_s / rows[0][f"{kind}_time_s"]
             if "process" in out:
-                ratios[f"whole_process_nominal_{kind}"] = ref_s / out["process"]["hsv simulate --nominal --no-plots"][
-                    f"{kind}_time_s"]
+                for label in ("hsv simulate --nominal --no-plots", "hsv simulate --nominal --no-plots (bytecode cache on)"):
+                    suffix = "_bytecode_cache" if "bytecode" in label else ""
+                    ratios[f"whole_process_nominal{suffix}_{kind}"] = ref_s / out["process"][label][f"{kind}_time_s"]
             if "campaign" in out:
-                # wall: 100 flights one after another against the campaign's wall time on its workers
+                # wall: the flights one after another against the campaign's wall time on its workers
                 ratios[f"campaign_vs_python_flights_{kind}"] = ref_s * campaign_runs / out["campaign"][f"{kind}_time_s"]
-        out["speedup_vs_python_reference"] = ratios
+        out[f"speedup_vs_{key}"] = ratios
     out["load_average_after"] = os.getloadavg()
     return out
 
@@ -256,11 +267,12 @@ def print_report(report: dict) -> None:
           f"logged step {ops['logged_step_instructions']}, lean step {ops['lean_step_instructions']}")
     if report.get("callgrind"):
         print(f"  machine instructions per step (callgrind): {report['callgrind']['instructions_per_step']:.0f}")
-    if "python_reference" in report:
-        r = report["python_reference"]
-        print(f"  plain-Python loop: {r['us_per_step']:.1f} us/step ({r['simulated_s']:g} s flown) -> "
-              f"{r['scaled_800s_flight_wall_s']:.1f} s wall, {r['scaled_800s_flight_cpu_s']:.1f} s CPU per 800-s "
-              f"flight (scaled linearly)")
+    for key, what in (("numpy_reference", "NumPy-scalar loop"), ("python_reference", "Python-float loop")):
+        if key in report:
+            r = report[key]
+            print(f"  {what}: {r['us_per_step']:.1f} us/step ({r['simulated_s']:g} s flown) -> "
+                  f"{r['scaled_800s_flight_wall_s']:.1f} s wall, {r['scaled_800s_flight_cpu_s']:.1f} s CPU per 800-s "
+                  f"flight (scaled linearly)")
     if "campaign" in report:
         c = report["campaign"]
         print(f"  campaign: {c['runs']} runs on {c['workers']} workers in {c['wall_time_s']:.1f} s "
@@ -268,8 +280,9 @@ def print_report(report: dict) -> None:
               f"{c['extrapolated_1000_runs_s'] / 60:.1f} min")
     for label, t in report.get("process", {}).items():
         print(f"  whole process, {label}: {t['wall_time_s']:.2f} s wall, {t['cpu_time_s']:.2f} s CPU")
-    for label, ratio in report.get("speedup_vs_python_reference", {}).items():
-        print(f"  speed-up vs the plain-Python loop, {label}: {ratio:.0f}x")
+    for key, what in (("numpy_reference", "NumPy-scalar loop"), ("python_reference", "Python-float loop")):
+        for label, ratio in report.get(f"speedup_vs_{key}", {}).items():
+            print(f"  speed-up vs the {what}, {label}: {ratio:.0f}x")
 
 
 def save_report(report: dict, path) -> Path:

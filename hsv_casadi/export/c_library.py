@@ -20,9 +20,11 @@ import dataclasses
 import math
 import re
 import string
-from importlib import metadata, resources
+from importlib import resources
 
 import casadi as ca
+
+import hsv_casadi
 
 from allocation.closed_form import closed_form_allocation_function
 from allocation.qp import exact_allocation_function
@@ -75,11 +77,7 @@ def render(name: str, values: dict) -> str:
 
 def tool_version() -> str:
     """Installed version of hsv-casadi (recorded in the manifest and the exported header)."""
-    try:
-        return metadata.version("hsv-casadi")
-    except metadata.PackageNotFoundError:
-        from . import __version__
-        return __version__
+    return hsv_casadi.__version__  # the package face knows the never-installed case
 
 
 def _c_array(values) -> str:
