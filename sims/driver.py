@@ -33,6 +33,7 @@ from .exogenous import EXOGENOUS_NAMES
 #: Library and C-file name (also what ``hsv: compiling ...`` names).
 LIBRARY_NAME = "hsv_closed_loop_chunk"
 TEMPLATE = Path(__file__).with_name("templates") / "flight_driver.c"
+PRELUDE = TEMPLATE.with_name("flight_prelude.c")
 _POINTER = ctypes.c_void_p
 
 
@@ -94,7 +95,7 @@ def flight_library(controller: Controller, substeps: int = 1) -> FlightLibrary:
         text = TEMPLATE.read_text()
         for k, v in fill.items():
             text = text.replace(f"@{k}@", str(v))
-        return generate_c(LIBRARY_NAME, [logged, lean]).source + text
+        return PRELUDE.read_text() + generate_c(LIBRARY_NAME, [logged, lean]).source + text
 
     lib = library_by_key(LIBRARY_NAME, flight_key(controller, substeps), source, lambda path: ctypes.CDLL(str(path)))
     sizes = (ctypes.c_longlong * 3)()
@@ -121,4 +122,4 @@ def flight_key(controller: Controller, substeps: int) -> tuple:
 @lru_cache(maxsize=1)
 def _package_sources() -> str:
     roots = [Path(m.__file__).parent for m in (hsv_casadi, allocation)] + [Path(__file__).parent]
-    return source_fingerprint(roots) + hashlib.sha256(TEMPLATE.read_bytes()).hexdigest()
+    return source_fingerprint(roots) + "".join(hashlib.sha256(f.read_bytes()).hexdigest() for f in (PRELUDE, TEMPLATE))
