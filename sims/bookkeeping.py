@@ -7,8 +7,9 @@ monitor; the chunk outputs only the first sample of each log interval.  Python t
 a chunk once: it reads the accumulated vector and the decimated samples.
 
 Layout of the accumulated vector ``Z``: ``[X (plant; controller) | STAT_NAMES]``; ``zero`` holds 0.0
-and makes the NaN/inf test of a whole vector one sum: ``sum(zero * v) == 0`` fails exactly when some
-entry is NaN or +-inf (a literal 0 would be simplified away).  A step *counts* when the run is still alive, the step lies before ``n_end`` (the last
+and makes the NaN/inf test of a whole vector one sum: ``zero * sum(v) == 0`` fails when some entry is
+NaN or +-inf, or when the sum of finite entries overflows (an entry beyond ~1e306: an exploding run);
+a literal 0 would be simplified away.  A step *counts* when the run is still alive, the step lies before ``n_end`` (the last
 chunk is padded) and its result is good; the statistics follow the rules the Python loop used
 (strictly greater maxima keep the first step reaching the peak, times are ``k * dt``).
 """
@@ -63,8 +64,8 @@ def plant_step_function(params, aero, dt: float, substeps: int = 1) -> ca.Functi
 def _all_finite(values, zero: ca.SX) -> ca.SX:
     total = 0
     for v in values:
-        total = total + zero * v
-    return total == 0  # false if any value is NaN or +-inf (0 * inf = NaN)
+        total = total + v
+    return zero * total == 0  # false if any value is NaN or +-inf (0 * inf = NaN), or the sum overflows
 
 
 def _all(flags) -> ca.SX:

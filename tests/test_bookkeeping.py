@@ -54,3 +54,22 @@ def test_divergence_stops_the_statistics_at_the_first_bad_step():
     for k, v in full.history.items():
         np.testing.assert_array_equal(stopped.history[k], v)
     assert math.isfinite(stopped.stats.max_V_err) and stopped.stats.max_V_err > 0
+
+
+@pytest.mark.parametrize("poison, dies", [(None, False), (math.nan, True), (math.inf, True), (1e308, True)])
+def test_a_step_dies_on_nan_inf_or_an_exploding_controller_state(poison, dies):
+    """The divergence monitor of one step: a NaN, an infinity or finite values beyond ~1e306 (their sum
+    overflows) in the controller state kill the run; an ordinary state does not."""
+    from sims.bookkeeping import STAT_NAMES, bookkeeping_step
+    point = trim(4590.28, 33528.0)
+    ctrl = build_controller()
+    X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
+    step = bookkeeping_step(ctrl, len(EXOGENOUS_NAMES), 1, full=False)
+    Z = np.zeros(step.size1_in(0))
+    Z[:X0.size] = X0
+    si = {n: X0.size + i for i, n in enumerate(STAT_NAMES)}
+    Z[si["alive"]], Z[si["n_end"]], Z[si["bad_step"]] = 1.0, 10.0, -1.0
+    if poison is not None:  # the last two controller states (the pitch loop's)
+        Z[X0.size - 2:X0.size] = poison
+    out = np.asarray(step(Z, np.r_[point.V, 0.0, 0.2, np.ones(5)])).ravel()
+    assert (out[si["alive"]] == 0.0) == dies and (out[si["bad_step"]] == 0.0) == dies

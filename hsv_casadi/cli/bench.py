@@ -221,7 +221,9 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
         out["process"] = {}
         # As this environment runs it, and with Python's bytecode cache on (a user's default; some sandboxes
         # set PYTHONDONTWRITEBYTECODE, and every process then recompiles the project's modules).
-        bytecode = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        # The .pyc files go to a folder of their own, not beside the sources.
+        bytecode = {**{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"},
+                    "PYTHONPYCACHEPREFIX": str(Path(folder).with_name("hsv-bench-pycache"))}
         for label, extra in (("hsv simulate --nominal --no-plots", ["--nominal"]), ("hsv simulate --no-plots", [])):
             cmd = [sys.executable, "-m", "hsv_casadi.cli", "simulate", *extra, "--no-plots", "--quiet", "--out", folder]
             subprocess.run(cmd, check=True, capture_output=True)  # warm the cache
