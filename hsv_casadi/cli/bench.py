@@ -199,7 +199,8 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
         # Two plain loops of the same operation list: on NumPy scalars (issue 11's "numpy loop") and on
         # Python floats (the fastest plain Python; the stricter reference).
         for key, on_numpy in (("numpy_reference", True), ("python_reference", False)):
-            ref = time_python_loop(python_reference_s, numpy=on_numpy)
+            ref = min((time_python_loop(python_reference_s, numpy=on_numpy) for _ in range(repeats)),
+                      key=lambda r: r["wall_time_s"])  # best of repeats, like every other figure here
             scale = scenario.duration / ref["simulated_s"]
             out[key] = {**{k: v for k, v in ref.items() if k != "final_state"},
                         "scaled_800s_flight_wall_s": ref["wall_time_s"] * scale,
