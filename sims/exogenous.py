@@ -44,7 +44,7 @@ class PiecewiseConstant:
         Each level is ``signal`` evaluated at a time inside its piece (the breakpoint itself opens
         the piece; -inf precedes them all), so it is the value the definition returns there.
         """
-        times = np.unique(np.asarray(step_times, dtype=float))  # sorted, distinct
+        times = np.array(sorted({float(t) for t in step_times}))  # sorted, distinct (np.unique imports numpy.ma: 20 ms)
         probe = np.concatenate(([-np.inf], times))
         return cls(times, np.asarray(signal(probe), dtype=float).copy())
 
