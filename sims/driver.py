@@ -61,8 +61,18 @@ class FlightLibrary:
         one row per interval (Z after it; the logged sample followed by its w).
         """
         intervals = ctypes.c_longlong(0)
-        for a in (Z, Z_hist, samples, *(() if W is None else (W,)), *(() if tables is None else (tables,))):
-            assert a.dtype == np.float64 and a.flags.c_contiguous  # the C side reads raw rows
+        rows = -(-n_steps // log_every)  # intervals this call runs at most
+        checks = [(Z, self.n_Z), (Z_hist, rows * self.n_Z), (samples, rows * (self.n_sample + self.n_w))]
+        if W is not None:
+            checks.append((W, n_steps * self.n_w))
+        for a, size in checks:  # the C side reads and writes raw rows: never hand it a short or strided buffer
+            if not (a.dtype == np.float64 and a.flags.c_contiguous and a.size >= size):
+                raise ValueError(f"driver buffer of shape {a.shape} ({a.dtype}) is not a C-contiguous float64 "
+                                 f"array of at least {size} values")
+        if W is None and tables is None:
+            raise ValueError("the driver needs the exogenous inputs W or their tables")
+        if log_every < 1 or n_steps < 0:
+            raise ValueError(f"log_every = {log_every} must be >= 1 and n_steps = {n_steps} >= 0")
         status = self.entry(Z.ctypes.data, k0, n_steps, log_every, None if W is None else W.ctypes.data,
                             None if tables is None else tables.ctypes.data, Z_hist.ctypes.data, samples.ctypes.data,
                             ctypes.byref(intervals))

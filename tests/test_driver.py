@@ -118,3 +118,17 @@ def test_the_driver_stops_after_the_interval_in_which_the_run_died(library):
     assert intervals == 13  # steps 1200..1299 hold the failure
     assert Z[stats["alive"]] == 0.0 and Z[stats["bad_step"]] == 1234 and Z[stats["k"]] == 1300
     assert np.array_equal(Z_hist[12], Z, equal_nan=True) and not np.any(Z_hist[13:])
+
+
+def test_the_driver_refuses_buffers_it_would_overrun(library):
+    """Short, strided or wrongly typed buffers never reach the C loop (it writes raw rows)."""
+    Z = np.zeros(library.n_Z)
+    W = np.zeros((100, library.n_w))
+    ok_hist, ok_samples = np.zeros((2, library.n_Z)), np.zeros((2, library.n_sample + library.n_w))
+    for args in ((Z[:-1], W, ok_hist, ok_samples), (Z, W[:50], ok_hist, ok_samples),
+                 (Z, W, ok_hist[:1], ok_samples), (Z, W, ok_hist, ok_samples[:, ::2]),
+                 (Z.astype(np.float32), W, ok_hist, ok_samples)):
+        with pytest.raises(ValueError, match="driver buffer"):
+            library.run(args[0], 0, 100, 50, args[1], None, args[2], args[3])
+    with pytest.raises(ValueError, match="W or their tables"):
+        library.run(Z, 0, 100, 50, None, None, ok_hist, ok_samples)
