@@ -9,14 +9,18 @@ Public API (SI units, radians):
 Trim lives in the sibling package :mod:`trim`.
 """
 import os as _os
+import sys as _sys
 
-# One BLAS thread unless the user chose otherwise (read once, when NumPy loads OpenBLAS): every matrix
-# here is small (at most tens of rows), and OpenBLAS's thread pool makes each small call cost
-# milliseconds on a 2-core machine (a 2x2 scipy expm: 5-8 ms pooled, 0.03 ms on one thread; the
-# controller design makes nine), while campaigns run their workers as processes already.
-# Results do not change (histories byte-identical either way).
-for _name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    _os.environ.setdefault(_name, "1")
+# One BLAS thread unless the user chose otherwise: every matrix here is small (at most tens of rows),
+# and OpenBLAS's thread pool makes each small call cost milliseconds on a 2-core machine (a 2x2 scipy
+# expm: 5-8 ms pooled, 0.03 ms on one thread; the controller design makes nine), while campaigns run
+# their workers as processes already.  Results do not change (histories byte-identical either way).
+# OpenBLAS reads the variable once, when NumPy loads it: if NumPy is already imported the setting
+# could not take effect, so it is left alone (the variable then says what runs).  Child processes
+# inherit it (campaign workers rely on that).
+if "numpy" not in _sys.modules:
+    for _name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        _os.environ.setdefault(_name, "1")
 
 from .core.errors import HsvError, InputRangeError, TrimInfeasibleError
 from .core.linearize import LinearModel, Mode, linearize, linearize_trim, modal_analysis

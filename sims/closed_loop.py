@@ -196,11 +196,20 @@ def _compiled_call(controller: Controller, substeps: int, exogenous, evaluate, n
     out = np.zeros((n_int, lib.n_sample + lib.n_w))
 
     def call(Z, start, m):
-        W = None if tables is not None else np.ascontiguousarray(evaluate(start, start + m).T, dtype=float)
+        W = None if tables is not None else np.ascontiguousarray(_inputs(evaluate, start, m, lib.n_w).T)
         lib.run(Z, start, m, log_every, W, tables, Z_hist, out)
         return Z_hist, out[:, :lib.n_sample], out[:, lib.n_sample:]
 
     return call
+
+
+def _inputs(evaluate, start: int, m: int, n_w: int) -> np.ndarray:
+    """``evaluate(start, start + m)`` as floats, checked to have the shape (n_w, m) the loop reads."""
+    W = np.asarray(evaluate(start, start + m), dtype=float)
+    if W.shape != (n_w, m):
+        raise ValueError(f"exogenous({start}, {start + m}) returned shape {W.shape}; expected ({n_w}, {m}): "
+                         f"one row per input {EXOGENOUS_NAMES}, one column per step")
+    return W
 
 
 def _vm_call(controller: Controller, substeps: int, evaluate, n_int: int, log_every: int):
@@ -217,7 +226,7 @@ def _vm_call(controller: Controller, substeps: int, evaluate, n_int: int, log_ev
         buf.set_res(i, memoryview(a))
 
     def call(Z, start, m, buf=buf):  # buf must outlive every run(): it holds the evaluation's memory
-        W = evaluate(start, start + m)
+        W = _inputs(evaluate, start, m, F.size1_in(1))
         W_buf[:m] = W.T
         W_buf[m:] = W[:, -1]  # padding of the last call: run, but not counted (k >= n_end)
         Z_in[:] = Z

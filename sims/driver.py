@@ -95,19 +95,8 @@ def flight_library(controller: Controller, substeps: int = 1) -> FlightLibrary:
     n_Z = NX + controller.n_state + len(STAT_NAMES)
     n_sample = NX + len(OUTPUT_NAMES)
 
-    def source() -> str:
-        logged = bookkeeping_step(controller, n_w, substeps, full=True)
-        lean = bookkeeping_step(controller, n_w, substeps, full=False)
-        fill = {"LOGGED": logged.name(), "LEAN": lean.name(), "NZ": n_Z, "NSAMPLE": n_sample, "NW": n_w,
-                "NP": n_w - 3, "NP_LAST": n_w - 4, "ALIVE": NX + controller.n_state + STAT_NAMES.index("alive"),
-                **{f"SZ_{k.upper()}": max(getattr(f, f"sz_{k}")() for f in (logged, lean))
-                   for k in ("arg", "res", "iw", "w")}}
-        text = TEMPLATE.read_text()
-        for k, v in fill.items():
-            text = text.replace(f"@{k}@", str(v))
-        return PRELUDE.read_text() + generate_c(LIBRARY_NAME, [logged, lean]).source + text
-
-    lib = library_by_key(LIBRARY_NAME, flight_key(controller, substeps), source, lambda path: ctypes.CDLL(str(path)))
+    lib = library_by_key(LIBRARY_NAME, flight_key(controller, substeps), lambda: flight_source(controller, substeps),
+                         lambda path: ctypes.CDLL(str(path)))
     sizes = (ctypes.c_longlong * 3)()
     lib.hsv_flight_sizes(sizes)
     if tuple(sizes) != (n_Z, n_sample, n_w):  # a library of another layout under this key: never run it
@@ -120,6 +109,21 @@ def flight_library(controller: Controller, substeps: int = 1) -> FlightLibrary:
     inputs_entry.restype = None
     inputs_entry.argtypes = [_POINTER, ctypes.c_longlong, ctypes.c_longlong, _POINTER]
     return FlightLibrary(n_Z, n_sample, n_w, entry, inputs_entry, lib._name)
+
+
+def flight_source(controller: Controller, substeps: int = 1) -> str:
+    """The C of the compiled flight: prelude, the CasADi-generated logged and lean steps, the driver."""
+    n_w = len(EXOGENOUS_NAMES)
+    logged = bookkeeping_step(controller, n_w, substeps, full=True)
+    lean = bookkeeping_step(controller, n_w, substeps, full=False)
+    fill = {"LOGGED": logged.name(), "LEAN": lean.name(), "NZ": NX + controller.n_state + len(STAT_NAMES),
+            "NSAMPLE": NX + len(OUTPUT_NAMES), "NW": n_w, "NP": n_w - 3, "NP_LAST": n_w - 4,
+            "ALIVE": NX + controller.n_state + STAT_NAMES.index("alive"),
+            **{f"SZ_{k.upper()}": max(getattr(f, f"sz_{k}")() for f in (logged, lean)) for k in ("arg", "res", "iw", "w")}}
+    text = TEMPLATE.read_text()
+    for k, v in fill.items():
+        text = text.replace(f"@{k}@", str(v))
+    return PRELUDE.read_text() + generate_c(LIBRARY_NAME, [logged, lean]).source + text
 
 
 def flight_key(controller: Controller, substeps: int) -> tuple:

@@ -23,7 +23,7 @@ import numpy as np
 
 from hsv_casadi.control.baseline import build_baseline
 from hsv_casadi.control.controller import ControllerSettings, build_controller
-from hsv_casadi.control.references import ReferenceScenario, command_steps, time_grid
+from hsv_casadi.control.references import ReferenceScenario, command_steps, step_sum, time_grid
 from hsv_casadi.control.scheduled import ScheduleSettings, build_scheduled_controller
 from hsv_casadi.core.options import BACKENDS, CONTROLLERS, STARTS, BackendKind, ControllerKind, StartKind, check_choice
 from hsv_casadi.core.errors import InputRangeError
@@ -56,10 +56,7 @@ class KappaSchedule:
 
     def value(self, t) -> np.ndarray:
         """Commanded kappa at times ``t`` (s), vectorized."""
-        t = np.asarray(t, dtype=float)
-        if not self.step_times:
-            return np.full(t.shape, float(self.initial))
-        return self.initial + (t[..., None] >= np.asarray(self.step_times)) @ np.asarray(self.step_sizes, float)
+        return step_sum(t, self.initial, self.step_times, self.step_sizes)
 
     @property
     def label(self) -> str:

@@ -79,12 +79,14 @@ def test_flight_key_follows_settings_vehicle_and_substeps():
         assert changed != key
 
 
-def test_flight_key_follows_the_driver_template(tmp_path, monkeypatch):
-    """The C driver is not a .py file: its bytes are in the key all the same."""
+@pytest.mark.parametrize("which", ["TEMPLATE", "PRELUDE"])
+def test_flight_key_follows_the_driver_template_and_prelude(which, tmp_path, monkeypatch):
+    """The C driver and its prelude are not .py files: their bytes are in the key all the same."""
     key = flight_key(build_controller(), 1)
-    edited = tmp_path / "flight_driver.c"
-    edited.write_text(driver.TEMPLATE.read_text() + "/* edited */\n")
-    monkeypatch.setattr(driver, "TEMPLATE", edited)
+    original = getattr(driver, which)
+    edited = tmp_path / original.name
+    edited.write_text(original.read_text() + "/* edited */\n")
+    monkeypatch.setattr(driver, which, edited)
     driver._package_sources.cache_clear()
     try:
         assert flight_key(build_controller(), 1) != key

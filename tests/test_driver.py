@@ -12,7 +12,7 @@ import pytest
 
 from hsv_casadi.control.controller import build_controller
 from hsv_casadi.control.references import ReferenceScenario
-from sims import SCENARIOS, SimulationOptions
+from sims import SCENARIOS, SimulationOptions, simulate_scenario
 from sims.closed_loop import run_closed_loop
 from sims.bookkeeping import STAT_NAMES
 from sims.driver import flight_library
@@ -71,6 +71,28 @@ def test_unsorted_repeated_and_early_steps_and_inputs_past_the_last_sample(libra
     expected, got = inputs.evaluate(0, 3000), library.inputs(inputs.tables(), 0, 3000)
     assert np.array_equal(got, expected)
     assert got[0, 0] == ref.V0 + 10.0 and got[0, 1] == ref.V0 + 7.0 and got[2, 500] == pytest.approx(0.8, abs=1e-15)
+
+
+def test_many_steps_and_non_finite_samples():
+    """Twelve command steps (a matrix product of the step sums would round by chunk length) and samples
+    holding +-inf (np.interp's NaN fallback branch), evaluated in pieces of several lengths."""
+    rng = np.random.default_rng(12)
+    times = tuple(np.sort(rng.uniform(0.0, 2.5, 12)).round(3))
+    ref = ReferenceScenario(V_step_times=times, V_step_sizes=tuple(rng.normal(0, 50, 12)),
+                            gamma_step_times=times, gamma_step_sizes=tuple(rng.normal(0, 0.01, 12)))
+    kappa_sizes = np.diff(np.r_[0.5, rng.uniform(0.1, 0.9, 12)])
+    schedule = KappaSchedule(0.5, times, tuple(kappa_sizes))
+    scenario = Scenario("t", "t", (schedule,), reference=ref, duration=3.0)
+    t_u = np.arange(31) * 0.1
+    p_u = 1.0 + 0.1 * rng.standard_normal((31, 5))
+    p_u[4, 0], p_u[9, 1], p_u[9, 2] = np.inf, -np.inf, np.inf
+    inputs = run_inputs(scenario, schedule, DT, t_u, p_u)
+    lib = flight_library(build_controller(), 1)
+    got = lib.inputs(inputs.tables(), 0, 3000)
+    for size in (3000, 7, 1, 333):
+        expected = np.hstack([inputs.evaluate(a, min(a + size, 3000)) for a in range(0, 3000, size)])
+        assert np.array_equal(got, expected, equal_nan=True), size
+    assert np.isinf(got[3, 400]) and np.isnan(got[3, 401]) == np.isnan(expected[3, 401])
 
 
 def test_tables_and_explicit_inputs_fly_the_same_run():
@@ -132,3 +154,36 @@ def test_the_driver_refuses_buffers_it_would_overrun(library):
             library.run(args[0], 0, 100, 50, args[1], None, args[2], args[3])
     with pytest.raises(ValueError, match="W or their tables"):
         library.run(Z, 0, 100, 50, None, None, ok_hist, ok_samples)
+
+
+def test_the_flight_source_compiles_strictly():
+    """No implicit declarations (an error on GCC >= 14 and Clang >= 16) and no warnings at -Wall."""
+    import subprocess
+    from sims.driver import flight_source
+    res = subprocess.run(["gcc", "-fsyntax-only", "-std=c99", "-Wall", "-Werror", "-Werror=implicit-function-declaration",
+                          "-x", "c", "-"], input=flight_source(build_controller()), capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[:2000]
+
+
+def test_a_callable_of_the_wrong_shape_is_refused_before_the_loop_reads_it():
+    point = trim(4590.28, 33528.0)
+    ctrl = build_controller()
+    X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
+    for backend in ("compiled", "vm"):
+        with pytest.raises(ValueError, match=r"returned shape \(8, 1\); expected \(8, 1000\)"):
+            run_closed_loop(ctrl, X0, lambda a, b: np.ones((8, 1)), 1000, chunk=1000, backend=backend)
+
+
+def test_the_divergence_message_replays_from_the_failing_intervals_start():
+    """A baseline run from its own trim at corner 20 leaves the alpha envelope at step 68693, mid-chunk: the
+    message names alpha and its value whatever the chunking (a replay from a wrong state would not)."""
+    scenario = dataclasses.replace(SCENARIOS["paper-case2"], duration=70.0)
+    messages = set()
+    for chunk in (5000, 7000, 100_000):
+        options = SimulationOptions(controller_kind="baseline", uncertainty_corner=20, start="uncertain-trim",
+                                    chunk=chunk)
+        run = simulate_scenario(scenario, options, progress=False).runs[0]
+        assert run.diverged_at_s == pytest.approx(68.693) and run.steps == 68692
+        messages.add(run.diverged)
+    (message,) = messages
+    assert message.startswith("simulation stopped at t = 68.6930 s (step 68693): alpha = 0.60094 ")

@@ -151,13 +151,26 @@ def command_steps(t, scenario: ReferenceScenario = ReferenceScenario()):
     if np.isnan(t).any():
         raise InputRangeError("t has NaN entries; valid range [0, inf) s")
 
-    def steps(v0, times, sizes):
-        if not times:
-            return np.full(t.shape, v0)
-        return v0 + (t[..., None] >= np.asarray(times)) @ np.asarray(sizes)
+    return (step_sum(t, scenario.V0, scenario.V_step_times, scenario.V_step_sizes),
+            step_sum(t, scenario.gamma0, scenario.gamma_step_times, scenario.gamma_step_sizes))
 
-    return (steps(scenario.V0, scenario.V_step_times, scenario.V_step_sizes),
-            steps(scenario.gamma0, scenario.gamma_step_times, scenario.gamma_step_sizes))
+
+def step_sum(t, initial: float, times, sizes) -> np.ndarray:
+    """``initial`` plus ``sizes[i]`` from ``times[i]`` on (``t >= times[i]``), at every ``t`` (vectorized).
+
+    The active steps are added one by one in their given order, then to ``initial``: each value
+    depends on its own ``t`` only.  (A matrix product ``(t >= T) @ sizes`` sums in an order that
+    BLAS picks by the array's length, so with five or more steps the same ``t`` could round
+    differently in different chunks.)  For the paper's scenarios the two agree bit for bit
+    (checked at every step of the 800-s flights when this replaced the product).
+    """
+    t = np.asarray(t, dtype=float)
+    if not times:
+        return np.full(t.shape, float(initial))
+    active = np.zeros(t.shape)
+    for when, size in zip(times, sizes):
+        active = active + np.where(t >= when, float(size), 0.0)
+    return float(initial) + active
 
 
 def time_grid(duration: float, dt: float) -> np.ndarray:

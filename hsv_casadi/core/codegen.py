@@ -70,7 +70,8 @@ class CodegenOptions:
     """How generated C is compiled (in the spirit of acados' code-generation options)."""
 
     compiler: str = field(default_factory=lambda: os.environ.get("CC", "gcc"))
-    flags: tuple = ("-O3", "-fno-semantic-interposition", "-fPIC", "-shared")
+    # -ffp-contract=off: no fused multiply-add, whatever the target (the C must round like the VM and NumPy).
+    flags: tuple = ("-O3", "-ffp-contract=off", "-fno-semantic-interposition", "-fPIC", "-shared")
     cache_dir: Optional[str] = None  # None: default_cache_dir() at call time
     verbose: bool = True  # say on stderr what is compiled
 
