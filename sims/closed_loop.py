@@ -16,7 +16,7 @@ import time
 import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Callable, Optional
+from typing import Callable, Optional, Union
 
 import casadi as ca
 import numpy as np
@@ -108,7 +108,8 @@ class RunResult:
     diverged_at_s: Optional[float] = None  # simulated time of the first bad step, s (None: no divergence)
 
 
-def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous, n_steps: int, *, chunk: int = 5000,
+def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Union[RunInputs, Callable[[int, int], np.ndarray]],
+                    n_steps: int, *, chunk: int = 5000,
                     log_every: int = 50, substeps: int = 1, backend: str = "compiled", on_divergence: str = "raise",
                     progress: Optional[Callable[[int, int], None]] = None) -> RunResult:
     """Run ``n_steps`` closed-loop steps from ``X0``.
