@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from typing import Optional, Sequence
 
@@ -490,3 +491,32 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     return run_guarded(lambda: parser.parse_args(argv), debug="--debug" in argv)
+
+
+def entry() -> None:
+    """The ``hsv`` script and ``python -m hsv_casadi``: :func:`main`, then exit with its code.
+
+    The interpreter's finalization (freeing every module's objects, CasADi's graphs among them)
+    takes 60-90 ms of a 0.5-s ``hsv simulate``.  When the command has returned and nothing is left
+    that finalization would serve - no thread but this one, no ``atexit`` handler (``weakref.finalize``,
+    ``multiprocessing``, ``logging`` and thread pools all register one), every file closed by the
+    command - the process ends with ``os._exit`` after flushing stdout and stderr; otherwise it
+    exits normally.  :func:`main` itself always returns (for tests and callers).
+    """
+    code = main()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):  # a closed pipe or stream: nothing more can be said on it
+        pass
+    if _nothing_left_to_finalize():
+        os._exit(code)
+    sys.exit(code)
+
+
+def _nothing_left_to_finalize() -> bool:
+    import atexit  # noqa: PLC0415 - the exit path only
+    import threading  # noqa: PLC0415
+    count = getattr(atexit, "_ncallbacks", None)  # CPython; elsewhere always exit normally
+    return (count is not None and count() == 0 and threading.active_count() == 1
+            and not getattr(threading, "_threading_atexits", ()))
