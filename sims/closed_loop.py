@@ -147,11 +147,7 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Union[Run
     evaluate = exogenous.evaluate if isinstance(exogenous, RunInputs) else exogenous
     nX = NX + controller.n_state
     si = {n: nX + i for i, n in enumerate(STAT_NAMES)}
-    Z = np.zeros(nX + len(STAT_NAMES))
-    Z[:nX] = np.asarray(X0, dtype=float)
-    Z[si["alive"]], Z[si["n_end"]], Z[si["bad_step"]] = 1.0, float(n_steps), -1.0
-    for n in CONTROL_NAMES:
-        Z[si[f"min_{n}"]], Z[si[f"max_{n}"]] = math.inf, -math.inf
+    Z = initial_accumulator(controller, X0, n_steps)
     call = (_compiled_call(controller, substeps, exogenous, evaluate, n_int, log_every) if backend == "compiled"
             else _vm_call(controller, substeps, evaluate, n_int, log_every))
     kept_samples, kept_w = [], []
@@ -187,6 +183,18 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Union[Run
             break
     wall = time.perf_counter() - t_start
     return _result(Z, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, diverged, diverged_at_s)
+
+
+def initial_accumulator(controller: Controller, X0: np.ndarray, n_steps: int) -> np.ndarray:
+    """``Z`` at step 0 (:mod:`sims.bookkeeping`): ``X0``, the run alive, ``n_steps`` to count, empty statistics."""
+    nX = NX + controller.n_state
+    si = {n: nX + i for i, n in enumerate(STAT_NAMES)}
+    Z = np.zeros(nX + len(STAT_NAMES))
+    Z[:nX] = np.asarray(X0, dtype=float)
+    Z[si["alive"]], Z[si["n_end"]], Z[si["bad_step"]] = 1.0, float(n_steps), -1.0
+    for n in CONTROL_NAMES:
+        Z[si[f"min_{n}"]], Z[si[f"max_{n}"]] = math.inf, -math.inf
+    return Z
 
 
 def _compiled_call(controller: Controller, substeps: int, exogenous, evaluate, n_int: int, log_every: int):

@@ -15,13 +15,17 @@ import time
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
+
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from hsv_casadi.core.codegen import CodegenOptions, run_compiler
 from sims.bookkeeping import bookkeeping_step
-from sims.closed_loop import EXOGENOUS_NAMES, closed_loop_function, plant_step_function
+from sims.closed_loop import EXOGENOUS_NAMES, closed_loop_function, initial_accumulator, plant_step_function
+from sims.driver import flight_library
+from trim import trim
 
 from .python_reference import time_python_loop
-from sims.scenarios import SCENARIOS, SimulationOptions, simulate_scenario
+from sims.scenarios import SCENARIOS, SimulationOptions, run_inputs, simulate_scenario, uncertainty_realization
 
 
 def machine() -> dict:
@@ -86,12 +90,6 @@ def callgrind_instructions(steps: int = 5000) -> dict:
     """
     if shutil.which("valgrind") is None:
         return {}
-    import numpy as np  # noqa: PLC0415 - bench only
-    from sims.bookkeeping import STAT_NAMES  # noqa: PLC0415
-    from sims.driver import flight_library  # noqa: PLC0415
-    from sims.scenarios import run_inputs, uncertainty_realization  # noqa: PLC0415
-    from trim import trim  # noqa: PLC0415
-
     ctrl = build_controller()
     point = trim(4590.28, 33528.0)
     X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
@@ -99,10 +97,7 @@ def callgrind_instructions(steps: int = 5000) -> dict:
     t_u, p_u = uncertainty_realization(scenario.duration, SimulationOptions(nominal=True))
     tables = run_inputs(scenario, scenario.runs[0], ctrl.settings.dt, t_u, p_u).tables()
     lib = flight_library(ctrl, 1)
-    Z = np.zeros(lib.n_Z)
-    Z[:X0.size] = X0
-    si = {n: X0.size + i for i, n in enumerate(STAT_NAMES)}
-    Z[si["alive"]], Z[si["n_end"]], Z[si["bad_step"]] = 1.0, 1e9, -1.0
+    Z = initial_accumulator(ctrl, X0, steps)
     with tempfile.TemporaryDirectory() as tmp:
         Z.tofile(f"{tmp}/Z")
         tables.tofile(f"{tmp}/tables")

@@ -228,35 +228,49 @@ def assemble(fe: FrontEnd, layout: "Layout", nxt: dict, act: dict, beta_c_raw, t
                        ["c", "x", "V_c", "gamma_c", "kappa_c"], ["c_next", "u", "aux"])
 
 
-@lru_cache(maxsize=16)
-def _build_controller(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients) -> Controller:
-    dt = settings.dt
-    loops = {lp.name: loop_step(lp, dt, settings.norm) for lp in (settings.velocity, settings.flight_path, settings.pitch)}
-    fe, layout = front_end(dt, [(name, ls.step.size1_in(0)) for name, ls in loops.items()], settings.allocator)
+def adapt_and_assemble(fe: FrontEnd, layout: "Layout", loops: dict, act: dict, beta_c_raw, theta_c, delta_M_c,
+                       r_gamma, settings: ControllerSettings, params: VehicleParams, name: str) -> tuple:
+    """The three L1 loops' adaptation steps and the step Function; ``(step, flat layout)``.
+
+    Shared by the paper's controller and ``l1-scheduled``, which differ only in the flight-path
+    reference ``r_gamma`` (``gamma_r``, or with the feedforward) and in the loops' commands.
+    ``flat`` holds the controller's slices plus every loop's own as ``"pitch.omega"`` etc.
+    """
     s, x = fe.parts, fe.x
     V, alpha, gamma, q = x[0], x[2], x[3], x[4]
-    beta_c_raw = loops["velocity"].command(s["velocity"])
-    theta_c = loops["flight_path"].command(s["flight_path"])
-    delta_M_c = loops["pitch"].command(s["pitch"])
-    act = actuate(fe, beta_c_raw, delta_M_c, settings, params, aero)
     v_ref = 0.0 if settings.velocity_reference == "error" else fe.V_r  # eq. (32), see docs/FIDELITY.md
     applied = settings.adaptation_input == "applied"
     nxt = {}
     nxt["velocity"], _ = loops["velocity"].step(s["velocity"], V - fe.V_r, v_ref,
                                                 act["beta_c"] if applied else beta_c_raw)
-    nxt["flight_path"], _ = loops["flight_path"].step(s["flight_path"], gamma, fe.gamma_r, theta_c)
+    nxt["flight_path"], _ = loops["flight_path"].step(s["flight_path"], gamma, r_gamma, theta_c)
     nxt["pitch"], _ = loops["pitch"].step(s["pitch"], ca.vertcat(alpha + gamma, q), theta_c,
                                           act["allocated"] / params.pitch_inertia if applied else delta_M_c)
     estimates = []
-    for name in ("pitch", "flight_path", "velocity"):
-        sl = loops[name].layout
-        estimates += [nxt[name][sl[k]] for k in ("omega", "chi", "sigma")]
-    step = assemble(fe, layout, nxt, act, beta_c_raw, theta_c, delta_M_c, estimates, "l1_controller_step")
+    for loop in ("pitch", "flight_path", "velocity"):
+        sl = loops[loop].layout
+        estimates += [nxt[loop][sl[k]] for k in ("omega", "chi", "sigma")]
+    step = assemble(fe, layout, nxt, act, beta_c_raw, theta_c, delta_M_c, estimates, name)
     flat = dict(layout.slices)
-    for name, ls in loops.items():  # also expose "pitch.omega" etc. as absolute slices
-        base = layout.slices[name].start
+    for loop, ls in loops.items():
+        base = layout.slices[loop].start
         for k, sl in ls.layout.items():
-            flat[f"{name}.{k}"] = slice(base + sl.start, base + sl.stop)
+            flat[f"{loop}.{k}"] = slice(base + sl.start, base + sl.stop)
+    return step, flat
+
+
+@lru_cache(maxsize=16)
+def _build_controller(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients) -> Controller:
+    dt = settings.dt
+    loops = {lp.name: loop_step(lp, dt, settings.norm) for lp in (settings.velocity, settings.flight_path, settings.pitch)}
+    fe, layout = front_end(dt, [(name, ls.step.size1_in(0)) for name, ls in loops.items()], settings.allocator)
+    s = fe.parts
+    beta_c_raw = loops["velocity"].command(s["velocity"])
+    theta_c = loops["flight_path"].command(s["flight_path"])
+    delta_M_c = loops["pitch"].command(s["pitch"])
+    act = actuate(fe, beta_c_raw, delta_M_c, settings, params, aero)
+    step, flat = adapt_and_assemble(fe, layout, loops, act, beta_c_raw, theta_c, delta_M_c, fe.gamma_r, settings,
+                                    params, "l1_controller_step")
     ctrl = Controller(settings, params, aero, step, flat, loops)
     object.__setattr__(ctrl, "init", _l1_init_function(ctrl))
     return ctrl

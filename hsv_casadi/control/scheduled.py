@@ -37,7 +37,7 @@ from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.params import sourced as _f
 from trim import trim
 
-from .controller import Controller, ControllerSettings, _l1_init_function, actuate, assemble, front_end
+from .controller import Controller, ControllerSettings, _l1_init_function, actuate, adapt_and_assemble, front_end
 from .design import D_gamma
 from .loop import loop_step
 
@@ -183,7 +183,7 @@ def _build_scheduled(settings: ControllerSettings, params: VehicleParams, aero: 
              "pitch": loop_step(settings.pitch, dt, settings.norm)}
     fe, layout = front_end(dt, [(name, ls.step.size1_in(0)) for name, ls in loops.items()], settings.allocator)
     s, x = fe.parts, fe.x
-    V, h, alpha, gamma, q = x[0], x[1], x[2], x[3], x[4]
+    V, h = x[0], x[1]
     qbar = dynamic_pressure(V, h, params)  # the allocation's measured q_bar (nominal density model)
     k_scale = (sched.gain_scale(V, qbar) if schedule.gain_schedule else 1.0) * schedule.gain_factor
     A_m_gamma = settings.flight_path.A_m[0][0]
@@ -192,24 +192,8 @@ def _build_scheduled(settings: ControllerSettings, params: VehicleParams, aero: 
     theta_c = loops["flight_path"].command(s["flight_path"], k_scale)
     delta_M_c = loops["pitch"].command(s["pitch"])
     act = actuate(fe, beta_c_raw, delta_M_c, settings, params, aero)
-    v_ref = 0.0 if settings.velocity_reference == "error" else fe.V_r
-    applied = settings.adaptation_input == "applied"
-    nxt = {}
-    nxt["velocity"], _ = loops["velocity"].step(s["velocity"], V - fe.V_r, v_ref,
-                                                act["beta_c"] if applied else beta_c_raw)
-    nxt["flight_path"], _ = loops["flight_path"].step(s["flight_path"], gamma, r_gamma, theta_c)
-    nxt["pitch"], _ = loops["pitch"].step(s["pitch"], ca.vertcat(alpha + gamma, q), theta_c,
-                                          act["allocated"] / params.pitch_inertia if applied else delta_M_c)
-    estimates = []
-    for name in ("pitch", "flight_path", "velocity"):
-        sl = loops[name].layout
-        estimates += [nxt[name][sl[k]] for k in ("omega", "chi", "sigma")]
-    step = assemble(fe, layout, nxt, act, beta_c_raw, theta_c, delta_M_c, estimates, "l1_scheduled_controller_step")
-    flat = dict(layout.slices)
-    for name, ls in loops.items():
-        base = layout.slices[name].start
-        for k, sl in ls.layout.items():
-            flat[f"{name}.{k}"] = slice(base + sl.start, base + sl.stop)
+    step, flat = adapt_and_assemble(fe, layout, loops, act, beta_c_raw, theta_c, delta_M_c, r_gamma, settings, params,
+                                    "l1_scheduled_controller_step")
     ctrl = Controller(settings, params, aero, step, flat, loops, kind="l1-scheduled")
     object.__setattr__(ctrl, "init", _scheduled_init(ctrl, sched, schedule))
     object.__setattr__(ctrl, "schedule", sched)
