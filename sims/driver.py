@@ -23,7 +23,7 @@ import numpy as np
 import allocation
 import hsv_casadi
 from hsv_casadi.control.controller import Controller
-from hsv_casadi.core.codegen import generate_c, library_by_key, source_fingerprint
+from hsv_casadi.core.codegen import generate_c, library_by_key, package_fingerprint
 from hsv_casadi.core.errors import HsvError
 from hsv_casadi.core.model import NX
 
@@ -136,4 +136,4 @@ def flight_key(controller: Controller, substeps: int) -> tuple:
 @lru_cache(maxsize=1)
 def _package_sources() -> str:
     roots = [Path(m.__file__).parent for m in (hsv_casadi, allocation)] + [Path(__file__).parent]
-    return source_fingerprint(roots) + "".join(hashlib.sha256(f.read_bytes()).hexdigest() for f in (PRELUDE, TEMPLATE))
+    return package_fingerprint(roots) + "".join(hashlib.sha256(f.read_bytes()).hexdigest() for f in (PRELUDE, TEMPLATE))

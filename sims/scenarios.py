@@ -17,23 +17,24 @@ import math
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
-from hsv_casadi.control.baseline import build_baseline
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from hsv_casadi.control.references import ReferenceScenario, command_steps, step_sum, time_grid
-from hsv_casadi.control.scheduled import ScheduleSettings, build_scheduled_controller
 from hsv_casadi.core.options import BACKENDS, CONTROLLERS, STARTS, BackendKind, ControllerKind, StartKind, check_choice
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
 from hsv_casadi.core.progress import text_progress
-from trim import trim
+from trim import memoized_trim, trim
 
 from .closed_loop import RunResult, run_closed_loop
 from .exogenous import RunInputs
 from .uncertainty import UncertaintySettings, corners, sample_uncertainty, sample_uncertainty_batch
+
+if TYPE_CHECKING:  # imported by controller_for when a run uses it
+    from hsv_casadi.control.scheduled import ScheduleSettings
 
 
 @dataclass(frozen=True)
@@ -165,9 +166,12 @@ def controller_for(point, options: SimulationOptions):
     options : SimulationOptions
         ``controller_kind``, controller settings and vehicle.
     """
+    # The other controllers' modules are imported only when a run uses them (start-up time).
     if options.controller_kind == "baseline":
+        from hsv_casadi.control.baseline import build_baseline  # noqa: PLC0415
         return build_baseline(point.x, point.u, options.controller, params=options.params, aero=options.aero)
     if options.controller_kind == "l1-scheduled":
+        from hsv_casadi.control.scheduled import ScheduleSettings, build_scheduled_controller  # noqa: PLC0415
         return build_scheduled_controller(options.controller, options.params, options.aero,
                                           options.schedule or ScheduleSettings())
     return build_controller(options.controller, options.params, options.aero)
@@ -247,8 +251,10 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
     # uncertain-trim: the plant is trimmed at its own t = 0 multipliers (a cruising vehicle is trimmed).
     p_start = p_u[0] if options.start == "uncertain-trim" else None
     for i, schedule in enumerate(scenario.runs):
-        point = trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, uncertainty=p_start,
-                     params=options.params, aero=options.aero)
+        point = (memoized_trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, params=options.params,
+                               aero=options.aero) if p_start is None else
+                 trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, uncertainty=p_start,
+                      params=options.params, aero=options.aero))
         ctrl = controller_for(point, options)
         X0 = np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)])
 

@@ -129,7 +129,8 @@ def sandbox(tmp_path_factory):
                 mp.setitem(namespace, name, _reached)
             else:
                 mp.setattr(namespace, name, _reached)
-        mp.setenv("HSV_CACHE_DIR", str(base / "cache"))
+        # The per-user cache lives elsewhere (a command that reaches its work may memoize its trim there).
+        mp.setenv("HSV_CACHE_DIR", str(tmp_path_factory.mktemp("fuzz-cache")))
         mp.setattr(tempfile, "tempdir", str(base / "tmp"))
         (base / "tmp").mkdir()
         mp.chdir(base)

@@ -12,16 +12,25 @@ import sys
 
 import pytest
 
-#: Top-level modules (and packages, with their submodules) that ``hsv simulate --no-plots`` must not import.
-FORBIDDEN = ("scipy", "sims.campaign", "matplotlib", "osqp", "distributed", "control")
+#: Top-level modules (and packages, with their submodules) that ``hsv simulate --no-plots`` must not import;
+#: with the paper's controller, neither the other controllers' modules nor the figures.
+FORBIDDEN = ("scipy", "sims.campaign", "matplotlib", "osqp", "distributed", "control", "hsv_casadi.control.baseline",
+             "hsv_casadi.control.scheduled", "hsv_casadi.control.pitch_margins", "sims.plots")
+
+#: Functions that build CasADi graphs: a warm process reads the controller and the trim from the build memo
+#: (hsv_casadi/core/build_memo.py) and so must call none of them.
+_BUILDERS = ("hsv_casadi.core.model:_vehicle_model", "trim.solver:_trim_functions", "hsv_casadi.control.loop:_loop_step")
 
 _WRAPPER = ("import atexit, runpy, sys; "
             "atexit.register(lambda: print('\\nMODULES ' + ' '.join(sorted(sys.modules)), flush=True)); "
+            "atexit.register(lambda: print('\\nBUILT ' + ' '.join(f'{b}={getattr(sys.modules[b.split(\":\")[0]], "
+            "b.split(\":\")[1]).cache_info().currsize}' for b in " + repr(_BUILDERS) + " if b.split(':')[0] in sys.modules), "
+            "flush=True)); "
             "sys.argv = ['hsv'] + sys.argv[1:]; runpy.run_module('hsv_casadi', run_name='__main__')")
 
 
-def _simulate_modules(args, out) -> set:
-    """Run ``hsv simulate ARGS --no-plots`` (1 s flown) in a fresh interpreter; the modules it had at exit."""
+def _simulate_run(args, out) -> tuple:
+    """Run ``hsv simulate ARGS --no-plots`` (1 s flown) in a fresh interpreter; (modules at exit, graphs built)."""
     cmd = [sys.executable, "-c", _WRAPPER, "simulate", *args, "--no-plots", "--quiet", "--duration", "1",
            "--out", str(out)]
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
@@ -29,8 +38,13 @@ def _simulate_modules(args, out) -> set:
     assert res.returncode == 0, res.stderr[-2000:]
     assert (out / "histories.npz").is_file()
     lines = [line for line in res.stdout.splitlines() if line.startswith("MODULES ")]
-    assert len(lines) == 1, res.stdout[-2000:]
-    return set(lines[0].split()[1:])
+    built = [line for line in res.stdout.splitlines() if line.startswith("BUILT ")]
+    assert len(lines) == 1 and len(built) == 1, res.stdout[-2000:]
+    return set(lines[0].split()[1:]), dict(item.split("=") for item in built[0].split()[1:])
+
+
+def _simulate_modules(args, out) -> set:
+    return _simulate_run(args, out)[0]
 
 
 def _forbidden(modules: set) -> list:
@@ -45,12 +59,14 @@ def warm(tmp_path_factory):
 
 @pytest.mark.parametrize("args", [["--nominal"], ["--seed", "5"], ["--corner", "3"]], ids=["nominal", "seed", "corner"])
 def test_simulate_imports_no_scipy_campaign_or_optional_packages(warm, tmp_path, args):
-    modules = _simulate_modules(args, tmp_path / "out")
+    modules, built = _simulate_run(args, tmp_path / "out")
     assert "sims.scenarios" in modules and "casadi" in modules  # it did fly
     bad = _forbidden(modules)
     assert not bad, (f"hsv simulate {' '.join(args)} imported {bad[:10]}{' ...' if len(bad) > 10 else ''}: "
                      "keep them off the simulate path (a SciPy import: is the linalg memo off here? see "
                      "hsv_casadi/core/linalg_memo.py)")
+    # Warm: the controller and the trim come from the build memo; no graph is built (the C is cached too).
+    assert built and all(n == "0" for n in built.values()), built
 
 
 def test_forbidden_names_match_submodules_only():

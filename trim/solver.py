@@ -21,11 +21,14 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 from functools import lru_cache
+from pathlib import Path
 from typing import Optional, Sequence
 
 import casadi as ca
 import numpy as np
 
+import hsv_casadi.core
+from hsv_casadi.core.build_memo import memoized_build
 from hsv_casadi.core.effectiveness import dynamic_pressure
 from hsv_casadi.core.errors import InputRangeError, TrimInfeasibleError
 from hsv_casadi.core.model import NP, VehicleModel, vehicle_model
@@ -187,8 +190,55 @@ def trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
         No admissible trim: throttle outside the C_T fit's range, a deflection
         beyond its limit, |kappa Delta M / (T l)| > 1, or no convergence.
     """
-    params = params or VehicleParams()
-    aero = aero or AeroCoefficients()
+    return _trim(V, h, gamma, kappa, fix_elevator, fix_nozzle, uncertainty, params or VehicleParams(),
+                 aero or AeroCoefficients(), initial_guess)
+
+
+def memoized_trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
+                  params: Optional[VehicleParams] = None, aero: Optional[AeroCoefficients] = None) -> TrimPoint:
+    """:func:`trim` of the nominal vehicle (no uncertainty, no fixed deflection, no initial guess), memoized on disk.
+
+    The start of every ``hsv simulate`` and campaign run from the nominal trim: a later process
+    with the same arguments, code and libraries reads the very same :class:`TrimPoint` instead of
+    building the rootfinder (:mod:`hsv_casadi.core.build_memo`).  Errors are not memoized.  Sweeps
+    (trim maps, uncertain trims) call :func:`trim` and leave no entries.
+
+    Parameters
+    ----------
+    V, h, gamma, kappa :
+        Speed (m/s), altitude (m), flight-path angle (rad) and nozzle share, as for :func:`trim`.
+    params, aero : optional
+        Vehicle constants; the defaults of :mod:`hsv_casadi.core.params`.
+    """
+    params, aero = params or VehicleParams(), aero or AeroCoefficients()
+    args = (V, h, gamma, kappa, None, None, None, params, aero, None)
+    key = _memo_key(args)
+    if key is None:  # an argument without an exact text form (it may be invalid): solve, no memo
+        return _trim(*args)
+    return memoized_build("trim", key, BUILD_ROOTS, lambda: _trim(*args))
+
+
+#: The packages whose code computes a trim (the key of its memo).
+BUILD_ROOTS = (Path(__file__).resolve().parent, Path(hsv_casadi.core.__file__).resolve().parents[1])
+
+
+def _memo_key(args: tuple) -> Optional[tuple]:
+    """Exact text of :func:`trim`'s arguments (floats in hex), or None if one has none."""
+    parts = []
+    for a in args:
+        if a is None or isinstance(a, (VehicleParams, AeroCoefficients)):
+            parts.append(repr(a))  # frozen dataclasses of floats: repr is exact
+        elif isinstance(a, (int, float)) and not isinstance(a, bool):
+            try:
+                parts.append(float(a).hex())
+            except OverflowError:
+                return None
+        else:
+            return None
+    return tuple(parts)
+
+
+def _trim(V, h, gamma, kappa, fix_elevator, fix_nozzle, uncertainty, params, aero, initial_guess) -> TrimPoint:
     model = vehicle_model(params, aero)
     V, h, gamma = check_flight_condition(V, h, gamma)
     p = check_finite_array("uncertainty", NOMINAL_UNCERTAINTY if uncertainty is None else uncertainty, (NP,))

@@ -161,9 +161,10 @@ def cmd_simulate(args) -> int:
                                 uncertainty_corner=args.corner, start=args.start, uncertainty=uncertainty)
     check_run_size(scenario.duration, settings.dt, args.substeps, args.allow_long)
     out = check_output_dir(args.out or f"results/{scenario.name}")
-    from trim import trim
+    from trim import memoized_trim
     for schedule in scenario.runs:  # a vehicle that cannot trim is refused here, in one line, before any work
-        trim(scenario.reference.V0, scenario.altitude, scenario.reference.gamma0, schedule.initial, params=params)
+        memoized_trim(scenario.reference.V0, scenario.altitude, scenario.reference.gamma0, schedule.initial,
+                      params=params)
     print(f"hsv simulate: {scenario.name} ({scenario.description}), "
           f"{'nominal' if args.nominal else (f'corner {args.corner}' if args.corner is not None else f'seed {args.seed}')}"
           f", dt = {args.dt:g} s, controller {args.controller}, allocator {args.allocator}, backend: {args.backend} "

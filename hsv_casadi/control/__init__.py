@@ -5,13 +5,19 @@
 * :mod:`.loop` - one L1 loop discretized at the controller period;
 * :mod:`.references` - the reference filters (38)-(41); :mod:`.kappa_filter` - eqs. (36)-(37);
 * :mod:`.controller` - the sampled-data L1 controller with allocation; :mod:`.baseline` - fixed-gain PI;
+* :mod:`.scheduled` - ``l1-scheduled``;
 * :mod:`.pitch_margins` - the baseline pitch loop's classical margins (python-control, optional).
-"""
-from .baseline import BaselineSettings, build_baseline
-from .controller import AUX_NAMES, Controller, ControllerSettings, build_controller, init_function
-from .design import EstimateBounds, LoopDesign, flight_path_loop, pitch_loop, velocity_loop
-from .pitch_margins import PitchLoopMargins, margins_summary, pitch_loop_margins, pitch_loop_transfer
 
-__all__ = ["AUX_NAMES", "BaselineSettings", "Controller", "ControllerSettings", "EstimateBounds", "LoopDesign",
-           "PitchLoopMargins", "build_baseline", "build_controller", "flight_path_loop", "init_function",
-           "margins_summary", "pitch_loop", "pitch_loop_margins", "pitch_loop_transfer", "velocity_loop"]
+The names below are imported from their modules on first use (:mod:`hsv_casadi.core.lazy`).
+"""
+from hsv_casadi.core.lazy import lazy_exports
+
+_EXPORTS = {
+    **dict.fromkeys(("BaselineSettings", "build_baseline"), "baseline"),
+    **dict.fromkeys(("AUX_NAMES", "Controller", "ControllerSettings", "build_controller", "init_function"), "controller"),
+    **dict.fromkeys(("EstimateBounds", "LoopDesign", "flight_path_loop", "pitch_loop", "velocity_loop"), "design"),
+    **dict.fromkeys(("PitchLoopMargins", "margins_summary", "pitch_loop_margins", "pitch_loop_transfer"),
+                    "pitch_margins"),
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)

@@ -30,13 +30,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 from typing import Optional
 
 import casadi as ca
 import numpy as np
 
+import allocation
+import trim
 from allocation.closed_form import closed_form_allocation_function
 from allocation.qp import QPAllocatorSettings, exact_allocation_function
+from hsv_casadi.core.build_memo import memoized_build
 from hsv_casadi.core.effectiveness import delivered_moment, dynamic_pressure, thrust
 from hsv_casadi.core.model import vehicle_model
 from hsv_casadi.core.options import ADAPTATION_INPUTS, ALLOCATORS, NORMS, VELOCITY_REFERENCES, check_choice
@@ -49,7 +53,8 @@ from .kappa_filter import kappa_filter_steady_state, kappa_filter_step_function
 from .loop import Layout, loop_step
 from .references import reference_step_function
 
-
+#: The packages whose code builds a controller (the key of :func:`memoized_controller`; ``l1-scheduled`` trims).
+BUILD_ROOTS = tuple(Path(m.__file__).resolve().parent for m in (allocation, trim)) + (Path(__file__).resolve().parents[1],)
 
 
 @dataclass(frozen=True)
@@ -259,8 +264,29 @@ def adapt_and_assemble(fe: FrontEnd, layout: "Layout", loops: dict, act: dict, b
     return step, flat
 
 
+def memoized_controller(kind: str, inputs: tuple, build) -> Controller:
+    """``build()``, or the controller an earlier process built from the same ``inputs`` and code.
+
+    The graphs are the same either way (:mod:`hsv_casadi.core.build_memo`); a warm ``hsv simulate``
+    then skips the 25-45 ms of building them.
+
+    Parameters
+    ----------
+    kind : str
+        Which builder (``"l1"``, ``"baseline"``...).
+    inputs : tuple
+        Everything ``build`` reads: frozen dataclasses and floats, whose ``repr`` is exact.
+    build : callable() -> Controller
+    """
+    return memoized_build(f"controller-{kind}", tuple(map(repr, inputs)), BUILD_ROOTS, build)
+
+
 @lru_cache(maxsize=16)
 def _build_controller(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients) -> Controller:
+    return memoized_controller("l1", (settings, params, aero), lambda: _construct_controller(settings, params, aero))
+
+
+def _construct_controller(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients) -> Controller:
     dt = settings.dt
     loops = {lp.name: loop_step(lp, dt, settings.norm) for lp in (settings.velocity, settings.flight_path, settings.pitch)}
     fe, layout = front_end(dt, [(name, ls.step.size1_in(0)) for name, ls in loops.items()], settings.allocator)

@@ -37,7 +37,8 @@ from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.params import sourced as _f
 from trim import trim
 
-from .controller import Controller, ControllerSettings, _l1_init_function, actuate, adapt_and_assemble, front_end
+from .controller import (Controller, ControllerSettings, _l1_init_function, actuate, adapt_and_assemble, front_end,
+                         memoized_controller)
 from .design import D_gamma
 from .loop import loop_step
 
@@ -173,6 +174,12 @@ def build_scheduled_controller(settings: ControllerSettings = ControllerSettings
 @lru_cache(maxsize=16)
 def _build_scheduled(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients,
                      schedule: ScheduleSettings) -> Controller:
+    return memoized_controller("l1-scheduled", (settings, params, aero, schedule),
+                               lambda: _construct_scheduled(settings, params, aero, schedule))
+
+
+def _construct_scheduled(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients,
+                         schedule: ScheduleSettings) -> Controller:
     dt = settings.dt
     D_num, D_den = D_gamma(schedule.flight_path_omega_c)
     settings = dataclasses.replace(settings, flight_path=dataclasses.replace(

@@ -215,18 +215,47 @@ def _compiled_source(name: str, source: str, load: Callable[[Path], Any], option
 def source_fingerprint(roots: Sequence[Path]) -> str:
     """Hash of every ``*.py`` file under ``roots`` (relative paths and bytes): the code that builds a Function.
 
+    Read afresh on every call; :func:`package_fingerprint` is the same value, read once per process.
+
     Parameters
     ----------
     roots : sequence of path
         Package folders.
     """
+    return _combine(roots, _tree_digest)
+
+
+def package_fingerprint(roots: Sequence[Path]) -> str:
+    """:func:`source_fingerprint` with each folder read once per process (the installed packages' own code).
+
+    Parameters
+    ----------
+    roots : sequence of path
+        Package folders.
+    """
+    return _combine(roots, lambda root: _cached_tree_digest(os.path.realpath(root)))
+
+
+def _combine(roots: Sequence[Path], digest: Callable[[str], str]) -> str:
     h = hashlib.sha256()
     for root in roots:
-        root = Path(root)
-        for f in sorted(root.rglob("*.py")):
-            h.update(f"{root.name}/{f.relative_to(root).as_posix()}\0".encode())
-            h.update(f.read_bytes())
+        h.update(f"{Path(root).name}\0{digest(str(root))}\0".encode())
     return h.hexdigest()
+
+
+def _tree_digest(root: str) -> str:
+    h = hashlib.sha256()
+    for folder, subfolders, files in os.walk(root):
+        subfolders.sort()  # a fixed order, whatever the file system's
+        rel = os.path.relpath(folder, root).replace(os.sep, "/")
+        for name in sorted(f for f in files if f.endswith(".py")):
+            with open(os.path.join(folder, name), "rb") as fh:
+                h.update(f"{rel}/{name}\0".encode())
+                h.update(fh.read())
+    return h.hexdigest()
+
+
+_cached_tree_digest = lru_cache(maxsize=None)(_tree_digest)
 
 
 def input_key(name: str, parts: Sequence[str], options: CodegenOptions) -> str:

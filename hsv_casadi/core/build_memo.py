@@ -1,0 +1,109 @@
+"""Objects that deterministic code builds (the controllers' CasADi graphs), memoized on disk across processes.
+
+Building the L1 controller's SX graphs costs 25-45 ms of every ``hsv simulate`` (``l1-scheduled``
+much more: 25 trims for its schedule), and every run of the same settings builds the very same
+graphs.  :func:`memoized_build` stores the built object (pickled: CasADi Functions pickle through
+their exact binary serialization) under a key hashing
+
+* the caller's ``parts`` (exact ``repr`` of the settings, vehicle constants...),
+* every source file of the packages that build it (``roots``),
+* the CasADi and Python versions, and
+* :func:`~hsv_casadi.core.linalg_memo.library_identity` (SciPy, NumPy, BLAS, CPU): the design
+  numbers inside the graphs come from SciPy's ``expm`` and Lyapunov solver;
+
+so a hit returns what a fresh build in this process would return, bit for bit, and an entry cannot
+go stale: any other input is another key.  Where that identity is unknown (the linalg memo is off)
+or there is no cache folder, the memo is off and every call builds.
+
+Entries live in ``<cache_dir>/objects/``: a header line with the payload's SHA-256, then the
+pickle.  A damaged entry fails its checksum (or does not unpickle) and is rebuilt; writes go aside
+and are renamed into place.  The folder is the user's own cache, trusted like the compiled
+libraries next to it.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import pickle
+import sys
+from pathlib import Path
+from typing import Callable, Optional, Sequence, TypeVar
+
+import casadi as ca
+
+from .codegen import default_cache_dir, package_fingerprint
+from .errors import HsvError
+from . import linalg_memo
+
+_FORMAT = b"hsv-build-memo 1"
+T = TypeVar("T")
+
+
+def memoized_build(kind: str, parts: Sequence[str], roots: Sequence[Path], build: Callable[[], T]) -> T:
+    """``build()``, or the object an earlier process built from the same inputs and code.
+
+    Parameters
+    ----------
+    kind : str
+        What is built (a file-name prefix), e.g. ``"controller-l1"``.
+    parts : sequence of str
+        Everything else ``build`` depends on, as exact text (``repr`` of frozen dataclasses).
+    roots : sequence of path
+        Package folders whose code ``build`` runs (hashed with :func:`~hsv_casadi.core.codegen.package_fingerprint`).
+    build : callable() -> object
+        Builds the object (called on a miss; its result must pickle to be stored).
+    """
+    path = entry_path(kind, parts, roots)
+    if path is None:
+        return build()
+    hit = _read(path)
+    if hit is not None:
+        return hit
+    value = build()
+    _write(path, value)
+    return value
+
+
+def entry_path(kind: str, parts: Sequence[str], roots: Sequence[Path]) -> Optional[Path]:
+    """The file holding the object for these inputs, or None when the memo is off."""
+    ident = linalg_memo.library_identity()
+    if ident is None:
+        return None
+    try:
+        folder = default_cache_dir() / "objects"
+    except HsvError:  # no cache folder (no HOME): build every time
+        return None
+    h = hashlib.sha256()
+    for part in (kind, *parts, package_fingerprint(roots), ca.__version__, ident,
+                 sys.implementation.cache_tag or "", str(pickle.HIGHEST_PROTOCOL)):
+        h.update(part.encode())
+        h.update(b"\0")
+    return folder / f"{kind}-{h.hexdigest()[:32]}.pickle"
+
+
+def _read(path: Path):
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    head, _, payload = data.partition(b"\n")
+    if head != _FORMAT + b" " + hashlib.sha256(payload).hexdigest().encode():
+        return None  # damaged, truncated or another format: rebuild
+    try:
+        return pickle.loads(payload)
+    except Exception:  # noqa: BLE001 - any failure to unpickle is a miss, and the entry is rewritten
+        return None
+
+
+def _write(path: Path, value) -> None:
+    try:
+        payload = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception:  # noqa: BLE001 - an object that does not pickle is simply not memoized
+        return
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_bytes(_FORMAT + b" " + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # an unwritable cache only costs the next process the build
