@@ -16,9 +16,9 @@ from sims.closed_loop import closed_loop_function
 
 #: One step: relative error, and an absolute floor for entries that are pure cancellation (the third
 #: state of a filter at rest, ~1e-19, where only the order of the additions decides the last bits).
-STEP_RTOL, STEP_ATOL = 1e-13, 1e-16
+STEP_RTOL, STEP_ATOL = 1e-13, 1e-16  # reached: 1.2e-14 relative, 6e-20 absolute; most entries bit-identical
 #: Short flight: error against each state's largest magnitude over the flight.
-FLIGHT_TOL = 1e-10
+FLIGHT_TOL = 1e-11  # reached: 2.9e-12 over 2.5 s (the high-gain adaptation amplifies last-bit differences)
 
 
 class RecordingLoop(NumpyClosedLoop):
@@ -33,6 +33,11 @@ class RecordingLoop(NumpyClosedLoop):
         if out != y:
             self.hits.add("projection scaled")
         return out
+
+    def kappa_filter(self, z, kappa_c):
+        if not 0.0 <= z[1] <= 1.0:  # z[1] is the output C z of F_p
+            self.hits.add("kappa clipped")
+        return super().kappa_filter(z, kappa_c)
 
     def adapt(self, lm, theta, y, which):
         out = super().adapt(lm, theta, y, which)
@@ -49,7 +54,8 @@ def setup():
 
 def off_trim_points(ctrl, X0, w0, seed=0):
     """Seeded points around the trim: random states, estimates in the projection boundary layers, D(s) states
-    scaled until the throttle, elevator and nozzle clip, both thrust-fit branches, random multipliers."""
+    scaled until the throttle, elevator and nozzle clip, the filtered kappa outside [0, 1], both thrust-fit
+    branches, random multipliers."""
     rng = np.random.default_rng(seed)
     L = ctrl.layout
     points = []
@@ -66,9 +72,11 @@ def off_trim_points(ctrl, X0, w0, seed=0):
                     c[L[f"{loop}.{est}"]] = rng.choice([lo, hi]) + rng.uniform(-0.02, 0.02) * (hi - lo)
             c[L[f"{loop}.x_hat"]] += rng.normal(0, 0.05, ctrl.loops[loop].design.n) * (i % 2)
         if i % 4 == 2:
-            c[L["pitch.z"]] *= rng.choice([-400.0, 400.0])  # demands beyond both deflection limits
-            c[L["velocity.z"]] *= rng.choice([-3.0, 3.0])  # throttle below 0 or beyond 2
-        X[5] = rng.choice([0.5, 1.5]) if i % 2 else X[5]  # plant throttle on either branch of the C_T fit
+            c[L["pitch.z"]] *= (-400.0, 400.0)[i // 4 % 2]  # demands beyond both deflection limits
+            c[L["velocity.z"]] *= (-3.0, 3.0)[i // 4 % 2]  # throttle below 0 or beyond 2
+        if i in (3, 7):
+            c[L["kappa"]][1] = (-0.02, 1.02)[i // 4]  # filtered kappa outside [0, 1]: clipped
+        X[5] = (0.5, 0.95, 1.05, 1.5)[i // 2 % 4] if i % 2 else X[5]  # plant throttle: both C_T branches, near the kink
         points.append((X, w))
     return points
 
@@ -88,7 +96,7 @@ def test_step_equals_the_generated_step_at_trim_and_off_trim(setup):
             sat[n] += out[OUTPUT_NAMES.index(n)] > 0.5
     # The points really exercise every clipping and projection branch (each checked against the generated step).
     assert all(sat.values()), sat
-    assert loop.hits == {"projection scaled", "estimate saturated"}, loop.hits
+    assert loop.hits == {"projection scaled", "estimate saturated", "kappa clipped"}, loop.hits
     assert worst < 1e-13
 
 
