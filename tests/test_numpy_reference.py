@@ -4,6 +4,9 @@ It is written from the equations, not from the CasADi graph, so agreement here c
 Tolerances are what the arithmetic allows: the two differ only in the order of the additions in the
 small matrix-vector products (NumPy's ``@`` against CasADi's loop), i.e. in the last bits.
 """
+import contextlib
+import io
+
 import numpy as np
 import pytest
 
@@ -151,3 +154,27 @@ def test_timed_flight_is_the_python_references_flight():
 def test_rejects_what_it_does_not_implement():
     with pytest.raises(ValueError, match="closed-form"):
         NumpyClosedLoop(build_controller(ControllerSettings(allocator="qp")))
+
+
+def test_bench_reports_the_handwritten_reference_beside_the_others(monkeypatch):
+    """``hsv bench`` times the hand-written loop as a third reference, with its speed-ups (the flights are stubbed)."""
+    import types
+
+    import hsv_casadi.cli.bench as bench
+
+    run = types.SimpleNamespace(compute_time_s=0.1, steps=800_000)
+    monkeypatch.setattr(bench, "simulate_scenario", lambda *a, **k: types.SimpleNamespace(runs=[run]))
+    report = bench.run_benchmark(repeats=1, backends=("compiled",), process=False, python_reference_s=0.005,
+                                 callgrind=False)
+    for key in ("numpy_handwritten_reference", "numpy_reference", "python_reference"):
+        ref = report[key]
+        assert ref["steps"] == 5 and ref["scaled_800s_flight_wall_s"] == pytest.approx(ref["wall_time_s"] * 160_000)
+        assert ref["scaled_800s_flight_wall_s"] > 0 and ref["scaled_800s_flight_cpu_s"] >= 0
+        ratios = report[f"speedup_vs_{key}"]
+        assert ratios["in_process_nominal_flight_wall"] == pytest.approx(
+            ref["scaled_800s_flight_wall_s"] / report["runs"][0]["wall_time_s"])
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        bench.print_report(report)
+    assert "hand-written NumPy loop:" in printed.getvalue()
+    assert "speed-up vs the hand-written NumPy loop, in_process_nominal_flight_wall" in printed.getvalue()

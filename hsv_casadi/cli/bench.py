@@ -24,6 +24,7 @@ from sims.closed_loop import EXOGENOUS_NAMES, closed_loop_function, initial_accu
 from sims.driver import flight_library
 from trim import trim
 
+from .numpy_reference import time_numpy_loop
 from .python_reference import time_python_loop
 from sims.scenarios import SCENARIOS, SimulationOptions, run_inputs, simulate_scenario, uncertainty_realization
 
@@ -46,6 +47,9 @@ def machine() -> dict:
 
 #: Plain-Python reference flight of the issue (11), s per 800-s flight, for comparison with this session's.
 ISSUE_NUMPY_LOOP_S = 125.0
+#: The reference loops timed by :func:`run_benchmark` (report key -> what it is).
+REFERENCES = {"numpy_handwritten_reference": "hand-written NumPy loop",
+              "numpy_reference": "NumPy-scalar loop", "python_reference": "Python-float loop"}
 #: A C program that runs one call of the compiled flight from files: valgrind counts it without Python
 #: (under valgrind the controller's design numbers can differ in the last bit, which would change the
 #: cache key and count another library).
@@ -191,10 +195,13 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     if callgrind:
         out["callgrind"] = callgrind_instructions()
     if python_reference_s > 0:
-        # Two plain loops of the same operation list: on NumPy scalars (issue 11's "numpy loop") and on
-        # Python floats (the fastest plain Python; the stricter reference).
-        for key, on_numpy in (("numpy_reference", True), ("python_reference", False)):
-            ref = min((time_python_loop(python_reference_s, numpy=on_numpy) for _ in range(repeats)),
+        # The hand-written NumPy loop (issue 11's "plain numpy RK4 implementation", :mod:`.numpy_reference`) and
+        # two plain loops of the step's own operation list: on NumPy scalars and on Python floats (the fastest
+        # plain Python; the strictest reference).
+        for key, timer in (("numpy_handwritten_reference", time_numpy_loop),
+                           ("numpy_reference", lambda s: time_python_loop(s, numpy=True)),
+                           ("python_reference", lambda s: time_python_loop(s, numpy=False))):
+            ref = min((timer(python_reference_s) for _ in range(repeats)),
                       key=lambda r: r["wall_time_s"])  # best of repeats, like every other figure here
             scale = scenario.duration / ref["simulated_s"]
             out[key] = {**{k: v for k, v in ref.items() if k != "final_state"},
@@ -229,7 +236,7 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
         # What hsv simulate imports before it flies (no SciPy: tests/test_startup_imports.py), and the floor.
         for code in ("import hsv_casadi.cli.main, sims.scenarios", "import casadi, numpy"):
             out["process"][f"python -c '{code}'"] = _best_process([sys.executable, "-c", code], max(3, repeats))
-    for key in ("numpy_reference", "python_reference"):
+    for key in REFERENCES:
         if key not in out:
             continue
         ratios = {}
@@ -265,7 +272,7 @@ def print_report(report: dict) -> None:
           f"logged step {ops['logged_step_instructions']}, lean step {ops['lean_step_instructions']}")
     if report.get("callgrind"):
         print(f"  machine instructions per step (callgrind): {report['callgrind']['instructions_per_step']:.0f}")
-    for key, what in (("numpy_reference", "NumPy-scalar loop"), ("python_reference", "Python-float loop")):
+    for key, what in REFERENCES.items():
         if key in report:
             r = report[key]
             print(f"  {what}: {r['us_per_step']:.1f} us/step ({r['simulated_s']:g} s flown) -> "
@@ -278,7 +285,7 @@ def print_report(report: dict) -> None:
               f"{c['extrapolated_1000_runs_s'] / 60:.1f} min")
     for label, t in report.get("process", {}).items():
         print(f"  whole process, {label}: {t['wall_time_s']:.2f} s wall, {t['cpu_time_s']:.2f} s CPU")
-    for key, what in (("numpy_reference", "NumPy-scalar loop"), ("python_reference", "Python-float loop")):
+    for key, what in REFERENCES.items():
         for label, ratio in report.get(f"speedup_vs_{key}", {}).items():
             print(f"  speed-up vs the {what}, {label}: {ratio:.0f}x")
 
