@@ -156,8 +156,9 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     campaign_workers : int
         Workers of that campaign.
     python_reference_s : float
-        Simulated seconds of the plain-Python reference loop (:mod:`hsv_casadi.cli.python_reference`),
-        scaled linearly to 800 s (0: skip).
+        Simulated seconds of each reference loop (:mod:`hsv_casadi.cli.numpy_reference`, the hand-written
+        NumPy loop; :mod:`hsv_casadi.cli.python_reference`, the step's operation list on NumPy scalars
+        and on Python floats), scaled linearly to 800 s (0: skip).
     callgrind : bool
         Count the compiled step's machine instructions with valgrind (if installed).
     """
