@@ -446,8 +446,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also time an N-run Monte Carlo campaign and extrapolate to 1000 runs (default: skip)")
     p.add_argument("--campaign-workers", type=int, default=2, metavar="N", help="workers of that campaign (default 2)")
     p.add_argument("--python-reference-s", type=float, default=2.0, metavar="S",
-                   help="simulated seconds of the two plain-loop references (NumPy scalars, Python floats), "
-                        "scaled to 800 s (default 2; 0 skips)")
+                   help="simulated seconds of the three plain-loop references (hand-written NumPy; the step's "
+                        "operation list on NumPy scalars and on Python floats), scaled to 800 s (default 2; 0 skips)")
     p.add_argument("--no-callgrind", action="store_true", help="skip the valgrind instruction count")
     p.add_argument("--out", default="results/bench.json", metavar="FILE", help="JSON report")
     p.set_defaults(func=cmd_bench)
