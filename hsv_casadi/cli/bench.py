@@ -24,6 +24,7 @@ from sims.closed_loop import EXOGENOUS_NAMES, closed_loop_function, initial_accu
 from sims.driver import flight_library
 from trim import trim
 
+from .acceptance import interleaved_ratios, print_acceptance
 from .numpy_reference import time_numpy_loop
 from .python_reference import time_python_loop
 from sims.scenarios import SCENARIOS, SimulationOptions, run_inputs, simulate_scenario, uncertainty_realization
@@ -136,7 +137,8 @@ def _best_process(cmd, repeats: int, env: Optional[dict] = None) -> dict:
 
 
 def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool = True, campaign_runs: int = 0,
-                  campaign_workers: int = 2, python_reference_s: float = 2.0, callgrind: bool = True) -> dict:
+                  campaign_workers: int = 2, python_reference_s: float = 2.0, callgrind: bool = True,
+                  acceptance_rounds: int = 0) -> dict:
     """Time ``paper-case2`` (800 s of flight) per backend, the whole process, a campaign and the Python reference.
 
     Every time is the best of ``repeats`` after a warm-up run, as wall time and as CPU time (user +
@@ -161,6 +163,9 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
         and on Python floats), scaled linearly to 800 s (0: skip).
     callgrind : bool
         Count the compiled step's machine instructions with valgrind (if installed).
+    acceptance_rounds : int
+        If > 0, also measure issue 11's ratios interleaved in this many rounds
+        (:func:`~hsv_casadi.cli.acceptance.interleaved_ratios`; with the campaign if ``campaign_runs``).
     """
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
@@ -252,6 +257,9 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
                 # wall: the flights one after another against the campaign's wall time on its workers
                 ratios[f"campaign_vs_python_flights_{kind}"] = ref_s * campaign_runs / out["campaign"][f"{kind}_time_s"]
         out[f"speedup_vs_{key}"] = ratios
+    if acceptance_rounds > 0:
+        out["acceptance"] = interleaved_ratios(acceptance_rounds, campaign_runs, campaign_workers,
+                                               python_reference_s or 2.0)
     out["load_average_after"] = os.getloadavg()
     return out
 
@@ -289,6 +297,9 @@ def print_report(report: dict) -> None:
     for key, what in REFERENCES.items():
         for label, ratio in report.get(f"speedup_vs_{key}", {}).items():
             print(f"  speed-up vs the {what}, {label}: {ratio:.0f}x")
+    if "acceptance" in report:
+        print("  issue 11's ratios, interleaved (reference, target, reference per round):")
+        print_acceptance(report["acceptance"], REFERENCES)
 
 
 def save_report(report: dict, path) -> Path:

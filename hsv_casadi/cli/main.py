@@ -299,10 +299,11 @@ def cmd_bench(args) -> int:
     check_count("campaign-runs", args.campaign_runs, 0, MAX_BENCH_CAMPAIGN_RUNS)
     check_count("campaign-workers", args.campaign_workers, 1, 1024)
     check_count("python-reference-s", args.python_reference_s, 0, 800)
+    check_count("acceptance-rounds", args.acceptance_rounds, 0, 20)
     check_output_file(args.out)
     report = run_benchmark(repeats=args.repeats, process=not args.no_process, campaign_runs=args.campaign_runs,
                            campaign_workers=args.campaign_workers, python_reference_s=args.python_reference_s,
-                           callgrind=not args.no_callgrind)
+                           callgrind=not args.no_callgrind, acceptance_rounds=args.acceptance_rounds)
     print_report(report)
     print(f"wrote {save_report(report, args.out)}")
     return 0
@@ -449,6 +450,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated seconds of the three plain-loop references (hand-written NumPy; the step's "
                         "operation list on NumPy scalars and on Python floats), scaled to 800 s (default 2; 0 skips)")
     p.add_argument("--no-callgrind", action="store_true", help="skip the valgrind instruction count")
+    p.add_argument("--acceptance-rounds", type=int, default=0, metavar="K",
+                   help="also measure issue 11's speed-up ratios interleaved (reference, target, reference) in K "
+                        "rounds, with the campaign if --campaign-runs > 0 (default 0: skip)")
     p.add_argument("--out", default="results/bench.json", metavar="FILE", help="JSON report")
     p.set_defaults(func=cmd_bench)
 

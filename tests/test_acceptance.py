@@ -1,0 +1,83 @@
+"""``hsv bench --acceptance-rounds``: issue 11's ratios from interleaved rounds (timers stubbed: no timing is tested)."""
+import contextlib
+import io
+import itertools
+
+import pytest
+
+from hsv_casadi.cli import acceptance
+from hsv_casadi.cli.main import main
+
+
+def _stubbed(process_times, campaign_times, reference_times):
+    """Timers returning the given sequences; the references as {name: 800-s flight s}."""
+    procs, camps, refs = iter(process_times), iter(campaign_times), iter(reference_times)
+    calls = []
+
+    def process():
+        calls.append("process")
+        return next(procs)
+
+    def campaign(runs, workers):
+        calls.append(("campaign", runs, workers))
+        return next(camps)
+
+    def references(seconds):
+        calls.append(("references", seconds))
+        return next(refs)
+
+    return process, campaign, references, calls
+
+
+def test_each_round_divides_the_mean_of_the_references_around_it():
+    # Round 0: references 100/300 around a 0.5-s process and a 20-s campaign; round 1: 200/200, 1.0 s, 50 s.
+    refs = [{"hand": 100.0, "ops": 50.0}, {"hand": 300.0, "ops": 70.0}, {"hand": 200.0, "ops": 60.0},
+            {"hand": 200.0, "ops": 60.0}]
+    process, campaign, references, calls = _stubbed([0.5, 1.0], [20.0, 50.0], refs)
+    out = acceptance.interleaved_ratios(2, campaign_runs=100, campaign_workers=2, reference_s=1.5, process=process,
+                                        campaign=campaign, references=references)
+    assert calls == [("references", 1.5), "process", ("campaign", 100, 2), ("references", 1.5)] * 2  # interleaved
+    r0, r1 = out["rounds"]
+    assert r0["reference_800s_flight_s"] == {"hand": 200.0, "ops": 60.0}
+    assert r0["reference_spread"]["hand"] == pytest.approx(3.0)
+    assert r0["ratios"]["hand"] == {"whole_process": pytest.approx(400.0), "campaign": pytest.approx(1000.0)}
+    assert r1["ratios"]["ops"] == {"whole_process": pytest.approx(60.0), "campaign": pytest.approx(120.0)}
+    hand = out["summary"]["hand"]
+    assert hand["whole_process"]["median"] == pytest.approx(300.0) and hand["whole_process"]["met"]
+    assert hand["campaign"] == {"median": pytest.approx(700.0), "min": pytest.approx(400.0),
+                                "max": pytest.approx(1000.0), "target": 700.0, "met": True}
+    assert not out["summary"]["ops"]["whole_process"]["met"]  # median of 120x and 60x: 90x < 200x
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        acceptance.print_acceptance(out, {"hand": "hand-written NumPy loop"})
+    text = printed.getvalue()
+    assert "campaign vs the hand-written NumPy loop: median 700x (rounds 400-1000x), target 700x -> met" in text
+    assert "whole_process vs the ops: median 90x (rounds 60-120x), target 200x -> NOT met" in text
+
+
+def test_without_a_campaign_only_the_process_is_judged():
+    process, campaign, references, calls = _stubbed([0.4], [], itertools.repeat({"hand": 120.0}))
+    out = acceptance.interleaved_ratios(1, process=process, campaign=campaign, references=references)
+    assert "campaign_s" not in out["rounds"][0] and not any(isinstance(c, tuple) and c[0] == "campaign" for c in calls)
+    assert out["summary"]["hand"] == {"whole_process": {"median": pytest.approx(300.0), "min": pytest.approx(300.0),
+                                                        "max": pytest.approx(300.0), "target": 200.0, "met": True}}
+    with pytest.raises(ValueError, match="rounds"):
+        acceptance.interleaved_ratios(0, process=process, campaign=campaign, references=references)
+
+
+def test_reference_flights_scale_the_best_short_flight_to_800_s():
+    times = iter([0.30, 0.20, 0.01, 0.02])
+    timers = {"a": lambda s: {"wall_time_s": next(times)}, "b": lambda s: {"wall_time_s": next(times)}}
+    assert acceptance.reference_flights(2.0, repeats=2, timers=timers) == {"a": pytest.approx(80.0),
+                                                                          "b": pytest.approx(4.0)}
+
+
+def test_the_flag_reaches_the_benchmark_and_is_range_checked(monkeypatch, capsys, tmp_path):
+    import hsv_casadi.cli.bench as bench
+    seen = {}
+    monkeypatch.setattr(bench, "run_benchmark", lambda **kw: seen.update(kw) or {})
+    monkeypatch.setattr(bench, "print_report", lambda report: None)
+    assert main(["bench", "--acceptance-rounds", "3", "--out", str(tmp_path / "b.json")]) == 0
+    assert seen["acceptance_rounds"] == 3
+    assert main(["bench", "--acceptance-rounds", "21", "--out", str(tmp_path / "c.json")]) == 2
+    assert "--acceptance-rounds = 21" in capsys.readouterr().err
