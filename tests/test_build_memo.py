@@ -1,6 +1,7 @@
 """The on-disk build memo returns what a fresh build returns, bit for bit, and never a stale or damaged entry."""
 import dataclasses
 import pickle
+import subprocess
 import sys
 
 import numpy as np
@@ -154,3 +155,62 @@ def test_lazy_package_names_resolve_to_their_modules_objects():
     with pytest.raises(ValueError, match="equal their submodule"):
         lazy_exports("pkg", {"trim_map": "trim_map"})
     assert "hsv_casadi.control" in sys.modules
+
+
+def test_numpy_scalars_printed_like_floats_are_other_keys(memo):
+    """repr is not exact: under NumPy 1.x or legacy printing np.float32(0.002) prints as 0.002, yet it builds
+    another controller (dt = 0.0020000000949949026).  The key must tell them apart."""
+    odd_settings = ControllerSettings(dt=np.float32(0.002))
+    with np.printoptions(legacy="1.25"):
+        assert repr(odd_settings) == repr(ControllerSettings(dt=0.002))  # the trap
+        build_controller(ControllerSettings(dt=0.002))
+        ctl._build_controller.cache_clear()
+        odd = build_controller(odd_settings)
+    fresh = ctl._construct_controller(odd_settings, odd.params, odd.aero)
+    assert odd.step.serialize() == fresh.step.serialize()
+    loop = dataclasses.replace(ControllerSettings().pitch, adaptation_gain=np.float32(1.5e5 + 1))
+    assert build_memo.exact_text(loop, ctl.BUILD_ROOTS) != build_memo.exact_text(
+        dataclasses.replace(loop, adaptation_gain=float(np.float32(1.5e5 + 1))), ctl.BUILD_ROOTS)
+
+
+@dataclasses.dataclass(frozen=True)
+class _UserParams(solver.VehicleParams):
+    """A subclass in code outside the hashed packages: its methods may change what a build computes."""
+
+
+def test_classes_from_outside_the_built_packages_turn_the_memo_off(memo):
+    assert build_memo.exact_text(ControllerSettings(), ctl.BUILD_ROOTS) is not None
+    for odd in (_UserParams(), np.longdouble(1.0), [1.0], object()):
+        assert build_memo.exact_text(odd, ctl.BUILD_ROOTS) is None
+    built = build_controller(ControllerSettings(dt=0.002), params=_UserParams())
+    assert built.params == _UserParams() and not memo.exists()
+    assert memoized_trim(4590.28, 33528.0, params=_UserParams()).V == 4590.28 and not memo.exists()
+
+
+def test_code_edited_while_the_process_runs_is_not_stored(memo, tmp_path):
+    """The key's fingerprint is the code the process imported; if the files changed since, the object built
+    may belong to neither version (a notebook, importlib.reload): it is returned, not stored."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "a.py").write_text("X = 1\n")
+    build_memo.prime_fingerprint([pkg])  # as the builders' modules do when imported
+    (pkg / "a.py").write_text("X = 2\n")
+    assert build_memo.memoized_build("thing", ("p",), [pkg], lambda: 2) == 2
+    assert not memo.exists()
+    codegen._cached_tree_digest.cache_clear()  # a new process reads the files as they are
+    assert build_memo.memoized_build("thing", ("p",), [pkg], lambda: 2) == 2 and len(list(memo.iterdir())) == 1
+
+
+def test_the_builders_read_their_fingerprint_when_imported():
+    """hsv_casadi, allocation and trim are hashed at import, before any build (nothing else reads them)."""
+    code = "import hsv_casadi.control.controller, hsv_casadi.core.codegen as g; print(g._cached_tree_digest.cache_info())"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0 and "currsize=3)" in res.stdout, res.stdout + res.stderr[-2000:]
+
+
+def test_a_failed_write_leaves_no_partial_file(memo, tmp_path, monkeypatch):
+    def full_disk(*_a):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(build_memo.os, "replace", full_disk)
+    assert build_memo.memoized_build("thing", ("p",), [tmp_path], lambda: 1.5) == 1.5
+    assert list(memo.iterdir()) == []

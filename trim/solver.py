@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 import hsv_casadi.core
-from hsv_casadi.core.build_memo import memoized_build
+from hsv_casadi.core.build_memo import exact_text, memoized_build, prime_fingerprint
 from hsv_casadi.core.effectiveness import dynamic_pressure
 from hsv_casadi.core.errors import InputRangeError, TrimInfeasibleError
 from hsv_casadi.core.model import NP, VehicleModel, vehicle_model
@@ -220,14 +220,20 @@ def memoized_trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
 
 #: The packages whose code computes a trim (the key of its memo).
 BUILD_ROOTS = (Path(__file__).resolve().parent, Path(hsv_casadi.core.__file__).resolve().parents[1])
+prime_fingerprint(BUILD_ROOTS)  # the code as imported (hsv_casadi/core/build_memo.py)
 
 
 def _memo_key(args: tuple) -> Optional[tuple]:
     """Exact text of :func:`trim`'s arguments (floats in hex), or None if one has none."""
     parts = []
     for a in args:
-        if a is None or isinstance(a, (VehicleParams, AeroCoefficients)):
-            parts.append(repr(a))  # frozen dataclasses of floats: repr is exact
+        if a is None:
+            parts.append(repr(a))
+        elif isinstance(a, (VehicleParams, AeroCoefficients)):
+            text = exact_text(a, BUILD_ROOTS)  # every field exactly (repr is not, for NumPy scalars)
+            if text is None:
+                return None
+            parts.append(text)
         elif isinstance(a, (int, float)) and not isinstance(a, bool):
             try:
                 parts.append(float(a).hex())

@@ -40,7 +40,7 @@ import allocation
 import trim
 from allocation.closed_form import closed_form_allocation_function
 from allocation.qp import QPAllocatorSettings, exact_allocation_function
-from hsv_casadi.core.build_memo import memoized_build
+from hsv_casadi.core.build_memo import exact_text, memoized_build, prime_fingerprint
 from hsv_casadi.core.effectiveness import delivered_moment, dynamic_pressure, thrust
 from hsv_casadi.core.model import vehicle_model
 from hsv_casadi.core.options import ADAPTATION_INPUTS, ALLOCATORS, NORMS, VELOCITY_REFERENCES, check_choice
@@ -55,6 +55,7 @@ from .references import reference_step_function
 
 #: The packages whose code builds a controller (the key of :func:`memoized_controller`; ``l1-scheduled`` trims).
 BUILD_ROOTS = tuple(Path(m.__file__).resolve().parent for m in (allocation, trim)) + (Path(__file__).resolve().parents[1],)
+prime_fingerprint(BUILD_ROOTS)  # the code as imported (hsv_casadi/core/build_memo.py)
 
 
 @dataclass(frozen=True)
@@ -275,10 +276,14 @@ def memoized_controller(kind: str, inputs: tuple, build) -> Controller:
     kind : str
         Which builder (``"l1"``, ``"baseline"``...).
     inputs : tuple
-        Everything ``build`` reads: frozen dataclasses and floats, whose ``repr`` is exact.
+        Everything ``build`` reads: frozen dataclasses of floats (:func:`~hsv_casadi.core.build_memo.exact_text`;
+        an input without an exact text is built, not memoized).
     build : callable() -> Controller
     """
-    return memoized_build(f"controller-{kind}", tuple(map(repr, inputs)), BUILD_ROOTS, build)
+    parts = tuple(exact_text(v, BUILD_ROOTS) for v in inputs)
+    if None in parts:
+        return build()
+    return memoized_build(f"controller-{kind}", parts, BUILD_ROOTS, build)
 
 
 @lru_cache(maxsize=16)

@@ -5,7 +5,7 @@ much more: 25 trims for its schedule), and every run of the same settings builds
 graphs.  :func:`memoized_build` stores the built object (pickled: CasADi Functions pickle through
 their exact binary serialization) under a key hashing
 
-* the caller's ``parts`` (exact ``repr`` of the settings, vehicle constants...),
+* the caller's ``parts`` (:func:`exact_text` of the settings, vehicle constants...),
 * every source file of the packages that build it (``roots``),
 * the CasADi and Python versions, and
 * :func:`~hsv_casadi.core.linalg_memo.library_identity` (SciPy, NumPy, BLAS, CPU): the design
@@ -19,9 +19,21 @@ Entries live in ``<cache_dir>/objects/``: a header line with the payload's SHA-2
 pickle.  A damaged entry fails its checksum (or does not unpickle) and is rebuilt; writes go aside
 and are renamed into place.  The folder is the user's own cache, trusted like the compiled
 libraries next to it.
+
+Two holes a plain ``repr`` key or a lazily read fingerprint would leave, closed here:
+
+* ``repr`` is not exact for NumPy scalars (NumPy 1.x, or ``np.set_printoptions(legacy=...)``,
+  prints ``np.float32(0.002)`` as ``0.002``), ignores ``field(repr=False)`` and names a class
+  without its module; :func:`exact_text` encodes every field, every float as ``float.hex`` with its
+  type, and refuses (memo off) classes defined outside the packages that build the object (a
+  user's subclass may override what the build calls, in code no fingerprint covers);
+* a long-running process (a notebook, ``importlib.reload``) may run other code than its files hold
+  once they are edited: the fingerprint is read when the builders are imported
+  (:func:`prime_fingerprint`) and an entry is stored only if the files still hash to it.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import pickle
@@ -30,8 +42,9 @@ from pathlib import Path
 from typing import Callable, Optional, Sequence, TypeVar
 
 import casadi as ca
+import numpy as np
 
-from .codegen import default_cache_dir, package_fingerprint
+from .codegen import default_cache_dir, package_fingerprint, source_fingerprint
 from .errors import HsvError
 from . import linalg_memo
 
@@ -47,7 +60,7 @@ def memoized_build(kind: str, parts: Sequence[str], roots: Sequence[Path], build
     kind : str
         What is built (a file-name prefix), e.g. ``"controller-l1"``.
     parts : sequence of str
-        Everything else ``build`` depends on, as exact text (``repr`` of frozen dataclasses).
+        Everything else ``build`` depends on, as exact text (:func:`exact_text`).
     roots : sequence of path
         Package folders whose code ``build`` runs (hashed with :func:`~hsv_casadi.core.codegen.package_fingerprint`).
     build : callable() -> object
@@ -60,8 +73,55 @@ def memoized_build(kind: str, parts: Sequence[str], roots: Sequence[Path], build
     if hit is not None:
         return hit
     value = build()
-    _write(path, value)
+    if source_fingerprint(roots) == package_fingerprint(roots):  # else this process may run other code than its files
+        _write(path, value)
     return value
+
+
+def prime_fingerprint(roots: Sequence[Path]) -> None:
+    """Read the fingerprint of ``roots`` now, as the code that builds is imported (see the module docstring)."""
+    package_fingerprint(roots)
+
+
+def exact_text(value, roots: Sequence[Path]) -> Optional[str]:
+    """Text that determines ``value`` exactly, or None if it has none (then the memo is off for the call).
+
+    ``None``, ``bool``, ``int``, ``str``, ``float`` (``float.hex``), NumPy's real scalars (type and
+    value), tuples of those and dataclasses of the packages ``roots`` (every field, whatever its
+    ``repr``; no attribute beyond the fields).
+
+    Parameters
+    ----------
+    value : object
+        A builder's input.
+    roots : sequence of path
+        Package folders whose dataclasses are accepted (the packages that build the object).
+    """
+    return _exact(value, {Path(r).name for r in roots})
+
+
+def _exact(v, packages: set) -> Optional[str]:
+    t = type(v)
+    if v is None or t in (bool, int, str):
+        return f"{t.__name__}:{v!r}"
+    if t is float:
+        return f"float:{v.hex()}"
+    if isinstance(v, (np.floating, np.integer, np.bool_)):
+        if isinstance(v, np.floating) and v.dtype.itemsize > 8:
+            return None  # long double: float() would round it
+        text = float(v).hex() if isinstance(v, np.floating) else repr(int(v))
+        return f"numpy.{v.dtype.name}:{text}"
+    if t is tuple:
+        items = [_exact(x, packages) for x in v]
+        return None if None in items else "(" + ",".join(items) + ")"
+    if dataclasses.is_dataclass(v) and not isinstance(v, type) and t.__module__.split(".")[0] in packages:
+        names = [f.name for f in dataclasses.fields(v)]
+        if set(getattr(v, "__dict__", {})) - set(names):
+            return None  # attributes set beside the fields: not described by them
+        items = [_exact(getattr(v, n), packages) for n in names]
+        return None if None in items else (f"{t.__module__}.{t.__qualname__}("
+                                           + ",".join(f"{n}={x}" for n, x in zip(names, items)) + ")")
+    return None
 
 
 def entry_path(kind: str, parts: Sequence[str], roots: Sequence[Path]) -> Optional[Path]:
@@ -105,5 +165,8 @@ def _write(path: Path, value) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp.write_bytes(_FORMAT + b" " + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
         os.replace(tmp, path)
-    except OSError:
-        pass  # an unwritable cache only costs the next process the build
+    except OSError:  # an unwritable or full cache only costs the next process the build
+        try:
+            tmp.unlink()  # no partial file left behind
+        except OSError:
+            pass
