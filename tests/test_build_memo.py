@@ -214,3 +214,14 @@ def test_a_failed_write_leaves_no_partial_file(memo, tmp_path, monkeypatch):
     monkeypatch.setattr(build_memo.os, "replace", full_disk)
     assert build_memo.memoized_build("thing", ("p",), [tmp_path], lambda: 1.5) == 1.5
     assert list(memo.iterdir()) == []
+
+
+def test_submodules_stay_attributes_of_the_lazy_packages():
+    """An eager __init__ left its submodules bound: ``import hsv_casadi.control as c; c.design`` kept working."""
+    code = ("import sys, hsv_casadi.control as c, sims; "
+            "assert 'hsv_casadi.control.pitch_margins' not in sys.modules and 'sims.plots' not in sys.modules; "
+            "assert c.pitch_margins.pitch_loop_margins is c.pitch_loop_margins and c.design.pitch_loop is c.pitch_loop; "
+            "assert sims.plots.plot_scenario is sims.plot_scenario and sims.campaign.run_campaign is sims.run_campaign; "
+            "import pytest; pytest.raises(AttributeError, getattr, c, 'no_such_module'); print('ok')")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]

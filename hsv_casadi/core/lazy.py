@@ -7,6 +7,7 @@ their import (a few ms each, mostly creating their dataclasses).
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import sys
 from typing import Callable, Mapping
 
@@ -16,7 +17,8 @@ def lazy_exports(package: str, exports: Mapping[str, str]) -> tuple[Callable[[st
 
     A name is imported on first access and then bound in the package (later accesses are plain
     attribute reads).  A name must not equal a submodule's own name: importing that submodule
-    would bind the module instead.
+    would bind the module instead.  A submodule's name is imported on access too, as an eager
+    ``__init__`` left it bound (``import hsv_casadi.control as c; c.design``).
 
     Parameters
     ----------
@@ -32,6 +34,8 @@ def lazy_exports(package: str, exports: Mapping[str, str]) -> tuple[Callable[[st
     def __getattr__(name: str):
         sub = exports.get(name)
         if sub is None:
+            if not name.startswith("_") and importlib.util.find_spec(f"{package}.{name}") is not None:
+                return importlib.import_module(f"{package}.{name}")  # binds itself in the package
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
         value = getattr(importlib.import_module(f"{package}.{sub}"), name)
         setattr(sys.modules[package], name, value)
