@@ -225,3 +225,34 @@ def test_submodules_stay_attributes_of_the_lazy_packages():
             "import pytest; pytest.raises(AttributeError, getattr, c, 'no_such_module'); print('ok')")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
+
+
+def test_a_changed_value_inside_an_entry_fails_its_checksum(memo, tmp_path):
+    """A flipped bit in a stored float still unpickles (to another number): only the checksum catches it."""
+    roots = [tmp_path]
+    build_memo.memoized_build("thing", ("p",), roots, lambda: np.arange(4.0))
+    (entry,) = memo.iterdir()
+    data = bytearray(entry.read_bytes())
+    at = bytes(data).rindex(np.float64(3.0).tobytes())
+    data[at] ^= 1
+    entry.write_bytes(bytes(data))
+    assert pickle.loads(bytes(data).partition(b"\n")[2])[3] != 3.0  # it does unpickle, wrongly
+    assert build_memo.memoized_build("thing", ("p",), roots, lambda: np.arange(4.0))[3] == 3.0
+
+
+def test_the_key_follows_casadi_nested_sources_and_the_trims_vehicle(memo, monkeypatch, tmp_path):
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "sub" / "deep.py").write_text("X = 1\n")
+    before = build_memo.entry_path("thing", ("p",), [pkg])
+    (pkg / "sub" / "deep.py").write_text("X = 2\n")  # a module in a subpackage (hsv_casadi/core/...)
+    codegen._cached_tree_digest.cache_clear()
+    assert build_memo.entry_path("thing", ("p",), [pkg]) != before
+    now = build_memo.entry_path("thing", ("p",), [pkg])
+    monkeypatch.setattr(build_memo.ca, "__version__", "0.0.0")
+    assert build_memo.entry_path("thing", ("p",), [pkg]) != now
+    monkeypatch.undo()
+    monkeypatch.setenv("HSV_CACHE_DIR", str(memo.parent))
+    nominal = memoized_trim(4590.28, 33528.0)
+    heavier = solver.VehicleParams(mass=solver.VehicleParams().mass * 1.05)
+    assert memoized_trim(4590.28, 33528.0, params=heavier) == trim(4590.28, 33528.0, params=heavier) != nominal
