@@ -256,3 +256,15 @@ def test_the_key_follows_casadi_nested_sources_and_the_trims_vehicle(memo, monke
     nominal = memoized_trim(4590.28, 33528.0)
     heavier = solver.VehicleParams(mass=solver.VehicleParams().mass * 1.05)
     assert memoized_trim(4590.28, 33528.0, params=heavier) == trim(4590.28, 33528.0, params=heavier) != nominal
+
+
+@pytest.mark.parametrize("package", ["hsv_casadi.control", "sims"])
+def test_every_lazy_name_is_the_object_its_module_defines(package):
+    import importlib
+    pkg = importlib.import_module(package)
+    exports = getattr(pkg, "_EXPORTS", None) or pkg._LAZY
+    for name, sub in exports.items():
+        value = getattr(pkg, name)
+        assert value is getattr(importlib.import_module(f"{package}.{sub}"), name)
+        if hasattr(value, "__module__") and not isinstance(value, tuple):
+            assert value.__module__.startswith(f"{package}.{sub}"), (name, value.__module__)
