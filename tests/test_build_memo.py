@@ -268,3 +268,20 @@ def test_every_lazy_name_is_the_object_its_module_defines(package):
         assert value is getattr(importlib.import_module(f"{package}.{sub}"), name)
         if hasattr(value, "__module__") and not isinstance(value, tuple):
             assert value.__module__.startswith(f"{package}.{sub}"), (name, value.__module__)
+
+
+def test_a_scheduled_hit_keeps_its_schedule(memo, monkeypatch):
+    """l1-scheduled sets ``schedule`` beside the dataclass fields; scheduled_check reads it from a hit too."""
+    from hsv_casadi.control import scheduled
+    scheduled._build_scheduled.cache_clear()
+    try:
+        built = scheduled.build_scheduled_controller()
+        scheduled._build_scheduled.cache_clear()
+        monkeypatch.setattr(scheduled, "_construct_scheduled", _refuse)
+        hit = scheduled.build_scheduled_controller()
+    finally:
+        scheduled._build_scheduled.cache_clear()
+    assert hit is not built and hit.kind == "l1-scheduled"
+    _same_controller(hit, built)
+    assert hit.schedule.gain_scale.serialize() == built.schedule.gain_scale.serialize()
+    assert np.array_equal(hit.schedule.qbar, built.schedule.qbar) and hit.schedule.settings == built.schedule.settings
