@@ -1,6 +1,7 @@
 """The on-disk build memo returns what a fresh build returns, bit for bit, and never a stale or damaged entry."""
 import dataclasses
 import pickle
+import subprocess
 import sys
 
 import numpy as np
@@ -154,3 +155,133 @@ def test_lazy_package_names_resolve_to_their_modules_objects():
     with pytest.raises(ValueError, match="equal their submodule"):
         lazy_exports("pkg", {"trim_map": "trim_map"})
     assert "hsv_casadi.control" in sys.modules
+
+
+def test_numpy_scalars_printed_like_floats_are_other_keys(memo):
+    """repr is not exact: under NumPy 1.x or legacy printing np.float32(0.002) prints as 0.002, yet it builds
+    another controller (dt = 0.0020000000949949026).  The key must tell them apart."""
+    odd_settings = ControllerSettings(dt=np.float32(0.002))
+    with np.printoptions(legacy="1.25"):
+        assert repr(odd_settings) == repr(ControllerSettings(dt=0.002))  # the trap
+        build_controller(ControllerSettings(dt=0.002))
+        ctl._build_controller.cache_clear()
+        odd = build_controller(odd_settings)
+    fresh = ctl._construct_controller(odd_settings, odd.params, odd.aero)
+    assert odd.step.serialize() == fresh.step.serialize()
+    loop = dataclasses.replace(ControllerSettings().pitch, adaptation_gain=np.float32(1.5e5 + 1))
+    assert build_memo.exact_text(loop, ctl.BUILD_ROOTS) != build_memo.exact_text(
+        dataclasses.replace(loop, adaptation_gain=float(np.float32(1.5e5 + 1))), ctl.BUILD_ROOTS)
+
+
+@dataclasses.dataclass(frozen=True)
+class _UserParams(solver.VehicleParams):
+    """A subclass in code outside the hashed packages: its methods may change what a build computes."""
+
+
+def test_classes_from_outside_the_built_packages_turn_the_memo_off(memo):
+    assert build_memo.exact_text(ControllerSettings(), ctl.BUILD_ROOTS) is not None
+    for odd in (_UserParams(), np.longdouble(1.0), [1.0], object()):
+        assert build_memo.exact_text(odd, ctl.BUILD_ROOTS) is None
+    built = build_controller(ControllerSettings(dt=0.002), params=_UserParams())
+    assert built.params == _UserParams() and not memo.exists()
+    assert memoized_trim(4590.28, 33528.0, params=_UserParams()).V == 4590.28 and not memo.exists()
+
+
+def test_code_edited_while_the_process_runs_is_not_stored(memo, tmp_path):
+    """The key's fingerprint is the code the process imported; if the files changed since, the object built
+    may belong to neither version (a notebook, importlib.reload): it is returned, not stored."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "a.py").write_text("X = 1\n")
+    build_memo.prime_fingerprint([pkg])  # as the builders' modules do when imported
+    (pkg / "a.py").write_text("X = 2\n")
+    assert build_memo.memoized_build("thing", ("p",), [pkg], lambda: 2) == 2
+    assert not memo.exists()
+    codegen._cached_tree_digest.cache_clear()  # a new process reads the files as they are
+    assert build_memo.memoized_build("thing", ("p",), [pkg], lambda: 2) == 2 and len(list(memo.iterdir())) == 1
+
+
+def test_the_builders_read_their_fingerprint_when_imported():
+    """hsv_casadi, allocation and trim are hashed at import, before any build (nothing else reads them)."""
+    code = "import hsv_casadi.control.controller, hsv_casadi.core.codegen as g; print(g._cached_tree_digest.cache_info())"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0 and "currsize=3)" in res.stdout, res.stdout + res.stderr[-2000:]
+
+
+def test_a_failed_write_leaves_no_partial_file(memo, tmp_path, monkeypatch):
+    def full_disk(*_a):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(build_memo.os, "replace", full_disk)
+    assert build_memo.memoized_build("thing", ("p",), [tmp_path], lambda: 1.5) == 1.5
+    assert list(memo.iterdir()) == []
+
+
+def test_submodules_stay_attributes_of_the_lazy_packages():
+    """An eager __init__ left its submodules bound: ``import hsv_casadi.control as c; c.design`` kept working."""
+    code = ("import sys, hsv_casadi.control as c, sims; "
+            "assert 'hsv_casadi.control.pitch_margins' not in sys.modules and 'sims.plots' not in sys.modules; "
+            "assert c.pitch_margins.pitch_loop_margins is c.pitch_loop_margins and c.design.pitch_loop is c.pitch_loop; "
+            "assert sims.plots.plot_scenario is sims.plot_scenario and sims.campaign.run_campaign is sims.run_campaign; "
+            "import pytest; pytest.raises(AttributeError, getattr, c, 'no_such_module'); print('ok')")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
+
+
+def test_a_changed_value_inside_an_entry_fails_its_checksum(memo, tmp_path):
+    """A flipped bit in a stored float still unpickles (to another number): only the checksum catches it."""
+    roots = [tmp_path]
+    build_memo.memoized_build("thing", ("p",), roots, lambda: np.arange(4.0))
+    (entry,) = memo.iterdir()
+    data = bytearray(entry.read_bytes())
+    at = bytes(data).rindex(np.float64(3.0).tobytes())
+    data[at] ^= 1
+    entry.write_bytes(bytes(data))
+    assert pickle.loads(bytes(data).partition(b"\n")[2])[3] != 3.0  # it does unpickle, wrongly
+    assert build_memo.memoized_build("thing", ("p",), roots, lambda: np.arange(4.0))[3] == 3.0
+
+
+def test_the_key_follows_casadi_nested_sources_and_the_trims_vehicle(memo, monkeypatch, tmp_path):
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "sub" / "deep.py").write_text("X = 1\n")
+    before = build_memo.entry_path("thing", ("p",), [pkg])
+    (pkg / "sub" / "deep.py").write_text("X = 2\n")  # a module in a subpackage (hsv_casadi/core/...)
+    codegen._cached_tree_digest.cache_clear()
+    assert build_memo.entry_path("thing", ("p",), [pkg]) != before
+    now = build_memo.entry_path("thing", ("p",), [pkg])
+    monkeypatch.setattr(build_memo.ca, "__version__", "0.0.0")
+    assert build_memo.entry_path("thing", ("p",), [pkg]) != now
+    monkeypatch.undo()
+    monkeypatch.setenv("HSV_CACHE_DIR", str(memo.parent))
+    nominal = memoized_trim(4590.28, 33528.0)
+    heavier = solver.VehicleParams(mass=solver.VehicleParams().mass * 1.05)
+    assert memoized_trim(4590.28, 33528.0, params=heavier) == trim(4590.28, 33528.0, params=heavier) != nominal
+
+
+@pytest.mark.parametrize("package", ["hsv_casadi.control", "sims"])
+def test_every_lazy_name_is_the_object_its_module_defines(package):
+    import importlib
+    pkg = importlib.import_module(package)
+    exports = getattr(pkg, "_EXPORTS", None) or pkg._LAZY
+    for name, sub in exports.items():
+        value = getattr(pkg, name)
+        assert value is getattr(importlib.import_module(f"{package}.{sub}"), name)
+        if hasattr(value, "__module__") and not isinstance(value, tuple):
+            assert value.__module__.startswith(f"{package}.{sub}"), (name, value.__module__)
+
+
+def test_a_scheduled_hit_keeps_its_schedule(memo, monkeypatch):
+    """l1-scheduled sets ``schedule`` beside the dataclass fields; scheduled_check reads it from a hit too."""
+    from hsv_casadi.control import scheduled
+    scheduled._build_scheduled.cache_clear()
+    try:
+        built = scheduled.build_scheduled_controller()
+        scheduled._build_scheduled.cache_clear()
+        monkeypatch.setattr(scheduled, "_construct_scheduled", _refuse)
+        hit = scheduled.build_scheduled_controller()
+    finally:
+        scheduled._build_scheduled.cache_clear()
+    assert hit is not built and hit.kind == "l1-scheduled"
+    _same_controller(hit, built)
+    assert hit.schedule.gain_scale.serialize() == built.schedule.gain_scale.serialize()
+    assert np.array_equal(hit.schedule.qbar, built.schedule.qbar) and hit.schedule.settings == built.schedule.settings
