@@ -12,5 +12,5 @@ _LAZY = {**dict.fromkeys(("plot_scenario", "scenario_figures"), "plots"),
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 
 __all__ = ["CampaignSpec", "KappaSchedule", "SCENARIOS", "Scenario", "SimulationDiverged", "SimulationOptions",
-           "aggregate", "load_campaign", "percentiles", "plot_campaign", "run_campaign", "run_closed_loop", "run_one",
-           "save_results", "scenario_figures", "simulate_scenario"]
+           "aggregate", "load_campaign", "percentiles", "plot_campaign", "plot_scenario", "run_campaign",
+           "run_closed_loop", "run_one", "save_results", "scenario_figures", "simulate_scenario"]
