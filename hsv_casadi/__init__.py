@@ -23,9 +23,13 @@ if "numpy" not in _sys.modules:
         _os.environ.setdefault(_name, "1")
 
 from .core.errors import HsvError, InputRangeError, TrimInfeasibleError
-from .core.linearize import LinearModel, Mode, linearize, linearize_trim, modal_analysis
+from .core.lazy import lazy_exports
 from .core.model import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
 from .core.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+
+# The linearization on first use (PEP 562): a simulation never linearizes.
+_LAZY = dict.fromkeys(("LinearModel", "Mode", "linearize", "linearize_trim", "modal_analysis"), "core.linearize")
+_lazy, __dir__ = lazy_exports(__name__, _LAZY)
 
 
 def __getattr__(name: str):
@@ -39,7 +43,7 @@ def __getattr__(name: str):
         except metadata.PackageNotFoundError:  # a source tree that was never pip-installed
             __version__ = "0+unknown"
         return __version__
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return _lazy(name)
 
 
 __all__ = ["AeroCoefficients", "HsvError", "INPUT_NAMES", "InputRangeError", "LinearModel", "Mode", "OUTPUT_NAMES",

@@ -388,7 +388,28 @@ def save_results(result: ScenarioResult, out_dir) -> dict:
     # Uncompressed: the float histories deflate by a third only, and compressing took longer than the flight.
     np.savez(paths["histories"], **arrays)
     table = np.column_stack([result.uncertainty_t, result.uncertainty])
-    row = ",".join(["%.10g"] * table.shape[1])  # np.savetxt's text, formatted in one pass (half its time)
-    paths["uncertainty"].write_text("\n".join(["t_s," + ",".join(UNCERTAINTY_NAMES),
-                                                *(row % tuple(r) for r in table.tolist())]) + "\n")
+    paths["uncertainty"].write_text("\n".join(["t_s," + ",".join(UNCERTAINTY_NAMES), *csv_rows(table)]) + "\n")
     return paths
+
+
+def csv_rows(table: np.ndarray, fmt: str = "%.10g") -> list:
+    """The rows ``np.savetxt(f, table, fmt=fmt, delimiter=",")`` writes, byte for byte, formatted faster.
+
+    A constant column (every multiplier of a nominal or corner run) is formatted once; the others
+    value by value with the same ``%`` formatting (half of savetxt's time, one pass).
+
+    Parameters
+    ----------
+    table : ndarray (n, m)
+        The values.
+    fmt : str
+        One ``%`` format for every value.
+    """
+    columns = []
+    for col in np.asarray(table, dtype=np.float64).T:
+        bits = col.view(np.uint64)
+        if col.size and (bits == bits[0]).all():  # the very same double throughout (so -0.0 and NaN too)
+            columns.append([fmt % float(col[0])] * col.size)
+        else:
+            columns.append(list(map(fmt.__mod__, col.tolist())))
+    return list(map(",".join, zip(*columns)))

@@ -258,7 +258,7 @@ def test_the_key_follows_casadi_nested_sources_and_the_trims_vehicle(memo, monke
     assert memoized_trim(4590.28, 33528.0, params=heavier) == trim(4590.28, 33528.0, params=heavier) != nominal
 
 
-@pytest.mark.parametrize("package", ["hsv_casadi.control", "sims"])
+@pytest.mark.parametrize("package", ["hsv_casadi", "hsv_casadi.control", "sims"])
 def test_every_lazy_name_is_the_object_its_module_defines(package):
     import importlib
     pkg = importlib.import_module(package)

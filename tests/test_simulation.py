@@ -147,3 +147,20 @@ def test_l1_check_cli(capsys):
     assert d["condition_18_holds"] is True and d["L_chi"] == 1.9
     assert main(["l1-check", "--json", "--L-chi", "2.5"]) == 1  # issue 13: a failed check exits 1
     assert json.loads(capsys.readouterr().out)["condition_18_holds"] is False
+
+
+def test_csv_rows_are_savetxts_text_byte_for_byte():
+    """``uncertainty.csv`` is written by ``csv_rows`` (constant columns formatted once): np.savetxt's exact text."""
+    import io
+
+    from sims.scenarios import csv_rows, uncertainty_realization
+    rng = np.random.default_rng(7)
+    tables = [np.column_stack(uncertainty_realization(20.0, opt))
+              for opt in (SimulationOptions(nominal=True), SimulationOptions(seed=5), SimulationOptions(uncertainty_corner=3))]
+    tables += [np.array([[0.0, -0.0, np.nan, np.inf], [-0.0, -0.0, np.nan, -np.inf], [1e-300, -0.0, np.nan, 5e-324]]),
+               np.array([[0.0], [-0.0], [0.0]]), np.full((3, 2), -0.0), np.full((2, 2), 0.1 + 0.2), np.zeros((0, 3)),
+               rng.standard_normal((50, 4)) * 10.0 ** rng.integers(-12, 12, (50, 4))]
+    for table in tables:
+        expected = io.StringIO()
+        np.savetxt(expected, table, fmt="%.10g", delimiter=",")
+        assert "".join(row + "\n" for row in csv_rows(table)) == expected.getvalue()
