@@ -14,6 +14,8 @@ from hsv_casadi.core.errors import InputRangeError, TrimInfeasibleError
 from hsv_casadi.core.lazy import lazy_exports
 from trim import memoized_trim, solver, trim
 
+from tests.snippets import assert_snippet_prints_ok
+
 
 @pytest.fixture
 def memo(tmp_path, monkeypatch):
@@ -223,8 +225,7 @@ def test_submodules_stay_attributes_of_the_lazy_packages():
             "assert c.pitch_margins.pitch_loop_margins is c.pitch_loop_margins and c.design.pitch_loop is c.pitch_loop; "
             "assert sims.plots.plot_scenario is sims.plot_scenario and sims.campaign.run_campaign is sims.run_campaign; "
             "import pytest; pytest.raises(AttributeError, getattr, c, 'no_such_module'); print('ok')")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
+    assert_snippet_prints_ok(code)
 
 
 def test_a_changed_value_inside_an_entry_fails_its_checksum(memo, tmp_path):

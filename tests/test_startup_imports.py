@@ -12,6 +12,8 @@ import sys
 
 import pytest
 
+from tests.snippets import assert_snippet_prints_ok
+
 #: Top-level modules (and packages, with their submodules) that ``hsv simulate --no-plots`` must not import;
 #: with the paper's controller, neither the other controllers' modules nor the figures.
 FORBIDDEN = ("scipy", "sims.campaign", "matplotlib", "osqp", "distributed", "control", "hsv_casadi.control.baseline",
@@ -83,5 +85,4 @@ def test_campaign_names_of_sims_load_on_first_use():
             "assert run_campaign is c.run_campaign and CampaignSpec is c.CampaignSpec; "
             "assert set(sims.__all__) <= set(dir(sims)); "
             "import pytest; pytest.raises(AttributeError, getattr, sims, 'no_such_name'); print('ok')")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
+    assert_snippet_prints_ok(code)

@@ -44,8 +44,7 @@ from typing import Callable, Optional, Sequence, TypeVar
 import casadi as ca
 import numpy as np
 
-from .codegen import default_cache_dir, package_fingerprint, source_fingerprint
-from .errors import HsvError
+from .codegen import package_fingerprint, source_fingerprint
 from . import linalg_memo
 
 _FORMAT = b"hsv-build-memo 1"
@@ -126,15 +125,11 @@ def _exact(v, packages: set) -> Optional[str]:
 
 def entry_path(kind: str, parts: Sequence[str], roots: Sequence[Path]) -> Optional[Path]:
     """The file holding the object for these inputs, or None when the memo is off."""
-    ident = linalg_memo.library_identity()
-    if ident is None:
-        return None
-    try:
-        folder = default_cache_dir() / "objects"
-    except HsvError:  # no cache folder (no HOME): build every time
+    folder = linalg_memo.memo_folder("objects")  # None: no library identity or no cache folder
+    if folder is None:
         return None
     h = hashlib.sha256()
-    for part in (kind, *parts, package_fingerprint(roots), ca.__version__, ident,
+    for part in (kind, *parts, package_fingerprint(roots), ca.__version__, linalg_memo.library_identity(),
                  sys.implementation.cache_tag or "", str(pickle.HIGHEST_PROTOCOL)):
         h.update(part.encode())
         h.update(b"\0")

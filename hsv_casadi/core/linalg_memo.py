@@ -74,18 +74,34 @@ def entry_path(name: str, inputs: tuple) -> Optional[Path]:
     """The file holding ``name(*inputs)``, or None when the memo is off for this call."""
     if not all(isinstance(x, np.ndarray) and x.dtype == np.float64 for x in inputs):
         return None  # only real double arrays are keyed (all the project passes)
-    ident = library_identity()
-    if ident is None:
+    folder = memo_folder("linalg")
+    if folder is None:
         return None
-    try:
-        folder = default_cache_dir() / "linalg"
-    except HsvError:  # no cache folder (no HOME): compute every time
-        return None
-    h = hashlib.sha256(f"{name}\0{ident}\0".encode())
+    h = hashlib.sha256(f"{name}\0{library_identity()}\0".encode())
     for x in inputs:
         h.update(f"{x.shape}\0".encode())
         h.update(np.ascontiguousarray(x).tobytes())
     return folder / f"{name}-{h.hexdigest()[:32]}"
+
+
+def memo_folder(name: str) -> Optional[Path]:
+    """``<cache_dir>/<name>`` for an on-disk memo, or None when memos are off here.
+
+    Off without a :func:`library_identity` (then no result can be keyed to what computed it) or
+    without a cache folder (no HOME); every call then computes.  Shared by this memo and
+    :mod:`hsv_casadi.core.build_memo`.
+
+    Parameters
+    ----------
+    name : str
+        The memo's sub-folder.
+    """
+    if library_identity() is None:
+        return None
+    try:
+        return default_cache_dir() / name
+    except HsvError:
+        return None
 
 
 @lru_cache(maxsize=1)
