@@ -14,3 +14,15 @@ def require(*tools: str) -> None:
     if missing:
         pytest.fail(f"{', '.join(missing)} not found on PATH: the C export tests need gcc, make and cmake "
                     f"(.ci/run installs them; on Debian: apt-get install gcc make cmake)", pytrace=False)
+
+
+def largest_relative_difference(c_run, python_run, names) -> float:
+    """Largest |C - Python| / |Python| over ``names`` (relative to 1e-9 of a signal's peak near its zeros)."""
+    import numpy as np
+
+    worst = 0.0
+    for name in names:
+        c, p = c_run[name], python_run[name]
+        scale = np.maximum(np.abs(p), 1e-9 * max(np.abs(p).max(), 1e-300))
+        worst = max(worst, float(np.max(np.abs(c - p) / scale)))
+    return worst

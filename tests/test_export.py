@@ -15,7 +15,7 @@ from hsv_casadi.core.model import STATE_NAMES
 from hsv_casadi.core.output_folder import MANIFEST, read_manifest, sha256_file
 from hsv_casadi.export.c_library import EXPORT_FILES, TEMPLATED_FILES, render, template_text
 from sims import SCENARIOS, SimulationOptions, simulate_scenario
-from tests.ctools import require
+from tests.ctools import largest_relative_difference, require
 
 STRICT_CFLAGS = "CFLAGS=-std=c99 -Wall -Wextra -Werror -O2"
 HARNESS = Path(__file__).parent / "c" / "hsv_api_harness.c"
@@ -56,11 +56,7 @@ def test_exported_example_matches_the_python_run(exported):
     py = simulate_scenario(SCENARIOS["paper-case2"], SimulationOptions(nominal=True), progress=False).runs[0].history
     assert len(csv) == len(py["t"]) == 16000
     np.testing.assert_allclose(csv["t"], py["t"], rtol=0, atol=1e-9)
-    worst = 0.0
-    for name in STATE_NAMES + ("beta_c", "delta_e", "phi"):
-        c, p = csv[name], py[name]
-        scale = np.maximum(np.abs(p), 1e-9 * max(np.abs(p).max(), 1e-300))
-        worst = max(worst, float(np.max(np.abs(c - p) / scale)))
+    worst = largest_relative_difference(csv, py, STATE_NAMES + ("beta_c", "delta_e", "phi"))
     # Both run the same CasADi-generated expressions, so the result is bit for bit the same here; the
     # issue allows 1e-6 but asks any difference above 1e-12 to be explained, so fail above that.
     assert worst <= 1e-12, f"largest relative difference C vs Python: {worst:.3g}"

@@ -17,6 +17,8 @@ from sims.scenarios import SCENARIOS, SimulationOptions, simulate_scenario
 from sims.uncertainty import UncertaintySettings, sample_uncertainty
 from trim import trim
 
+from tests.ctools import largest_relative_difference
+
 
 @pytest.fixture(scope="module")
 def schedule():
@@ -136,11 +138,7 @@ def test_exported_l1_scheduled_builds_warning_free_and_matches_python(tmp_path):
                            progress=False).runs[0].history
     paper = simulate_scenario(SCENARIOS["paper-case2"], SimulationOptions(nominal=True), progress=False).runs[0].history
     assert len(csv) == len(py["t"])
-    worst = 0.0
-    for name in STATE_NAMES + ("beta_c", "delta_e", "phi"):
-        c, p = csv[name], py[name]
-        scale = np.maximum(np.abs(p), 1e-9 * max(np.abs(p).max(), 1e-300))
-        worst = max(worst, float(np.max(np.abs(c - p) / scale)))
+    worst = largest_relative_difference(csv, py, STATE_NAMES + ("beta_c", "delta_e", "phi"))
     assert worst <= 1e-12, f"largest relative difference C vs Python: {worst:.3g}"
     assert np.max(np.abs(csv["gamma"] - paper["gamma"])) > 1e-4  # it is not the paper's controller
 

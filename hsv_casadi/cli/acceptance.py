@@ -13,56 +13,40 @@ from __future__ import annotations
 import os
 import statistics
 import subprocess
-import sys
-import tempfile
-import time
-from pathlib import Path
 from typing import Callable, Optional
 
-from .numpy_reference import time_numpy_loop
-from .python_reference import time_python_loop
+from .timing import best_process, best_reference, bytecode_env, simulate_command, time_campaign
 
 #: Issue 11's acceptance: whole process and 100-run campaign (2 workers) against the plain NumPy loop.
 TARGETS = {"whole_process": 200.0, "campaign": 700.0}
-#: The loops the ratios are quoted against (name -> timer of a short nominal flight).
-REFERENCE_TIMERS: dict = {"numpy_handwritten_reference": time_numpy_loop,
-                          "numpy_reference": lambda s: time_python_loop(s, numpy=True)}
+#: The loops the ratios are quoted against: the two NumPy ones of :data:`.timing.REFERENCE_LOOPS`.
+JUDGED_BY = ("numpy_handwritten_reference", "numpy_reference")
 FLIGHT_S = 800.0  # paper-case2
 
 
 def reference_flights(seconds: float, repeats: int = 2, timers: Optional[dict] = None) -> dict:
-    """Each reference's 800-s flight time, s (best of ``repeats`` flights of ``seconds``, scaled linearly)."""
-    out = {}
-    for name, timer in (timers or REFERENCE_TIMERS).items():
-        best = min(timer(seconds)["wall_time_s"] for _ in range(max(1, repeats)))
-        out[name] = best * FLIGHT_S / seconds
-    return out
+    """Each reference's 800-s flight time, s (best of ``repeats`` flights of ``seconds``, scaled linearly).
+
+    ``timers`` (name -> timer, for tests) replaces the loops of :data:`JUDGED_BY`.
+    """
+    if timers is None:
+        best = {name: best_reference(name, seconds, repeats) for name in JUDGED_BY}
+    else:
+        best = {name: min((timer(seconds) for _ in range(max(1, repeats))), key=lambda r: r["wall_time_s"])
+                for name, timer in timers.items()}
+    return {name: r["wall_time_s"] * FLIGHT_S / seconds for name, r in best.items()}
 
 
 def whole_process_s(repeats: int = 3) -> float:
     """Best wall time of ``hsv simulate --nominal --no-plots`` as a fresh process (bytecode cache on), s."""
-    folder = Path(os.environ.get("TMPDIR", "/tmp"))
-    env = {**{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"},
-           "PYTHONPYCACHEPREFIX": str(folder / "hsv-bench-pycache")}
-    cmd = [sys.executable, "-m", "hsv_casadi.cli", "simulate", "--nominal", "--no-plots", "--quiet", "--out",
-           str(folder / "hsv-bench-simulate")]
+    cmd, env = simulate_command(nominal=True), bytecode_env()
     subprocess.run(cmd, check=True, capture_output=True, env=env)  # warm: compiled code, memos, .pyc files
-    best = float("inf")
-    for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True, env=env)
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return best_process(cmd, repeats, env=env)["wall_time_s"]
 
 
 def campaign_s(runs: int, workers: int) -> float:
     """Wall time of a ``runs``-run paper-case2 campaign on ``workers`` local workers, s."""
-    from sims.campaign import CampaignSpec, run_campaign  # noqa: PLC0415 - only when a campaign is timed
-
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        run_campaign(CampaignSpec(runs=runs, seed=1), tmp, workers=workers, progress=False, plots=False)
-        return time.perf_counter() - t0
+    return time_campaign(runs, workers)["wall_time_s"]
 
 
 def interleaved_ratios(rounds: int, campaign_runs: int = 0, campaign_workers: int = 2, reference_s: float = 2.0,

@@ -6,14 +6,12 @@ import os
 import platform
 import math
 import re
-import resource
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Optional
 
 import numpy as np
 
@@ -25,8 +23,7 @@ from sims.driver import flight_library
 from trim import trim
 
 from .acceptance import interleaved_ratios, print_acceptance
-from .numpy_reference import time_numpy_loop
-from .python_reference import time_python_loop
+from .timing import REFERENCE_LOOPS, best_process, best_reference, bytecode_env, simulate_command, time_campaign
 from sims.scenarios import SCENARIOS, SimulationOptions, run_inputs, simulate_scenario, uncertainty_realization
 
 
@@ -49,8 +46,7 @@ def machine() -> dict:
 #: Plain-Python reference flight of the issue (11), s per 800-s flight, for comparison with this session's.
 ISSUE_NUMPY_LOOP_S = 125.0
 #: The reference loops timed by :func:`run_benchmark` (report key -> what it is).
-REFERENCES = {"numpy_handwritten_reference": "hand-written NumPy loop",
-              "numpy_reference": "NumPy-scalar loop", "python_reference": "Python-float loop"}
+REFERENCES = {key: what for key, (what, _) in REFERENCE_LOOPS.items()}
 #: A C program that runs one call of the compiled flight from files: valgrind counts it without Python
 #: (under valgrind the controller's design numbers can differ in the last bit, which would change the
 #: cache key and count another library).
@@ -118,22 +114,6 @@ def callgrind_instructions(steps: int = 5000) -> dict:
         return {}
     total = int(m.group(1))
     return {"steps": steps, "instructions": total, "instructions_per_step": total / steps}
-
-
-def _children_cpu() -> float:
-    r = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return r.ru_utime + r.ru_stime
-
-
-def _best_process(cmd, repeats: int, env: Optional[dict] = None) -> dict:
-    """Best wall time and best CPU time (user + system, load-robust) of running ``cmd``."""
-    walls, cpus = [], []
-    for _ in range(max(1, repeats)):
-        c0, t0 = _children_cpu(), time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True, env=env)
-        walls.append(time.perf_counter() - t0)
-        cpus.append(_children_cpu() - c0)
-    return {"wall_time_s": min(walls), "cpu_time_s": min(cpus)}
 
 
 def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool = True, campaign_runs: int = 0,
@@ -204,44 +184,31 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
         # The hand-written NumPy loop (issue 11's "plain numpy RK4 implementation", :mod:`.numpy_reference`) and
         # two plain loops of the step's own operation list: on NumPy scalars and on Python floats (the fastest
         # plain Python; the strictest reference).
-        for key, timer in (("numpy_handwritten_reference", time_numpy_loop),
-                           ("numpy_reference", lambda s: time_python_loop(s, numpy=True)),
-                           ("python_reference", lambda s: time_python_loop(s, numpy=False))):
-            ref = min((timer(python_reference_s) for _ in range(repeats)),
-                      key=lambda r: r["wall_time_s"])  # best of repeats, like every other figure here
+        for key in REFERENCE_LOOPS:
+            ref = best_reference(key, python_reference_s, repeats)  # best of repeats, like every other figure here
             scale = scenario.duration / ref["simulated_s"]
             out[key] = {**{k: v for k, v in ref.items() if k != "final_state"},
                         "scaled_800s_flight_wall_s": ref["wall_time_s"] * scale,
                         "scaled_800s_flight_cpu_s": ref["cpu_time_s"] * scale, "issue_numpy_loop_s": ISSUE_NUMPY_LOOP_S}
     if campaign_runs > 0:
-        from sims.campaign import CampaignSpec, run_campaign
-        with tempfile.TemporaryDirectory() as tmp:
-            c0, p0, t0 = _children_cpu(), time.process_time(), time.perf_counter()
-            outcome = run_campaign(CampaignSpec(runs=campaign_runs, seed=1), tmp, workers=campaign_workers,
-                                   progress=False, plots=False)
-            wall = time.perf_counter() - t0
-            cpu = _children_cpu() - c0 + time.process_time() - p0  # workers (reaped at shutdown) + this process
-            warm = json.loads(outcome.timing_path.read_text())["warm_up_s"]
+        timed = time_campaign(campaign_runs, campaign_workers)
+        wall, cpu, warm = timed["wall_time_s"], timed["cpu_time_s"], timed["warm_up_s"]
         out["campaign"] = {"runs": campaign_runs, "workers": campaign_workers, "wall_time_s": wall,
                            "cpu_time_s": cpu, "warm_up_s": warm, "per_run_s": wall / campaign_runs,
                            "extrapolated_1000_runs_s": wall / campaign_runs * 1000}
     if process:
-        folder = str(Path(os.environ.get("TMPDIR", "/tmp")) / "hsv-bench-simulate")
         out["process"] = {}
-        # As this environment runs it, and with Python's bytecode cache on (a user's default; some sandboxes
-        # set PYTHONDONTWRITEBYTECODE, and every process then recompiles the project's modules).
-        # The .pyc files go to a folder of their own, not beside the sources.
-        bytecode = {**{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"},
-                    "PYTHONPYCACHEPREFIX": str(Path(folder).with_name("hsv-bench-pycache"))}
-        for label, extra in (("hsv simulate --nominal --no-plots", ["--nominal"]), ("hsv simulate --no-plots", [])):
-            cmd = [sys.executable, "-m", "hsv_casadi.cli", "simulate", *extra, "--no-plots", "--quiet", "--out", folder]
+        # As this environment runs it, and with Python's bytecode cache on (:func:`.timing.bytecode_env`).
+        bytecode = bytecode_env()
+        for label, nominal in (("hsv simulate --nominal --no-plots", True), ("hsv simulate --no-plots", False)):
+            cmd = simulate_command(nominal)
             subprocess.run(cmd, check=True, capture_output=True)  # warm the cache
-            out["process"][label] = _best_process(cmd, max(3, repeats))
+            out["process"][label] = best_process(cmd, max(3, repeats))
             subprocess.run(cmd, check=True, capture_output=True, env=bytecode)  # writes the .pyc files
-            out["process"][label + " (bytecode cache on)"] = _best_process(cmd, max(3, repeats), env=bytecode)
+            out["process"][label + " (bytecode cache on)"] = best_process(cmd, max(3, repeats), env=bytecode)
         # What hsv simulate imports before it flies (no SciPy: tests/test_startup_imports.py), and the floor.
         for code in ("import hsv_casadi.cli.main, sims.scenarios", "import casadi, numpy"):
-            out["process"][f"python -c '{code}'"] = _best_process([sys.executable, "-c", code], max(3, repeats))
+            out["process"][f"python -c '{code}'"] = best_process([sys.executable, "-c", code], max(3, repeats))
     for key in REFERENCES:
         if key not in out:
             continue
