@@ -20,7 +20,7 @@ from allocation.osqp_allocator import QPAllocator
 from allocation.qp import QPAllocatorSettings, exact_allocation
 from hsv_casadi.control.controller import ControllerSettings
 from hsv_casadi.core.effectiveness import elevator_effectiveness, nozzle_authority
-from hsv_casadi.core.params import VehicleParams
+from hsv_casadi.core.params import NOMINAL_SPEED, VehicleParams
 from hsv_casadi.core.figures import pyplot, save_figure
 from hsv_casadi.core.units import DEG, to_deg
 from trim import trim
@@ -30,7 +30,7 @@ from .scenarios import SCENARIOS, KappaSchedule, SimulationOptions, simulate_sce
 OPEN_LOOP_ALTITUDES = (28000.0, 33528.0, 38000.0, 42000.0)  # m: q_bar from ~280 to ~40 kPa at V = 4590 m/s, all trimmable
 
 
-def open_loop_sweep(elevator_limit: float, kappa: float = 0.3, V: float = 4590.28,
+def open_loop_sweep(elevator_limit: float, kappa: float = 0.3, V: float = NOMINAL_SPEED,
                     altitudes=OPEN_LOOP_ALTITUDES, n: int = 241, params: VehicleParams = VehicleParams()) -> dict:
     """Achieved moment of both allocators over a sweep of demanded moment at several trims.
 

@@ -12,82 +12,29 @@ scenario), or with all multipliers at 1 (``nominal``).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING, Optional
+from typing import Any, Optional
 
 import numpy as np
 
-from hsv_casadi.control.controller import ControllerSettings, build_controller
+from hsv_casadi.control.controller import ControllerSettings
 from hsv_casadi.control.references import ReferenceScenario, command_steps, step_sum, time_grid
-from hsv_casadi.core.options import BACKENDS, CONTROLLERS, STARTS, BackendKind, ControllerKind, StartKind, check_choice
+from hsv_casadi.core.options import BACKENDS, STARTS, BackendKind, ControllerKind, StartKind, check_choice, check_controller
+from hsv_casadi.core.registry import controller_entry
 from hsv_casadi.core.errors import InputRangeError
-from hsv_casadi.core.params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+from hsv_casadi.core.params import NOMINAL_ALTITUDE, UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
 from hsv_casadi.core.progress import text_progress
 from trim import memoized_trim, trim
 
 from .closed_loop import RunResult, run_closed_loop
+from .scenario_files import SCENARIOS, KappaSchedule, Scenario
 from .exogenous import RunInputs
 from .uncertainty import UncertaintySettings, corners, sample_uncertainty, sample_uncertainty_batch
-
-if TYPE_CHECKING:  # imported by controller_for when a run uses it
-    from hsv_casadi.control.scheduled import ScheduleSettings
-
-
-@dataclass(frozen=True)
-class KappaSchedule:
-    """Commanded nozzle share: ``initial``, plus ``step_sizes[i]`` from ``step_times[i]`` (s) on.
-
-    The command is filtered by (36)-(37) inside the controller.
-    """
-
-    initial: float
-    step_times: tuple = ()
-    step_sizes: tuple = ()
-
-    def __post_init__(self) -> None:
-        if len(self.step_times) != len(self.step_sizes):
-            raise InputRangeError("kappa step_times and step_sizes must have the same length")
-        levels = np.cumsum((self.initial,) + tuple(self.step_sizes))
-        if not np.all((levels >= 0) & (levels <= 1)):
-            raise InputRangeError(f"kappa schedule levels {levels.tolist()} must stay in [0, 1]")
-
-    def value(self, t) -> np.ndarray:
-        """Commanded kappa at times ``t`` (s), vectorized."""
-        return step_sum(t, self.initial, self.step_times, self.step_sizes)
-
-    @property
-    def label(self) -> str:
-        if not self.step_times:
-            return f"κ = {self.initial:g}"
-        levels = np.cumsum((self.initial,) + tuple(self.step_sizes))
-        return "κ: " + f"{levels[0]:g}" + "".join(f" → {lv:g} @{t:g} s" for lv, t in zip(levels[1:], self.step_times))
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A simulation study: the runs (one per kappa schedule), duration and references."""
-
-    name: str
-    description: str
-    runs: tuple
-    duration: float = 800.0
-    reference: ReferenceScenario = field(default_factory=ReferenceScenario)
-    altitude: float = 33528.0
-
-
-SCENARIOS: dict[str, Scenario] = {
-    "paper-case1": Scenario("paper-case1", "Section 4.2: constant allocation settings",
-                            tuple(KappaSchedule(k) for k in (0.0, 0.3, 0.6, 1.0))),
-    "paper-case2": Scenario("paper-case2", "Section 4.3: mode transitions",
-                            (KappaSchedule(0.2, (280.0, 550.0), (0.6, -0.3)),)),
-}
-
-
-
 
 @dataclass(frozen=True)
 class SimulationOptions:
@@ -100,16 +47,24 @@ class SimulationOptions:
     log_interval: float = 0.05  # s between recorded samples (statistics use every step)
     chunk: int = 5000
     backend: BackendKind = "compiled"  # generated C; "vm" runs the same Functions in CasADi's virtual machine
-    controller_kind: ControllerKind = "l1"  # "l1" (the paper's) or "baseline" (fixed-gain PI, no adaptation)
+    controller_kind: ControllerKind = "l1"  # a name in the controller registry (hsv_casadi/core/registry.py)
     uncertainty_corner: Optional[int] = None  # 0..31: constant Table 1 corner instead of the random process
     # "nominal-trim" (default: the paper's initial condition, today's results) or "uncertain-trim": the
     # uncertain plant starts trimmed at its t = 0 multipliers (docs/FIDELITY.md)
     start: StartKind = "nominal-trim"  # "uncertain-trim": the uncertain plant starts from its own trim
-    schedule: Optional[ScheduleSettings] = None  # for l1-scheduled (None: the default schedule)
+    # the controller's own settings (its registry entry's settings class, e.g. ScheduleSettings for
+    # l1-scheduled); None: that class's defaults
+    kind_settings: Optional[Any] = None
 
     def __post_init__(self) -> None:
         check_choice("backend", self.backend, BACKENDS)
-        check_choice("controller_kind", self.controller_kind, CONTROLLERS)
+        check_controller("controller_kind", self.controller_kind)
+        if self.kind_settings is not None:
+            expected = controller_entry(self.controller_kind).settings_class()
+            if expected is None or not isinstance(self.kind_settings, expected):
+                raise InputRangeError(f"kind_settings of controller {self.controller_kind!r} must be "
+                                      f"{'None (it has no settings of its own)' if expected is None else expected.__name__}"
+                                      f", got {type(self.kind_settings).__name__}")
         check_choice("start", self.start, STARTS)
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 100):
             raise InputRangeError(f"substeps must be an integer in [1, 100], got {self.substeps!r}")
@@ -157,24 +112,18 @@ class ScenarioResult:
 
 
 def controller_for(point, options: SimulationOptions):
-    """The controller a run uses: the L1 loops, or the fixed-gain baseline designed at the run's trim.
+    """The controller a run uses, built by its registry entry (:mod:`hsv_casadi.core.registry`).
 
     Parameters
     ----------
     point : trim.TrimPoint
-        The run's initial trim.
+        The run's initial trim (a controller designed at a trim, like the baseline, uses it).
     options : SimulationOptions
-        ``controller_kind``, controller settings and vehicle.
+        ``controller_kind``, controller settings, the kind's own settings and vehicle.
     """
-    # The other controllers' modules are imported only when a run uses them (start-up time).
-    if options.controller_kind == "baseline":
-        from hsv_casadi.control.baseline import build_baseline  # noqa: PLC0415
-        return build_baseline(point.x, point.u, options.controller, params=options.params, aero=options.aero)
-    if options.controller_kind == "l1-scheduled":
-        from hsv_casadi.control.scheduled import ScheduleSettings, build_scheduled_controller  # noqa: PLC0415
-        return build_scheduled_controller(options.controller, options.params, options.aero,
-                                          options.schedule or ScheduleSettings())
-    return build_controller(options.controller, options.params, options.aero)
+    # The entry's module is imported only when a run uses it (start-up time).
+    build = controller_entry(options.controller_kind).build_function()
+    return build(options.controller, options.params, options.aero, point=point, kind_settings=options.kind_settings)
 
 
 #: Realizations computed ahead for a batch of runs (:func:`prefetch_uncertainty`), until :func:`clear_prefetched`.
@@ -295,8 +244,9 @@ def run_metrics(run: RunResult, schedule: KappaSchedule, scenario: Scenario, opt
     """
     s = run.stats
     ref = scenario.reference
-    largest_gamma_step = max(abs(x) for x in ref.gamma_step_sizes)
-    largest_V_step = max(abs(x) for x in ref.V_step_sizes)
+    # A study without steps in a channel has no step to refer to: its percentage is NaN.
+    largest_gamma_step = max((abs(x) for x in ref.gamma_step_sizes), default=0.0)
+    largest_V_step = max((abs(x) for x in ref.V_step_sizes), default=0.0)
     deg = math.degrees
     return {
         "kappa": schedule.initial if not schedule.step_times else {
@@ -307,8 +257,8 @@ def run_metrics(run: RunResult, schedule: KappaSchedule, scenario: Scenario, opt
         "diverged": run.diverged,
         "max_abs_V_error_mps": s.max_V_err, "t_max_abs_V_error_s": s.t_max_V_err,
         "max_abs_gamma_error_deg": deg(s.max_gamma_err), "t_max_abs_gamma_error_s": s.t_max_gamma_err,
-        "gamma_error_pct_of_step": 100.0 * s.max_gamma_err / largest_gamma_step,
-        "V_error_pct_of_step": 100.0 * s.max_V_err / largest_V_step,
+        "gamma_error_pct_of_step": _percent(s.max_gamma_err, largest_gamma_step),
+        "V_error_pct_of_step": _percent(s.max_V_err, largest_V_step),
         "rms_V_error_mps": math.sqrt(s.sum_V_err2 / max(s.n, 1)),
         "rms_gamma_error_deg": deg(math.sqrt(s.sum_gamma_err2 / max(s.n, 1))),
         "beta_c_min": run.minima["beta_c"], "beta_c_max": run.maxima["beta_c"],
@@ -326,6 +276,11 @@ def run_metrics(run: RunResult, schedule: KappaSchedule, scenario: Scenario, opt
         **paper_readings(run, scenario),
         "samples": run.steps, "wall_time_s": run.wall_time_s,
     }
+
+
+def _percent(value: float, of: float) -> float:
+    """100 value / of, NaN when there is nothing to refer to (no step in that channel)."""
+    return 100.0 * value / of if of > 0 else math.nan
 
 
 AFTER_TRANSIENT_WINDOW = 100.0  # s, "after transients": the last 100 s of each constant-command segment
@@ -350,7 +305,7 @@ def paper_readings(run: RunResult, scenario: Scenario) -> dict:
     ok = np.isfinite(err)
     t, err, gr = t[ok], err[ok], gr[ok]
     ref = scenario.reference
-    largest = max(abs(x) for x in ref.gamma_step_sizes)
+    largest = max((abs(x) for x in ref.gamma_step_sizes), default=0.0)
     peak_ref = float(np.max(np.abs(gr))) if gr.size else math.nan
     rms_ref = float(np.sqrt(np.mean(gr**2))) if gr.size else math.nan
     edges = [0.0] + [x for x in ref.gamma_step_times if 0 < x < scenario.duration] + [scenario.duration]
@@ -362,12 +317,12 @@ def paper_readings(run: RunResult, scenario: Scenario) -> dict:
         "gamma_error_pct_of_peak_reference": 100.0 * max_err / peak_ref if peak_ref > 0 else math.nan,
         "gamma_error_rms_pct_of_reference_rms": 100.0 * rms_err / rms_ref if rms_ref > 0 else math.nan,
         "after_transients_max_abs_gamma_error_deg": math.degrees(after_max),
-        "after_transients_gamma_error_pct_of_step": 100.0 * after_max / largest,
+        "after_transients_gamma_error_pct_of_step": _percent(after_max, largest),
     }
 
 
-def save_results(result: ScenarioResult, out_dir) -> dict:
-    """Write ``metrics.json``, ``histories.npz`` and ``uncertainty.csv``; return the paths.
+def save_results(result: ScenarioResult, out_dir, study_text: Optional[str] = None) -> dict:
+    """Write ``metrics.json``, ``histories.npz``, ``uncertainty.csv`` (and ``study.toml``); return the paths.
 
     Parameters
     ----------
@@ -375,11 +330,20 @@ def save_results(result: ScenarioResult, out_dir) -> dict:
         Output of :func:`simulate_scenario`.
     out_dir : path
         Output folder (created).
+    study_text : str, optional
+        The complete study file of the run (:meth:`sims.study.Study.to_toml`): written as ``study.toml``,
+        its SHA-256 recorded in ``metrics.json`` as ``study_sha256`` (provenance: ``hsv simulate --study
+        OUT/study.toml`` flies the same run again).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"metrics": out / "metrics.json", "histories": out / "histories.npz", "uncertainty": out / "uncertainty.csv"}
-    paths["metrics"].write_text(json.dumps(result.to_json(), indent=2))
+    document = result.to_json()
+    if study_text is not None:
+        paths["study"] = out / "study.toml"
+        paths["study"].write_text(study_text, encoding="utf-8")
+        document = {**document, "study_sha256": hashlib.sha256(study_text.encode()).hexdigest()}
+    paths["metrics"].write_text(json.dumps(document, indent=2))
     arrays = {}
     for i, run in enumerate(result.runs):
         for k, v in run.history.items():

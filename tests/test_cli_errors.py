@@ -197,9 +197,9 @@ def test_override_flags_pass_the_ceiling(capsys, tmp_path, monkeypatch, argv):
 
 def test_cli_scenario_choices_are_the_scenario_registry():
     """The CLI lists the scenarios without importing sims (start-up time): the two lists must stay equal."""
-    from hsv_casadi.cli.main import SCENARIO_NAMES
+    from hsv_casadi.cli.study_args import shipped_study_names
     from sims.scenarios import SCENARIOS
-    assert SCENARIO_NAMES == tuple(SCENARIOS)
+    assert shipped_study_names() == tuple(SCENARIOS)
 
 
 @pytest.mark.parametrize("argv, needle", [

@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from hsv_casadi.cli import build_parser, main
-from hsv_casadi.core.params import field_names, VehicleParams
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams, field_names
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -59,7 +59,14 @@ RUNS = st.sampled_from(["-1", "0", "1", "2", "x"])
 TEXT = st.sampled_from(["", "x", "a b", "-", "--", "é", "tcp://", "notanaddress", "1"])
 PATHS = st.sampled_from(["out", "a_file", "a_file/sub", "missing/deep/x", "ro_dir", "ro_dir/x.json", "dir_exists",
                          "x.npz", "x.mat", "x.json", "x.txt", "/proc/x", "/proc/x.json", "", "dir_exists/"])
-SET_NAMES = st.sampled_from(field_names(VehicleParams) + ["wingspan", "", "mass ", "MASS"])
+SET_NAMES = st.sampled_from(field_names(VehicleParams) + field_names(AeroCoefficients) + ["wingspan", "", "mass ", "MASS"])
+#: Study files each example's folder holds (written by the test), shipped names and non-files.
+STUDY_FILES = {"good.toml": '[scenario]\nduration = 1.0\n[vehicle]\nnozzle_arm = 20.0\n',
+               "typo.toml": "[vehicle]\nmas = 1.0\n", "range.toml": "[aero]\nlift_alpha = -1.0\n",
+               "type.toml": '[simulation]\nsubsteps = "two"\n', "notoml.toml": "mass = = 1\n",
+               "section.toml": "[spec]\nruns = 1\n", "binary.toml": "\udcff"}
+STUDIES = st.sampled_from(sorted(STUDY_FILES) + ["paper-case1", "paper-case2", "paper-case9", "missing.toml",
+                                                 "a_file", "dir_exists", "", "-"])
 SET_PAIRS = st.one_of(st.builds(lambda n, v: f"{n}={v}", SET_NAMES, NUMBERS), st.sampled_from(["mass", "=", "=1"]))
 
 
@@ -75,6 +82,8 @@ def _value_strategy(command: str, action: argparse.Action):
         one = SET_PAIRS
     elif action.dest in ("out", "load"):
         one = PATHS
+    elif action.dest in ("study", "scenario", "source"):
+        one = STUDIES
     elif action.choices:
         one = st.sampled_from(list(action.choices) + ["bogus"])
     elif action.type is float:
@@ -145,6 +154,8 @@ def test_random_command_lines_fail_cleanly(sandbox, argv):
     (work / "a_file").write_text("mine")
     (work / "dir_exists").mkdir()
     (work / "ro_dir").mkdir(mode=0o555)
+    for name, text in STUDY_FILES.items():
+        (work / name).write_bytes(text.encode("utf-8", "surrogateescape"))
     os.chdir(work)
     before = sorted(p.name for p in base.iterdir())
     out, err = io.StringIO(), io.StringIO()

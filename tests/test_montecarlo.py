@@ -89,6 +89,7 @@ def test_aggregate_counts_groups_saturation_fallbacks_and_thresholds():
 
 
 def test_run_list_ids_and_reproduce_commands_match_hsv_simulate():
+    from hsv_casadi.cli.study_args import study_from_args
     spec = mc.CampaignSpec(runs=3, seed=40, corners=True, duration=25.0, vehicle={"nozzle_arm": 20.0})
     ids = spec.run_ids()
     assert ids[:3] == ["seed-00040", "seed-00041", "seed-00042"] and ids[3] == "corner-00" and ids[-1] == "corner-31"
@@ -102,10 +103,10 @@ def test_run_list_ids_and_reproduce_commands_match_hsv_simulate():
         args = parser.parse_args(argv[1:])
         kind, number = mc.parse_run_id(rid)
         opts = spec.options(kind, number)
-        assert (args.seed, args.corner) == ((number, None) if kind == "seed" else (1, number))
-        assert (args.seed, args.corner) == (opts.seed, opts.uncertainty_corner)
+        assert (args.seed, args.corner) == ((number, None) if kind == "seed" else (None, number))
         assert args.duration == 25.0 and args.set == ["nozzle_arm=20.0"]
-        assert (args.allocator, args.controller, args.backend) == (opts.allocator, opts.controller_kind, opts.backend)
+        assert (args.allocator, args.controller) == (opts.allocator, opts.controller_kind)
+        assert study_from_args(args).options == opts  # the command flies exactly the run's options
     # qp / baseline pass through unchanged (the simulation itself may not support them yet)
     qp = mc.CampaignSpec(runs=1, allocator="qp", controller_kind="baseline")
     assert qp.options("seed", 1).allocator == "qp" and qp.options("seed", 1).controller_kind == "baseline"

@@ -59,7 +59,7 @@ def _short(kind, **kw):
 def test_each_part_of_the_design_changes_the_run():
     full = _short("l1-scheduled", nominal=True)
     paper = _short("l1", nominal=True)
-    no_ff = _short("l1-scheduled", nominal=True, schedule=ScheduleSettings(gamma_feedforward=False))
+    no_ff = _short("l1-scheduled", nominal=True, kind_settings=ScheduleSettings(gamma_feedforward=False))
     # the feedforward is what removes the paper design's lag floor on the first step
     assert full["max_abs_gamma_error_deg"] < 0.5 * paper["max_abs_gamma_error_deg"]
     assert no_ff["max_abs_gamma_error_deg"] > 2 * full["max_abs_gamma_error_deg"]
@@ -145,7 +145,7 @@ def test_exported_l1_scheduled_builds_warning_free_and_matches_python(tmp_path):
 
 def test_l1_scheduled_with_every_part_off_is_the_paper_controller():
     off = ScheduleSettings(gain_schedule=False, gamma_feedforward=False, flight_path_omega_c=1.2, gain_factor=1.0)
-    a = _short("l1-scheduled", seed=2, duration=120.0, schedule=off)
+    a = _short("l1-scheduled", seed=2, duration=120.0, kind_settings=off)
     b = _short("l1", seed=2, duration=120.0)
     for k in ("max_abs_gamma_error_deg", "max_abs_V_error_mps", "rms_gamma_error_deg", "delta_e_max_deg"):
         assert a[k] == b[k]

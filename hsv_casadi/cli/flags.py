@@ -6,19 +6,26 @@ import math
 from typing import Optional
 
 from hsv_casadi.core.errors import UsageError
-from hsv_casadi.core.options import CONTROLLERS, DESCRIPTIONS, STARTS
+from hsv_casadi.core.options import STARTS, describe_choice
+from hsv_casadi.core.registry import controller_names
 
 
-def add_choice(p: argparse.ArgumentParser, flag: str, choices: tuple[str, ...]) -> None:
-    """A choice flag whose values, default (the first) and help come from :mod:`hsv_casadi.core.options`."""
-    p.add_argument(flag, choices=choices, default=choices[0],
-                   help="; ".join(f"{c}: {DESCRIPTIONS[c]}" + (" (default)" if i == 0 else "") for i, c in enumerate(choices)))
+def add_choice(p: argparse.ArgumentParser, flag: str, choices: tuple[str, ...], from_study: bool = False) -> None:
+    """A choice flag whose values, default (the first) and help come from :mod:`hsv_casadi.core.options`.
+
+    ``from_study``: the flag defaults to None and overrides the study's value only when given
+    (:mod:`hsv_casadi.cli.study_args`); the study's own default is still the first choice.
+    """
+    p.add_argument(flag, choices=choices, default=None if from_study else choices[0],
+                   help="; ".join(f"{c}: {describe_choice(c)}" + (" (default)" if i == 0 else "")
+                                  for i, c in enumerate(choices)))
 
 
 def add_vehicle_flags(p: argparse.ArgumentParser) -> None:
-    """``--set NAME=VALUE`` (repeatable): override a ``VehicleParams`` field, parsed by ``parse_assignments``."""
+    """``--set NAME=VALUE`` (repeatable): override a vehicle or aero field, parsed by ``split_assignments``."""
     p.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
-                   help="override a vehicle parameter (SI units) by its field name, e.g. --set nozzle_arm=20")
+                   help="override a vehicle parameter or aerodynamic coefficient (SI units) by its field name, "
+                        "e.g. --set nozzle_arm=20 --set lift_alpha=0.6")
 
 
 def add_export_folder_flags(p: argparse.ArgumentParser) -> None:
@@ -30,10 +37,10 @@ def add_export_folder_flags(p: argparse.ArgumentParser) -> None:
                         "an earlier export; files hsv did not write are never overwritten")
 
 
-def add_run_flags(p: argparse.ArgumentParser) -> None:
+def add_run_flags(p: argparse.ArgumentParser, from_study: bool = True) -> None:
     """Flags of every command that flies the closed loop: the controller, the start and the uncertainty's time scale."""
-    add_choice(p, "--controller", CONTROLLERS)
-    add_choice(p, "--start", STARTS)
+    add_choice(p, "--controller", controller_names(), from_study)
+    add_choice(p, "--start", STARTS, from_study)
     p.add_argument("--uncertainty-timescale", metavar="SECONDS|constant",
                    help="integral time scale of the Table 1 process, s in (0, 1e6], or 'constant' (default 10)")
 

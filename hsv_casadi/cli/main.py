@@ -12,10 +12,10 @@ import numpy as np
 
 import hsv_casadi
 from hsv_casadi.core.errors import UsageError
-from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, CONTROLLERS, DESCRIPTIONS,
-                                     EXPORTABLE_CONTROLLERS, NORMS,
+from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, DESCRIPTIONS, NORMS,
                                      VELOCITY_REFERENCES)
-from hsv_casadi.core.params import parse_assignments
+from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
+from hsv_casadi.core.registry import controller_entry, controller_names, exportable_controller_names
 from hsv_casadi.core.validation import check_flight_condition, check_output_dir, check_output_file
 
 from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
@@ -23,10 +23,9 @@ from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, ch
                      check_seed)
 from .flags import add_choice, add_export_folder_flags, add_run_flags, add_vehicle_flags, parse_timescale
 from .montecarlo import add_montecarlo_parser
+from .study_args import DEFAULT_STUDY, add_study_flags, study_from_args, vehicle_from_args
 
-NOMINAL_V = 4590.28  # m/s, paper Section 2 / 4.1 trim condition
-NOMINAL_H = 33528.0  # m
-SCENARIO_NAMES = ("paper-case1", "paper-case2")  # sims.scenarios.SCENARIOS (a test keeps them equal; importing sims here costs start-up)
+NOMINAL_V, NOMINAL_H = NOMINAL_SPEED, NOMINAL_ALTITUDE  # m/s, m: the paper's trim (core/params.py)
 LINEARIZATION_SUFFIXES = (".npz", ".mat", ".json")  # what LinearModel.save writes
 
 
@@ -40,15 +39,17 @@ def _add_trim_flags(p: argparse.ArgumentParser) -> None:
     fix.add_argument("--fix-nozzle", type=float, metavar="RAD", help="hold the nozzle at this deflection, rad")
     p.add_argument("--uncertainty", type=float, nargs=5, metavar="EPS",
                    help="Table 1 multipliers in the order of eq. (42) (default: all 1)")
+    p.add_argument("--study", metavar="FILE", help="take the vehicle and aero constants of this study file "
+                   "(--set overrides them)")
     add_vehicle_flags(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
 def _trim_from_args(args):
     from trim import trim
-    params = parse_assignments(args.set)
+    params, aero = vehicle_from_args(args)
     return trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa, fix_elevator=args.fix_elevator,
-                fix_nozzle=args.fix_nozzle, uncertainty=args.uncertainty, params=params), params
+                fix_nozzle=args.fix_nozzle, uncertainty=args.uncertainty, params=params, aero=aero), params, aero
 
 
 def _angle(x: float) -> str:
@@ -56,7 +57,7 @@ def _angle(x: float) -> str:
 
 
 def cmd_trim(args) -> int:
-    point, _ = _trim_from_args(args)
+    point, _, _ = _trim_from_args(args)
     if args.json:
         d = point.to_dict()
         keys = ("alpha", "beta", "delta_e", "phi", "theta", "dynamic_pressure", "thrust", "residual")
@@ -85,8 +86,8 @@ def cmd_linearize(args) -> int:
     from hsv_casadi.core.model import vehicle_model
     for path in args.out or ():
         check_output_file(path, "--out", LINEARIZATION_SUFFIXES)
-    point, params = _trim_from_args(args)
-    lin = linearize_trim(point, vehicle_model(params))
+    point, params, aero = _trim_from_args(args)
+    lin = linearize_trim(point, vehicle_model(params, aero))
     for path in args.out or ():
         lin.save(path)
     if args.json:
@@ -114,14 +115,14 @@ def cmd_linearize(args) -> int:
 def cmd_trim_map(args) -> int:
     from trim.trim_map import plot_trim_map, trim_map
     from hsv_casadi.core.progress import text_progress
-    params = parse_assignments(args.set)
+    params, aero = vehicle_from_args(args)
     check_grid_size(args.nV, args.nh, args.allow_large)
     for lo, hi in ((args.V_min, args.h_min), (args.V_max, args.h_max)):
         check_flight_condition(lo, hi, math.radians(args.gamma_deg))
     check_output_dir(args.out)
     V = np.linspace(args.V_min, args.V_max, args.nV)
     h = np.linspace(args.h_min, args.h_max, args.nh)
-    tmap = trim_map(V, h, math.radians(args.gamma_deg), args.kappa, params=params,
+    tmap = trim_map(V, h, math.radians(args.gamma_deg), args.kappa, params=params, aero=aero,
                     progress=None if args.quiet else text_progress("trim map"))
     paths = tmap.save(args.out)
     paths["png"] = plot_trim_map(tmap, args.out)
@@ -137,40 +138,30 @@ def cmd_trim_map(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    from hsv_casadi.control.controller import ControllerSettings
-    from sims.scenarios import SCENARIOS, SimulationOptions, save_results, simulate_scenario
-    from sims.uncertainty import UncertaintySettings
+    from sims.scenarios import save_results, simulate_scenario
 
-    import dataclasses
-
-    params = parse_assignments(args.set)
-    scenario = SCENARIOS[args.scenario]
-    check_seed(args.seed)
-    if not (1 <= args.substeps <= 100):
+    if args.seed is not None:
+        check_seed(args.seed)
+    if args.substeps is not None and not (1 <= args.substeps <= 100):
         raise UsageError(f"--substeps must be in [1, 100], got {args.substeps}")
-    if args.duration is not None:
-        if not 0 < args.duration <= 1e5:
-            raise UsageError(f"--duration must be in (0, 1e5] s, got {args.duration:g}")
-        scenario = dataclasses.replace(scenario, duration=args.duration)
-    settings = ControllerSettings(dt=args.dt, norm=args.norm, velocity_reference=args.velocity_reference,
-                                  adaptation_input=args.adaptation_input, allocator=args.allocator)
-    timescale = parse_timescale(args.uncertainty_timescale)
-    uncertainty = UncertaintySettings() if timescale is None else UncertaintySettings(correlation_time=timescale)
-    options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings, substeps=args.substeps,
-                                params=params, backend=args.backend, controller_kind=args.controller,
-                                uncertainty_corner=args.corner, start=args.start, uncertainty=uncertainty)
-    check_run_size(scenario.duration, settings.dt, args.substeps, args.allow_long)
-    out = check_output_dir(args.out or f"results/{scenario.name}")
+    if args.duration is not None and not 0 < args.duration <= 1e5:
+        raise UsageError(f"--duration must be in (0, 1e5] s, got {args.duration:g}")
+    study = study_from_args(args)
+    scenario, options = study.scenario, study.options
+    settings = options.controller
+    check_run_size(scenario.duration, settings.dt, options.substeps, args.allow_long)
+    out = check_output_dir(args.out if args.out is not None else f"results/{scenario.name}")
     from trim import memoized_trim
     for schedule in scenario.runs:  # a vehicle that cannot trim is refused here, in one line, before any work
         memoized_trim(scenario.reference.V0, scenario.altitude, scenario.reference.gamma0, schedule.initial,
-                      params=params)
-    print(f"hsv simulate: {scenario.name} ({scenario.description}), "
-          f"{'nominal' if args.nominal else (f'corner {args.corner}' if args.corner is not None else f'seed {args.seed}')}"
-          f", dt = {args.dt:g} s, controller {args.controller}, allocator {args.allocator}, backend: {args.backend} "
-          f"({DESCRIPTIONS[args.backend]})", file=sys.stderr)
+                      params=options.params, aero=options.aero)
+    which = ("nominal" if options.nominal else f"corner {options.uncertainty_corner}"
+             if options.uncertainty_corner is not None else f"seed {options.seed}")
+    print(f"hsv simulate: {scenario.name} ({scenario.description}), {which}, dt = {settings.dt:g} s, controller "
+          f"{options.controller_kind}, allocator {settings.allocator}, backend: {options.backend} "
+          f"({DESCRIPTIONS[options.backend]})", file=sys.stderr)
     result = simulate_scenario(scenario, options, progress=not args.quiet)
-    paths = save_results(result, out)
+    paths = save_results(result, out, study_text=study.to_toml())
     if not args.no_plots:
         from sims.plots import plot_scenario
         paths.update(plot_scenario(result, out))
@@ -197,61 +188,34 @@ def cmd_simulate(args) -> int:
     return EXIT_CHECK_FAILED if diverged else EXIT_OK
 
 
-def cmd_l1_check_scheduled(args) -> int:
-    from hsv_casadi.control.scheduled_check import scheduled_check, summarize
-    for lo, hi, name in ((args.V_min, args.V_max, "V"), (args.h_min, args.h_max, "h")):
-        if not (0 < lo <= hi):
-            raise UsageError(f"--{name}-min/--{name}-max: need 0 < min <= max, got [{lo:g}, {hi:g}]")
-    speeds = np.arange(args.V_min, args.V_max + 1e-6, 250.0)
-    altitudes = np.arange(args.h_min, args.h_max + 1e-6, 2000.0)
-    summary = summarize(scheduled_check(speeds=speeds, altitudes=altitudes))
-    if args.plot:
-        from hsv_casadi.control.scheduled_check import plot_schedule
-        summary["figure"] = str(plot_schedule(args.plot))
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print(f"l1-scheduled: condition (18) and projection bounds at {summary['points']} trims "
-              f"(V {args.V_min:g}-{args.V_max:g} m/s, h {args.h_min:g}-{args.h_max:g} m, both eps_CL extremes)")
-        for name, c in sorted(summary["checks"].items(), key=lambda kv: kv[1]["margin"]):
-            print(f"  {'ok  ' if c['margin'] > 0 else 'FAIL'} {name:<58} smallest margin {c['margin']:+.3f} "
-                  f"(value {c['value']:.4g}, {c['limit']}) at V = {c['V_mps']:.0f} m/s, h = {c['h_m']:.0f} m, "
-                  f"q_bar = {c['qbar_Pa'] / 1e3:.1f} kPa")
-        print(f"  smallest margin: {summary['smallest']} -> {'holds' if summary['passed'] else 'FAILS'}")
-        if "figure" in summary:
-            print(f"wrote {summary['figure']}")
-    return 0 if summary["passed"] else 1
+#: ``hsv l1-check`` flags that a controller's check takes as keyword arguments: (flag, args attribute).
+CHECK_FLAGS = (("--L-chi", "L_chi"), ("--V-min", "V_min"), ("--V-max", "V_max"), ("--h-min", "h_min"),
+               ("--h-max", "h_max"), ("--plot", "plot"))
 
 
 def cmd_l1_check(args) -> int:
-    scheduled_only = [f for f, v in (("--plot", args.plot), ("--V-min", args.V_min != 4500.0), ("--V-max", args.V_max != 5250.0),
-                                     ("--h-min", args.h_min != 28000.0), ("--h-max", args.h_max != 60000.0)) if v]
-    if args.controller == "l1-scheduled":
-        if args.L_chi is not None:
-            raise UsageError("--L-chi applies to the paper's pitch loop (--controller l1); l1-scheduled checks its "
-                             "projection bounds at every trim of the grid")
-        return cmd_l1_check_scheduled(args)
-    if scheduled_only:
-        raise UsageError(f"{', '.join(scheduled_only)}: only with --controller l1-scheduled (the grid and plot of the schedule)")
-    from hsv_casadi.control.design import OMEGA_C_THETA, pitch_loop
-    from hsv_casadi.control.l1_check import l1_condition
+    import inspect
 
-    loop = pitch_loop()
-    A = np.array(loop.A_m)
-    L_chi = args.L_chi if args.L_chi is not None else max(abs(b) for b in loop.bounds.chi)
-    cond = l1_condition(L_chi, e1=A[1, 0], e2=A[1, 1], k=loop.feedback_gain, omega_c=OMEGA_C_THETA)
-    out = {"G_theta_L1_norm": cond.g_norm, "L_chi": L_chi, "L_chi_source": "--L-chi" if args.L_chi is not None
-           else "projection bound of chi_hat (pitch loop)", "max_L_chi": cond.max_L_chi,
-           "product": cond.g_norm * L_chi, "condition_18_holds": bool(cond.holds)}
+    study = study_from_args(args)
+    kind = study.options.controller_kind
+    check = controller_entry(kind).check_function()
+    if check is None:
+        raise UsageError(f"--controller {kind}: this controller has no L1 check of its own (controllers with one: "
+                         f"{', '.join(n for n in controller_names() if controller_entry(n).check)})")
+    accepted = inspect.signature(check).parameters
+    given = {attr: getattr(args, attr) for _, attr in CHECK_FLAGS if getattr(args, attr) is not None}
+    foreign = [flag for flag, attr in CHECK_FLAGS if attr in given and attr not in accepted]
+    if foreign:
+        raise UsageError(f"{', '.join(foreign)}: not a setting of the {kind} controller's check (it takes "
+                         f"{', '.join(f for f, a in CHECK_FLAGS if a in accepted) or 'no flags'})")
+    o = study.options
+    context = {"settings": o.controller, "params": o.params, "aero": o.aero, "kind_settings": o.kind_settings}
+    result = check(**given, **{k: v for k, v in context.items() if k in accepted})
     if args.json:
-        print(json.dumps(out))
+        print(json.dumps(result["document"]))
     else:
-        print("L1-norm condition (18) of the pitch loop: ||G_theta||_L1 * L_chi < 1")
-        print(f"  ||G_theta||_L1 = {cond.g_norm:.6f}   (G_theta = H_theta (1 - C_theta), eq. (19))")
-        print(f"  L_chi          = {L_chi:g}   ({out['L_chi_source']})")
-        print(f"  product        = {out['product']:.4f}  -> (18) {'holds' if cond.holds else 'FAILS'}")
-        print(f"  largest admissible L_chi = {cond.max_L_chi:.4f}")
-    return EXIT_OK if cond.holds else EXIT_CHECK_FAILED
+        print("\n".join(result["lines"]))
+    return EXIT_OK if result["passed"] else EXIT_CHECK_FAILED
 
 
 def _print_export_report(report, out) -> None:
@@ -266,27 +230,24 @@ def _print_export_report(report, out) -> None:
 
 def cmd_export_c(args) -> int:
     from hsv_casadi.export import export_c
-    report = export_c(args.out, params=parse_assignments(args.set), force=args.force, controller=args.controller)
+    study = study_from_args(args)
+    o = study.options
+    report = export_c(args.out, settings=o.controller, params=o.params, aero=o.aero, force=args.force,
+                      controller=o.controller_kind, kind_settings=o.kind_settings, scenario=study.scenario)
     _print_export_report(report, args.out)
     print(f"build: make -C {args.out}  (or cmake -S {args.out} -B {args.out}/build)")
     return 0
 
 
 def cmd_export_fmu(args) -> int:
-    import dataclasses
-
-    from hsv_casadi.control.controller import ControllerSettings
     from hsv_casadi.export.fmu import export_fmus, fmpy_command
-    from sims.scenarios import SCENARIOS, SimulationOptions
 
-    scenario = SCENARIOS[args.scenario]
-    check_seed(args.seed)
-    if args.duration is not None:
-        if not 0.001 <= args.duration <= 1e5:
-            raise UsageError(f"--duration must be in [0.001, 1e5] s, got {args.duration:g}")
-        scenario = dataclasses.replace(scenario, duration=args.duration)
-    options = SimulationOptions(seed=args.seed, nominal=args.nominal, controller=ControllerSettings(),
-                                params=parse_assignments(args.set), controller_kind=args.controller)
+    if args.seed is not None:
+        check_seed(args.seed)
+    if args.duration is not None and not 0.001 <= args.duration <= 1e5:
+        raise UsageError(f"--duration must be in [0.001, 1e5] s, got {args.duration:g}")
+    study = study_from_args(args)
+    scenario, options = study.scenario, study.options
     report = export_fmus(args.out, scenario, options, force=args.force)
     _print_export_report(report, args.out)
     print(f"run: {fmpy_command(args.out, scenario)}")
@@ -348,6 +309,53 @@ def cmd_compare_allocation(args) -> int:
     return 0
 
 
+def cmd_study_init(args) -> int:
+    from pathlib import Path
+
+    from hsv_casadi.core.errors import OutputLocationError
+    from sims.study import resolve_study
+    if args.out != "-":
+        check_output_file(args.out, "--out", (".toml",))
+        if os.path.lexists(args.out):
+            raise OutputLocationError(f"--out {args.out}: exists; study init writes a new file and never replaces one")
+    study = resolve_study(args.source)
+    path = study.save(Path(args.out)) if args.out != "-" else None
+    if path is None:
+        sys.stdout.write(study.to_toml())
+    else:
+        print(path)
+    return EXIT_OK
+
+
+def cmd_study_check(args) -> int:
+    from sims.study import Study
+    study = Study.load(args.file)
+    o = study.options
+    summary = {"file": args.file, "scenario": study.scenario.name, "runs": len(study.scenario.runs),
+               "duration_s": study.scenario.duration, "controller": o.controller_kind,
+               "sha256": study.sha256}
+    print(json.dumps(summary) if args.json else
+          f"{args.file}: valid study '{study.scenario.name}' ({len(study.scenario.runs)} run(s), "
+          f"{study.scenario.duration:g} s, controller {o.controller_kind}); resolved sha256 {study.sha256}")
+    return EXIT_OK
+
+
+def add_study_parser(sub) -> None:
+    """``hsv study init`` and ``hsv study check``."""
+    p = sub.add_parser("study", help="write or check a study file (TOML: vehicle, aero, scenario, controller, "
+                       "uncertainty)")
+    studies = p.add_subparsers(dest="study_command", required=True)
+    q = studies.add_parser("init", help="write a complete, commented study file to edit")
+    q.add_argument("--from", dest="source", default=DEFAULT_STUDY, metavar="NAME|FILE",
+                   help=f"the shipped study or study file it starts from (default {DEFAULT_STUDY})")
+    q.add_argument("--out", required=True, metavar="FILE.toml", help="the new file (never overwritten; - prints it)")
+    q.set_defaults(func=cmd_study_init)
+    q = studies.add_parser("check", help="read a study file as every command would, and print its resolved hash")
+    q.add_argument("file", metavar="FILE")
+    q.add_argument("--json", action="store_true", help="print one JSON object")
+    q.set_defaults(func=cmd_study_check)
+
+
 class _VersionAction(argparse.Action):
     """``--version``: argparse's version action, reading the version only when asked (importlib.metadata
     costs ~30 ms of every command's start-up)."""
@@ -393,29 +401,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kappa", type=float, default=0.0, help="nozzle share, [0, 1] (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument("--study", metavar="FILE", help="take the vehicle and aero constants of this study file "
+                   "(--set overrides them)")
     add_vehicle_flags(p)
     p.set_defaults(func=cmd_trim_map)
 
-    p = sub.add_parser("simulate", help="run the paper's Section 4 simulation studies")
-    p.add_argument("--scenario", choices=SCENARIO_NAMES, default="paper-case2",
-                   help="paper-case1: kappa = 0, 0.3, 0.6, 1; paper-case2: mode transitions (default)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the Table 1 uncertainty realization (default 1)")
+    p = sub.add_parser("simulate", help="fly a study: the paper's Section 4 studies or your own study file",
+                       description="Fly every run of a study. Flags given override the study's values.")
+    add_study_flags(p)
+    p.add_argument("--seed", type=int, help="seed of the Table 1 uncertainty realization (default: the study's, 1)")
     which = p.add_mutually_exclusive_group()
     which.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1")
     which.add_argument("--corner", type=int, metavar="K", help="constant Table 1 corner K in [0, 31] instead of the "
                    "random process (order of itertools.product over the bounds, first multiplier slowest)")
-    add_choice(p, "--allocator", ALLOCATORS)
+    add_choice(p, "--allocator", ALLOCATORS, from_study=True)
     add_run_flags(p)
-    p.add_argument("--duration", type=float, help="simulated time, s (default: the scenario's 800 s)")
-    p.add_argument("--dt", type=float, default=1e-3, help="controller period and integration step, s (default 1e-3)")
-    p.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per controller period")
+    p.add_argument("--duration", type=float, help="simulated time, s (default: the study's; the paper's 800 s)")
+    p.add_argument("--dt", type=float, help="controller period and integration step, s (default: the study's, 1e-3)")
+    p.add_argument("--substeps", type=int, help="RK4 steps of the plant per controller period, [1, 100] "
+                   "(default: the study's, 1)")
     p.add_argument("--allow-long", action="store_true",
                    help="allow runs above 2e7 integration steps (duration / dt x substeps)")
-    add_choice(p, "--norm", NORMS)
-    add_choice(p, "--velocity-reference", VELOCITY_REFERENCES)
-    add_choice(p, "--adaptation-input", ADAPTATION_INPUTS)
-    add_choice(p, "--backend", BACKENDS)
-    p.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
+    add_choice(p, "--norm", NORMS, from_study=True)
+    add_choice(p, "--velocity-reference", VELOCITY_REFERENCES, from_study=True)
+    add_choice(p, "--adaptation-input", ADAPTATION_INPUTS, from_study=True)
+    add_choice(p, "--backend", BACKENDS, from_study=True)
+    p.add_argument("--out", metavar="DIR", help="output folder (default results/NAME, NAME the study's scenario name)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
@@ -424,17 +435,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export-c", help="write plant, controller and allocator as a standalone C99 library")
     add_export_folder_flags(p)
-    add_choice(p, "--controller", EXPORTABLE_CONTROLLERS)
+    add_study_flags(p, "vehicle, aero, controller settings and the example's flight")
+    add_choice(p, "--controller", exportable_controller_names(), from_study=True)
     add_vehicle_flags(p)
     p.set_defaults(func=cmd_export_c)
 
     p = sub.add_parser("export-fmu", help="write plant, controller and closed loop as FMI 2.0 co-simulation FMUs")
     add_export_folder_flags(p)
-    p.add_argument("--scenario", choices=SCENARIO_NAMES, default="paper-case2",
-                   help="initial trim, command file and stop time (default paper-case2)")
+    add_study_flags(p, "initial trim, command file, stop time, vehicle and controller")
     p.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1 in the command file")
-    p.add_argument("--seed", type=int, default=1, help="seed of the multipliers in the command file (default 1)")
-    add_choice(p, "--controller", CONTROLLERS)
+    p.add_argument("--seed", type=int, help="seed of the multipliers in the command file (default: the study's, 1)")
+    add_choice(p, "--controller", controller_names(), from_study=True)
     p.add_argument("--duration", type=float, help="length of the command file and stop time, s (default: the "
                    "scenario's 800 s)")
     add_vehicle_flags(p)
@@ -463,26 +474,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="uncertainty seed of both closed-loop runs (default 1)")
     p.add_argument("--duration", type=float, default=800.0, help="closed-loop simulated time, s (default 800)")
     p.add_argument("--allow-long", action="store_true", help="allow runs above 2e7 integration steps")
-    add_choice(p, "--controller", CONTROLLERS)
+    add_choice(p, "--controller", controller_names())
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="print comparison.json to stdout")
     p.set_defaults(func=cmd_compare_allocation)
 
-    p = sub.add_parser("l1-check", help="check the L1-norm condition (18) of the pitch loop")
-    p.add_argument("--L-chi", type=float, help="L_chi to check (default: the chi_hat projection bound)")
-    p.add_argument("--controller", choices=EXPORTABLE_CONTROLLERS, default="l1",
-                   help="l1: the pitch loop's (18) (default); l1-scheduled: (18) of the pitch and flight-path loops "
-                        "and the projection bounds at every trim of a V-h grid; exit 1 if any fails")
-    p.add_argument("--V-min", type=float, default=4500.0, help="l1-scheduled grid, m/s (default 4500)")
-    p.add_argument("--V-max", type=float, default=5250.0, help="l1-scheduled grid, m/s (default 5250)")
-    p.add_argument("--h-min", type=float, default=28000.0, help="l1-scheduled grid, m (default 28000)")
-    p.add_argument("--h-max", type=float, default=60000.0, help="l1-scheduled grid, m (default 60000; the "
+    p = sub.add_parser("l1-check", help="check a controller's L1 condition (18) (and, for l1-scheduled, its "
+                       "projection bounds over a V-h grid)")
+    p.add_argument("--L-chi", type=float, help="l1: L_chi to check (default: the chi_hat projection bound)")
+    add_study_flags(p, "the controller checked (its kind, settings and vehicle)")
+    p.add_argument("--controller", choices=controller_names(), default=None,
+                   help="the controller whose own check runs (its registry entry names it): l1: the pitch loop's "
+                        "(18) (default); l1-scheduled: (18) of the pitch and flight-path loops and the projection "
+                        "bounds at every trim of a V-h grid; a controller without a check is refused (exit 2); "
+                        "exit 1 if the check fails")
+    p.add_argument("--V-min", type=float, help="l1-scheduled grid, m/s (default 4500)")
+    p.add_argument("--V-max", type=float, help="l1-scheduled grid, m/s (default 5250)")
+    p.add_argument("--h-min", type=float, help="l1-scheduled grid, m (default 28000)")
+    p.add_argument("--h-max", type=float, help="l1-scheduled grid, m (default 60000; the "
                    "throttle limit ends each column)")
     p.add_argument("--plot", metavar="FILE.png", help="l1-scheduled: also draw the scheduled quantities over q_bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)
 
     add_montecarlo_parser(sub)
+    add_study_parser(sub)
     return parser
 
 

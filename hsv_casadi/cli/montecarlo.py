@@ -13,10 +13,11 @@ from pathlib import Path
 
 from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.options import ALLOCATORS, BACKENDS, EXECUTORS
-from hsv_casadi.core.params import VehicleParams, parse_assignments
+from hsv_casadi.core.params import VehicleParams, parse_assignments, split_assignments
 
 from .flags import add_choice, add_run_flags, add_vehicle_flags, parse_timescale
 from .guards import check_run_size
+from .study_args import DEFAULT_STUDY, add_study_flags, shipped_study_names, study_from_args
 
 #: Threshold flags: (option, attribute, scalar name in sims.campaign.SCALARS).
 THRESHOLD_FLAGS = (("--max-gamma-error-deg", "max_gamma_error_deg", "max_abs_gamma_error_deg"),
@@ -24,10 +25,26 @@ THRESHOLD_FLAGS = (("--max-gamma-error-deg", "max_gamma_error_deg", "max_abs_gam
 
 
 def _parse_vehicle(pairs) -> tuple:
-    """``--set`` pairs as sorted (name, value) overrides, checked like ``hsv simulate --set``."""
-    params = parse_assignments(pairs)
+    """``--set`` pairs as sorted (name, value) vehicle overrides, checked like ``hsv simulate --set``."""
+    params, _ = parse_assignments(pairs)
     default = VehicleParams()
     return tuple(sorted((f, getattr(params, f)) for f in vars(params) if getattr(params, f) != getattr(default, f)))
+
+
+def _campaign_spec(args, mc):
+    """The campaign of the command line: a study file (``--study``, or ``--scenario`` naming a file) with the
+    flags applied, or a shipped study by name with the flags as the spec's overrides (its record names them)."""
+    if args.duration is not None and not 0 < args.duration <= 1e5:
+        raise UsageError(f"--duration must be in (0, 1e5] s, got {args.duration:g}")
+    shipped = args.study is None and (args.scenario is None or args.scenario in shipped_study_names())
+    if shipped and not split_assignments(args.set)[1]:  # aero coefficients are study values
+        return mc.CampaignSpec(scenario=args.scenario or DEFAULT_STUDY, runs=args.runs, seed=args.seed,
+                               corners=args.corners, allocator=args.allocator, controller_kind=args.controller,
+                               duration=args.duration, backend=args.backend, vehicle=_parse_vehicle(args.set),
+                               start=args.start, uncertainty_timescale=parse_timescale(args.uncertainty_timescale))
+    # --seed is the campaign's base seed here, not one realization's: the runs set their own.
+    study = study_from_args(argparse.Namespace(**{**vars(args), "seed": None}))
+    return mc.CampaignSpec(study=study, runs=args.runs, seed=args.seed, corners=args.corners)
 
 
 def _thresholds(args) -> dict:
@@ -55,15 +72,14 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
                               "optionally the 32 box corners; resume an interrupted campaign by rerunning the command. "
                               "Exit code 0: every run passed; 1: some runs failed (diverged, invalid, or above a "
                               "threshold); 2: bad input.")
-    p.add_argument("--scenario", default="paper-case2",
-                   help="a name in sims.scenarios.SCENARIOS: paper-case1, paper-case2 (default)")
+    add_study_flags(p, "the study every run flies (seed or corner set per run)")
     p.add_argument("--runs", type=int, default=100,
                    help="random realizations N (default 100; refused above sims.campaign.MAX_RUNS unless --allow-large)")
     p.add_argument("--allow-large", action="store_true", help="allow a campaign above the run-count ceiling")
     p.add_argument("--allow-long", action="store_true", help="allow runs above 2e7 integration steps each")
     p.add_argument("--seed", type=int, default=1, help="base seed S: realization i uses seed S+i (default 1)")
     p.add_argument("--corners", action="store_true", help="also run the 32 constant corners of the Table 1 box")
-    add_choice(p, "--allocator", ALLOCATORS)
+    add_choice(p, "--allocator", ALLOCATORS, from_study=True)
     add_run_flags(p)  # --controller, --start, --uncertainty-timescale
     p.add_argument("--workers", type=int, help="worker processes of the local pool or local dask cluster "
                    "(default: CPU count; 1 = in-process)")
@@ -73,7 +89,7 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--batch", type=int, metavar="N", help="runs per executor task (default: about four tasks "
                    "per worker, at most 16); the campaign file is the same for any value")
     p.add_argument("--duration", type=float, help="simulated time per run, s (default: the scenario's)")
-    add_choice(p, "--backend", BACKENDS)
+    add_choice(p, "--backend", BACKENDS, from_study=True)
     add_vehicle_flags(p)
     p.add_argument("--max-gamma-error-deg", type=float, metavar="X",
                    help="mark runs with max |γ−γ_r| > X deg as failing (X finite, >= 0)")
@@ -109,10 +125,7 @@ def cmd_montecarlo(args) -> int:
         files = {"campaign": campaign.path}
     else:
         th = _thresholds(args)
-        spec = mc.CampaignSpec(scenario=args.scenario, runs=args.runs, seed=args.seed, corners=args.corners,
-                               allocator=args.allocator, controller_kind=args.controller, duration=args.duration,
-                               backend=args.backend, vehicle=_parse_vehicle(args.set), start=args.start,
-                               uncertainty_timescale=parse_timescale(args.uncertainty_timescale))
+        spec = _campaign_spec(args, mc)
         mc.check_run_count(spec, args.allow_large)
         check_run_size(spec.effective_duration, spec.options("seed", spec.seed).controller.dt, 1, args.allow_long)
         mc.check_executor(args.executor, args.workers, args.scheduler)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Optional
 
 import casadi as ca
 import numpy as np
@@ -120,6 +121,14 @@ def build_baseline(x0, u0, controller: ControllerSettings = ControllerSettings()
     """
     return _build_baseline(tuple(np.asarray(x0, float).tolist()), tuple(np.asarray(u0, float).tolist()),
                            controller, settings, params, aero)
+
+
+def build_for_run(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients, point=None,
+                  kind_settings: Optional[BaselineSettings] = None) -> Controller:
+    """The registry's builder of ``baseline`` (:mod:`hsv_casadi.core.registry`): designed at the run's trim ``point``."""
+    if point is None:
+        raise TypeError("the baseline is designed at a trim: pass the run's trim point")
+    return build_baseline(point.x, point.u, settings, kind_settings or BaselineSettings(), params=params, aero=aero)
 
 
 @lru_cache(maxsize=32)

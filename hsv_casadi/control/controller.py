@@ -158,6 +158,14 @@ def build_controller(settings: ControllerSettings = ControllerSettings(), params
     return _build_controller(settings, params, aero)
 
 
+def build_for_run(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients, point=None,
+                  kind_settings=None) -> Controller:
+    """The registry's builder of ``l1`` (:mod:`hsv_casadi.core.registry`): the paper's controller; it needs no trim."""
+    if kind_settings is not None:
+        raise TypeError("the l1 controller has no settings of its own beyond ControllerSettings")
+    return build_controller(settings, params, aero)
+
+
 @dataclass(frozen=True, eq=False)
 class FrontEnd:
     """Symbols and signals every controller shares: inputs, reference (38)-(41) and kappa (36)-(37) filters."""

@@ -14,7 +14,7 @@ from hsv_casadi.core.l1_norm import l1_norm
 from hsv_casadi.core.lti import StateSpace, check_hurwitz, tf_to_minimal_ss
 from hsv_casadi.core.validation import check_finite_number as _finite
 
-from .design import E1_THETA, E2_THETA, K_THETA, OMEGA_C_THETA, C_filter, D_theta, pitch_reference_model
+from .design import E1_THETA, E2_THETA, K_THETA, OMEGA_C_THETA, C_filter, D_theta, pitch_loop, pitch_reference_model
 
 
 class L1Condition(NamedTuple):
@@ -94,3 +94,33 @@ def l1_condition(L_chi: Optional[float] = None, *, e1: float = E1_THETA, e2: flo
             raise InputRangeError(f"L_chi must be >= 0, got {L:g}")
         holds = bool(g * L < 1.0)
     return L1Condition(g, 1.0 / g, holds)
+
+
+def pitch_loop_check(L_chi: Optional[float] = None, settings=None, **_vehicle) -> dict:
+    """``hsv l1-check`` for the paper's ``l1`` controller: condition (18) of its pitch loop.
+
+    Parameters
+    ----------
+    L_chi : float, optional
+        L_chi to check (default: the largest |bound| of the chi_hat projection set of the pitch loop).
+    settings : ControllerSettings, optional
+        Supplies the pitch loop design (default: the paper's).
+
+    Returns
+    -------
+    dict
+        ``document`` (JSON-ready numbers), ``lines`` (the text report) and ``passed``.
+    """
+    loop = pitch_loop() if settings is None else settings.pitch
+    A = np.array(loop.A_m)
+    bound = L_chi if L_chi is not None else max(abs(b) for b in loop.bounds.chi)
+    cond = l1_condition(bound, e1=A[1, 0], e2=A[1, 1], k=loop.feedback_gain, omega_c=OMEGA_C_THETA)
+    doc = {"G_theta_L1_norm": cond.g_norm, "L_chi": bound, "L_chi_source": "--L-chi" if L_chi is not None
+           else "projection bound of chi_hat (pitch loop)", "max_L_chi": cond.max_L_chi,
+           "product": cond.g_norm * bound, "condition_18_holds": bool(cond.holds)}
+    lines = ["L1-norm condition (18) of the pitch loop: ||G_theta||_L1 * L_chi < 1",
+             f"  ||G_theta||_L1 = {cond.g_norm:.6f}   (G_theta = H_theta (1 - C_theta), eq. (19))",
+             f"  L_chi          = {bound:g}   ({doc['L_chi_source']})",
+             f"  product        = {doc['product']:.4f}  -> (18) {'holds' if cond.holds else 'FAILS'}",
+             f"  largest admissible L_chi = {cond.max_L_chi:.4f}"]
+    return {"document": doc, "lines": lines, "passed": bool(cond.holds)}

@@ -23,6 +23,7 @@ from hsv_casadi.core.lti import cascade_filter_state_space, simulate_zoh, zoh_di
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.units import DEG
 from hsv_casadi.core.validation import FLIGHT_PATH_RANGE, POSITIVE, SPEED_RANGE, check_dt, check_fields, check_scalar
+from hsv_casadi.core.params import NOMINAL_SPEED
 from hsv_casadi.core.params import sourced as _f
 
 
@@ -107,7 +108,7 @@ class ReferenceScenario:
     (inclusive).  Times are in s, >= 0 and non-decreasing.
     """
 
-    V0: float = _f(4590.28, "m/s", "Sections 2 and 4.1: trimmed cruise V = 4590.28 m/s (initial condition)")
+    V0: float = _f(NOMINAL_SPEED, "m/s", "Sections 2 and 4.1: trimmed cruise V = 4590.28 m/s (initial condition)")
     gamma0: float = _f(0.0, "rad", "Section 2: trimmed cruise gamma = 0 rad")
     V_step_times: tuple[float, ...] = _f((100.0,), "s", "Section 4.1: velocity step at t = 100 s")
     V_step_sizes: tuple[float, ...] = _f((500.0,), "m/s", "Section 4.1: +500 m/s")

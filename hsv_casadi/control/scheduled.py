@@ -25,6 +25,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Optional
 
 import casadi as ca
 import numpy as np
@@ -33,7 +34,7 @@ from hsv_casadi.core.effectiveness import dynamic_pressure
 from hsv_casadi.core.errors import InputRangeError, TrimInfeasibleError
 from hsv_casadi.core.linearize import jacobian_function
 from hsv_casadi.core.model import vehicle_model
-from hsv_casadi.core.params import AeroCoefficients, VehicleParams
+from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED, AeroCoefficients, VehicleParams
 from hsv_casadi.core.params import sourced as _f
 from trim import trim
 
@@ -42,8 +43,8 @@ from .controller import (Controller, ControllerSettings, _l1_init_function, actu
 from .design import D_gamma
 from .loop import loop_step
 
-DESIGN_V = 4590.28  # m/s, the paper's trim (Section 4.1): where the schedule equals the paper's gain
-DESIGN_H = 33528.0  # m
+DESIGN_V = NOMINAL_SPEED  # m/s, the paper's trim (Section 4.1): where the schedule equals the paper's gain
+DESIGN_H = NOMINAL_ALTITUDE  # m
 
 
 @dataclass(frozen=True)
@@ -169,6 +170,12 @@ def build_scheduled_controller(settings: ControllerSettings = ControllerSettings
         Grid and the parts switched on.
     """
     return _build_scheduled(settings, params, aero, schedule)
+
+
+def build_for_run(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients, point=None,
+                  kind_settings: Optional[ScheduleSettings] = None) -> Controller:
+    """The registry's builder of ``l1-scheduled`` (:mod:`hsv_casadi.core.registry`); it needs no trim."""
+    return build_scheduled_controller(settings, params, aero, kind_settings or ScheduleSettings())
 
 
 @lru_cache(maxsize=16)

@@ -32,7 +32,7 @@ from hsv_casadi.core.l1_norm import l1_norm
 from hsv_casadi.core.linearize import jacobian_function
 from hsv_casadi.core.lti import tf_to_minimal_ss
 from hsv_casadi.core.model import vehicle_model
-from hsv_casadi.core.params import UNCERTAINTY_BOUNDS, AeroCoefficients, VehicleParams
+from hsv_casadi.core.params import NOMINAL_SPEED, UNCERTAINTY_BOUNDS, AeroCoefficients, VehicleParams
 from trim import trim
 
 from .controller import ControllerSettings
@@ -161,7 +161,7 @@ def plot_schedule(path, settings: ControllerSettings = ControllerSettings(), par
     sc = ctrl.schedule
     q = np.geomspace(5e3, 6e5, 400)
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
-    for V in (4590.28, 4840.0, 5090.0):
+    for V in (NOMINAL_SPEED, 4840.0, 5090.0):
         ax[1].loglog(q / 1e3, [float(sc.omega(V, x)) for x in q], label=f"V = {V:.0f} m/s")
         ax[2].loglog(q / 1e3, [K_GAMMA * schedule.gain_factor * float(sc.gain_scale(V, x)) for x in q],
                      label=f"V = {V:.0f} m/s")
@@ -187,3 +187,48 @@ def fp_b(ctrl) -> float:
         An l1-scheduled controller.
     """
     return float(ctrl.settings.flight_path.b[0])
+
+
+#: Grid spacing of :func:`envelope_check`, m/s and m.
+ENVELOPE_SPEED_STEP, ENVELOPE_ALTITUDE_STEP = 250.0, 2000.0
+
+
+def envelope_check(V_min: float = 4500.0, V_max: float = 5250.0, h_min: float = 28000.0, h_max: float = 60000.0,
+                   plot=None, settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
+                   aero: AeroCoefficients = AeroCoefficients(), kind_settings=None) -> dict:
+    """``hsv l1-check`` for ``l1-scheduled``: (18) and the projection bounds at every trim of a V-h grid.
+
+    Parameters
+    ----------
+    V_min, V_max, h_min, h_max : float
+        Grid corners, m/s and m (steps :data:`ENVELOPE_SPEED_STEP`, :data:`ENVELOPE_ALTITUDE_STEP`; the
+        throttle limit ends each speed's column).
+    plot : path, optional
+        Also draw the scheduled quantities over q_bar to this PNG.
+    settings, params, aero, kind_settings :
+        The controller checked (``kind_settings``: its :class:`ScheduleSettings`, default the shipped one).
+
+    Returns
+    -------
+    dict
+        ``document`` (the :func:`summarize` summary), ``lines`` (the text report) and ``passed``.
+    """
+    for lo, hi, name in ((V_min, V_max, "V"), (h_min, h_max, "h")):
+        if not (0 < lo <= hi):
+            raise InputRangeError(f"--{name}-min/--{name}-max: need 0 < min <= max, got [{lo:g}, {hi:g}]")
+    schedule = kind_settings or ScheduleSettings()
+    speeds = np.arange(V_min, V_max + 1e-6, ENVELOPE_SPEED_STEP)
+    altitudes = np.arange(h_min, h_max + 1e-6, ENVELOPE_ALTITUDE_STEP)
+    summary = summarize(scheduled_check(settings, params, aero, schedule, speeds=speeds, altitudes=altitudes))
+    if plot:
+        summary["figure"] = str(plot_schedule(plot, settings, params, aero, schedule))
+    lines = [f"l1-scheduled: condition (18) and projection bounds at {summary['points']} trims "
+             f"(V {V_min:g}-{V_max:g} m/s, h {h_min:g}-{h_max:g} m, both eps_CL extremes)"]
+    for name, c in sorted(summary["checks"].items(), key=lambda kv: kv[1]["margin"]):
+        lines.append(f"  {'ok  ' if c['margin'] > 0 else 'FAIL'} {name:<58} smallest margin {c['margin']:+.3f} "
+                     f"(value {c['value']:.4g}, {c['limit']}) at V = {c['V_mps']:.0f} m/s, h = {c['h_m']:.0f} m, "
+                     f"q_bar = {c['qbar_Pa'] / 1e3:.1f} kPa")
+    lines.append(f"  smallest margin: {summary['smallest']} -> {'holds' if summary['passed'] else 'FAILS'}")
+    if "figure" in summary:
+        lines.append(f"wrote {summary['figure']}")
+    return {"document": summary, "lines": lines, "passed": summary["passed"]}

@@ -8,10 +8,11 @@ from __future__ import annotations
 from typing import Literal, get_args
 
 from .errors import InputRangeError
+from .registry import _CONTROLLERS, controller_names
 
 AllocatorKind = Literal["closed-form", "qp"]
 BackendKind = Literal["compiled", "vm"]
-ControllerKind = Literal["l1", "l1-scheduled", "baseline"]
+ControllerKind = str  # a name in the controller registry (core/registry.py)
 StartKind = Literal["nominal-trim", "uncertain-trim"]
 NormKind = Literal["truncated", "instantaneous"]
 VelocityReferenceKind = Literal["error", "literal"]
@@ -20,10 +21,7 @@ ExecutorKind = Literal["local", "dask"]
 
 ALLOCATORS: tuple[str, ...] = get_args(AllocatorKind)
 BACKENDS: tuple[str, ...] = get_args(BackendKind)
-CONTROLLERS: tuple[str, ...] = get_args(ControllerKind)
 STARTS: tuple[str, ...] = get_args(StartKind)
-#: Controllers ``export-c`` writes as a standalone library (the baseline's gains are designed at one trim).
-EXPORTABLE_CONTROLLERS: tuple[str, ...] = ("l1", "l1-scheduled")
 NORMS: tuple[str, ...] = get_args(NormKind)
 VELOCITY_REFERENCES: tuple[str, ...] = get_args(VelocityReferenceKind)
 ADAPTATION_INPUTS: tuple[str, ...] = get_args(AdaptationInputKind)
@@ -35,10 +33,6 @@ DESCRIPTIONS: dict[str, str] = {
     "qp": "position- and rate-limited QP (allocation/qp.py), solved exactly in the step",
     "compiled": "CasADi-generated C compiled with -O3, rolled by a C driver",
     "vm": "CasADi SX virtual machine, mapaccum chunks",
-    "l1": "the paper's three L1 adaptive loops",
-    "l1-scheduled": "the paper's loops with the flight-path gain scheduled with dynamic pressure and "
-                    "gamma_r_dot feedforward (beyond the paper, docs/FIDELITY.md)",
-    "baseline": "fixed-gain PI loops on the trim linearization, no adaptation",
     "nominal-trim": "start the uncertain plant from the nominal trim (the paper's initial condition)",
     "uncertain-trim": "start the uncertain plant from its own trim at the initial multipliers",
     "truncated": "||x_t|| = sup over [0, t] (the book's definition)",
@@ -50,6 +44,17 @@ DESCRIPTIONS: dict[str, str] = {
     "local": "a process pool on this machine",
     "dask": "a Dask cluster (a local one unless --scheduler is given)",
 }
+
+
+def describe_choice(value: str) -> str:
+    """The one-line description of an option value (a controller's from its registry entry)."""
+    entry = _CONTROLLERS.get(value)
+    return entry.description if entry is not None and value not in DESCRIPTIONS else DESCRIPTIONS[value]
+
+
+def check_controller(name: str, value) -> str:
+    """``value`` if it names a registered controller, else :class:`InputRangeError` listing them."""
+    return check_choice(name, value, controller_names())
 
 
 def check_choice(name: str, value, choices: tuple[str, ...]) -> str:

@@ -19,6 +19,7 @@ References
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from dataclasses import dataclass, field, fields
 from typing import Optional
@@ -30,6 +31,12 @@ from .units import DEG
 # Exact conversion factors (NIST SP 811).
 FOOT = 0.3048  # m
 SLUG = 14.593902937206364  # kg  (= lbf s^2/ft = 0.45359237 * 9.80665 / 0.3048)
+
+
+#: The paper's trimmed cruise (Sections 2 and 4.1): the initial condition of both paper studies, the
+#: default of every command that trims, and the design point of the scheduled gain.  m/s and m.
+NOMINAL_SPEED = 4590.28  # m/s, paper Sections 2 and 4.1; valid: any trimmable speed
+NOMINAL_ALTITUDE = 33528.0  # m (110,000 ft), paper Sections 2 and 4.1; valid: any trimmable altitude
 
 
 def sourced(value, unit: str, source: str, valid: Optional[Interval] = None):
@@ -174,26 +181,57 @@ def describe(obj) -> list[dict]:
              "source": f.metadata.get("source", ""), "valid": str(f.metadata.get("valid", ""))} for f in fields(obj)]
 
 
-def parse_assignments(pairs) -> VehicleParams:
-    """``VehicleParams`` with the ``NAME=VALUE`` overrides of ``pairs`` (the ``--set`` flag), validated.
+def split_assignments(pairs) -> tuple[dict, dict]:
+    """The ``NAME=VALUE`` pairs of ``--set`` as ``(vehicle changes, aero changes)``: floats by field name.
+
+    Every :class:`VehicleParams` and :class:`AeroCoefficients` field is accepted (the two share no name).
 
     Raises
     ------
     UsageError
-        A pair without ``=``, an unknown name (the message lists the valid ones) or a value that is not a number.
-    InputRangeError
-        A value outside the field's valid range, or throttle_min >= throttle_max.
+        A pair without ``=``, an unknown name (with the nearest valid one and the valid names) or a value
+        that is not a number.
     """
-    changes = {}
-    names = field_names(VehicleParams)
+    vehicle_names, aero_names = field_names(VehicleParams), field_names(AeroCoefficients)
+    vehicle, aero = {}, {}
     for pair in pairs or ():
         name, sep, value = pair.partition("=")
         if not sep:
             raise UsageError(f"--set expects NAME=VALUE, got {pair!r}")
-        if name not in names:
-            raise UsageError(f"--set: unknown vehicle parameter {name!r}; valid names: {', '.join(names)}")
+        if name not in vehicle_names and name not in aero_names:
+            near = difflib.get_close_matches(name, vehicle_names + aero_names, n=1, cutoff=0.6)
+            hint = f" (did you mean {near[0]}?)" if near else ""
+            raise UsageError(f"--set: unknown vehicle parameter {name!r} (nor aero coefficient){hint}; valid names: "
+                             f"{', '.join(vehicle_names)}; {', '.join(aero_names)}")
         try:
-            changes[name] = float(value)
+            number = float(value)
         except ValueError:
             raise UsageError(f"--set {name}: value {value!r} is not a number") from None
-    return VehicleParams().replace(**changes)
+        (vehicle if name in vehicle_names else aero)[name] = number
+    return vehicle, aero
+
+
+def parse_assignments(pairs, params: Optional[VehicleParams] = None,
+                      aero: Optional[AeroCoefficients] = None) -> tuple[VehicleParams, AeroCoefficients]:
+    """``(VehicleParams, AeroCoefficients)`` with the ``NAME=VALUE`` overrides of ``pairs`` (``--set``), validated.
+
+    Parameters
+    ----------
+    pairs : sequence of str
+        ``NAME=VALUE``; NAME any vehicle or aero field.
+    params, aero : optional
+        What the pairs change (default: the paper's constants).
+
+    Raises
+    ------
+    UsageError
+        As :func:`split_assignments`.
+    InputRangeError
+        A value outside the field's valid range, or throttle_min >= throttle_max.
+    """
+    vehicle_changes, aero_changes = split_assignments(pairs)
+    params = (params or VehicleParams()).replace(**vehicle_changes) if vehicle_changes else (params or VehicleParams())
+    aero = aero or AeroCoefficients()
+    if aero_changes:
+        aero = dataclasses.replace(aero, **aero_changes)
+    return params, aero

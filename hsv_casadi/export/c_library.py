@@ -32,9 +32,9 @@ from sims.closed_loop import plant_step_function
 from sims.scenarios import SCENARIOS
 from trim import trim
 
-from hsv_casadi.control.controller import AUX_NAMES, ControllerSettings, build_controller, init_function
-from hsv_casadi.control.scheduled import build_scheduled_controller
-from hsv_casadi.core.options import EXPORTABLE_CONTROLLERS, check_choice
+from hsv_casadi.control.controller import AUX_NAMES, ControllerSettings, init_function
+from hsv_casadi.core.options import check_choice
+from hsv_casadi.core.registry import controller_entry, exportable_controller_names
 from hsv_casadi.core.codegen import generate_c
 from hsv_casadi.core.model import INPUT_NAMES, STATE_NAMES, vehicle_model
 from hsv_casadi.core.output_folder import ExportReport, prepare_export
@@ -111,7 +111,8 @@ def limit_values(settings: ControllerSettings, params: VehicleParams) -> dict:
 
 
 def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
-             aero: AeroCoefficients = AeroCoefficients(), force: bool = False, controller: str = "l1") -> ExportReport:
+             aero: AeroCoefficients = AeroCoefficients(), force: bool = False, controller: str = "l1",
+             kind_settings=None, scenario=None) -> ExportReport:
     """Write the standalone C library and example to ``out_dir``; return what was written.
 
     The target is checked first (:func:`hsv_casadi.core.output_folder.prepare_export`), everything is
@@ -131,18 +132,23 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
         Also write into a non-empty folder that is not an export, and replace edited files of a
         previous export; files hsv did not write are never overwritten.
     controller : str
-        ``"l1"`` (the paper's loops) or ``"l1-scheduled"`` (:mod:`hsv_casadi.control.scheduled`); the C API
-        calls either ``l1_controller_step`` / ``l1_controller_init``.
+        A registered controller that builds without a trim (:func:`~hsv_casadi.core.registry.exportable_controller_names`:
+        ``"l1"``, ``"l1-scheduled"``); the C API calls any of them ``l1_controller_step`` / ``l1_controller_init``.
+    kind_settings : optional
+        The controller's own settings (its registry entry's settings class; None: the defaults).
+    scenario : sims.scenarios.Scenario, optional
+        The flight of the example ``main.c`` (its first run's kappa schedule; default ``paper-case2``).
 
     Raises
     ------
     hsv_casadi.core.output_folder.ExportTargetError
         The folder cannot take the export without destroying something (nothing was written).
     """
-    check_choice("controller", controller, EXPORTABLE_CONTROLLERS)  # the baseline is designed at a trim
+    check_choice("controller", controller, exportable_controller_names())  # the baseline is designed at a trim
     stage = prepare_export(out_dir, list(EXPORT_FILES), force, command="export-c")
     try:
-        manifest = _write_export(stage.path, settings, params, aero, controller)
+        manifest = _write_export(stage.path, settings, params, aero, controller, kind_settings,
+                                 SCENARIOS[EXAMPLE_SCENARIO] if scenario is None else scenario)
     except BaseException:
         stage.discard()
         raise
@@ -156,18 +162,15 @@ def _renamed(fn: ca.Function, name: str) -> ca.Function:
 
 
 def _write_export(out, settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients,
-                  controller: str = "l1") -> dict:
-    scenario = SCENARIOS[EXAMPLE_SCENARIO]
+                  controller: str, kind_settings, scenario) -> dict:
     sched = scenario.runs[0]
     ref = scenario.reference
     # Trim first: it is the cheap step that fails for impossible parameters.
     point = trim(ref.V0, scenario.altitude, ref.gamma0, sched.initial, params=params, aero=aero)
-    if controller == "l1-scheduled":
-        ctrl = build_scheduled_controller(settings, params, aero)
-        ctrl_functions = [_renamed(ctrl.step, "l1_controller_step"), _renamed(ctrl.init, "l1_controller_init")]
-    else:
-        ctrl = build_controller(settings, params, aero)
-        ctrl_functions = [ctrl.step, init_function(ctrl)]
+    ctrl = controller_entry(controller).build_function()(settings, params, aero, point=None, kind_settings=kind_settings)
+    # Every controller's C entry points carry the paper controller's names (one C API).
+    ctrl_functions = [f if f.name() == name else _renamed(f, name)
+                      for f, name in ((ctrl.step, "l1_controller_step"), (init_function(ctrl), "l1_controller_init"))]
     model = vehicle_model(params, aero)
     groups = {"hsv_plant": [model.dynamics, plant_step_function(params, aero, settings.dt, 1)],
               "hsv_controller": ctrl_functions,

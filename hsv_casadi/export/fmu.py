@@ -43,6 +43,7 @@ from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.model import NX, STATE_NAMES, vehicle_model
 from hsv_casadi.core.output_folder import ExportReport, prepare_export
 from hsv_casadi.core.params import UNCERTAINTY_NAMES
+from hsv_casadi.core.registry import controller_entry, controller_names
 from sims.closed_loop import OUTPUT_NAMES, closed_loop_function, plant_step_function
 from sims.scenarios import Scenario, SimulationOptions, controller_for, uncertainty_realization
 from trim import trim
@@ -165,7 +166,11 @@ def plant_fmu(options: SimulationOptions, point) -> FmuModel:
                     eps + x0, inputs, outputs, init, step)
 
 
-_KIND_TEXT = {"l1": "L1 adaptive", "baseline": "fixed-gain baseline"}
+def _kind_text(kind: str) -> str:
+    """How the FMU descriptions name a controller (its registry label)."""
+    entry = controller_entry(kind) if kind in controller_names() else None
+    return kind if entry is None else entry.label or entry.name
+
 
 _CONTROLLER_OUTPUTS = (
     ("beta_c", None, "throttle command"), ("delta_e", "rad", "elevator command"),
@@ -208,7 +213,7 @@ def controller_fmu(options: SimulationOptions, point, ctrl: Controller, kappa0: 
     c_next, u, aux = ctrl.step(s, x, v[npar + 5], v[npar + 6], v[npar + 7])
     y = ca.vertcat(u, *[aux[AUX_NAMES.index(n)] for n, _, _ in _CONTROLLER_OUTPUTS[3:]])
     step = ca.Function("hsv_fmu_step", [s, v], [c_next, y], ["s", "v"], ["s_next", "y"])
-    kind = _KIND_TEXT.get(ctrl.kind, ctrl.kind)
+    kind = _kind_text(ctrl.kind)
     return FmuModel("hsv_controller", f"hsv-casadi {kind} controller, sampled every {ctrl.settings.dt:g} s",
                     params, inputs, outputs, init, step)
 
@@ -272,7 +277,7 @@ def closed_loop_fmu(options: SimulationOptions, point, ctrl: Controller, kappa0:
 
     y = ca.vertcat(*[sig(n) for n, _, _ in _CLOSED_LOOP_OUTPUTS])
     step = ca.Function("hsv_fmu_step", [s, v], [s_next, y], ["s", "v"], ["s_next", "y"])
-    kind = _KIND_TEXT.get(ctrl.kind, ctrl.kind)
+    kind = _kind_text(ctrl.kind)
     return FmuModel("hsv_closed_loop", f"hsv-casadi closed loop: winged-cone plant and {kind} controller, "
                     f"sampled every {ctrl.settings.dt:g} s", params, inputs, outputs, init, step)
 
@@ -505,8 +510,8 @@ def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = Simula
         --start-values``; with the baseline controller (gains designed at the first run's trim)
         only the first run's).
     """
-    # The baseline's gains are designed at one trim, so only the run the FMUs start from is reproducible.
-    runs = range(1 if options.controller_kind == "baseline" else len(scenario.runs))
+    # A controller designed at one trim (the baseline) reproduces only the run the FMUs start from.
+    runs = range(1 if controller_entry(options.controller_kind).needs_trim else len(scenario.runs))
     names = [f"{n}.fmu" for n in FMU_NAMES] + [_command_name(scenario, i) for i in runs] + [
         _start_values_name(scenario, i) for i in runs if i > 0]
     dt = options.controller.dt

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -13,7 +14,7 @@ from hsv_casadi.core.progress import text_progress
 from .executors import check_executor, default_workers, executor_results, open_executor
 from .figures import plot_campaign
 from .run import code_fingerprint, run_batch, warm_up
-from .spec import CampaignError, CampaignSpec, check_run_count, check_thresholds
+from .spec import STUDY_FILE, CampaignError, CampaignSpec, check_run_count, check_thresholds
 
 #: Most runs per executor task: enough to share the set-up, few enough that a lost task costs little.
 MAX_BATCH = 16
@@ -93,6 +94,8 @@ def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", worker
     th = check_thresholds(thresholds)
     t_start = time.perf_counter()
     out = check_writable(out_dir)
+    if spec.study is not None:
+        write_study_file(out, spec)
     ids = spec.run_ids()
     saved = {}
     for rid in ids:
@@ -144,3 +147,40 @@ def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", worker
     atomic_write(timing_path, json.dumps(timing, indent=1).encode())
     new = set(computed)
     return CampaignOutcome(campaign, path, [r for r in ids if r in new], skipped, timing_path, figures, wall)
+
+
+def study_campaign(study, out_dir, runs: int = 100, seed: int = 1, corners: bool = False, **kwargs) -> CampaignOutcome:
+    """A Monte Carlo campaign of a study; returns what :func:`run_campaign` returns.
+
+    Parameters
+    ----------
+    study : sims.study.Study
+        What every run flies; each run sets its own seed or corner.
+    out_dir : path
+        The campaign folder (it also gets the study as ``study.toml``).
+    runs, seed, corners :
+        ``runs`` realizations with seeds ``seed`` .. ``seed + runs - 1``, and the corners of the
+        study's uncertainty box if ``corners``.
+    kwargs :
+        As :func:`run_campaign` (executor, workers, thresholds, progress, plots, ...).
+    """
+    return run_campaign(CampaignSpec(study=study, runs=runs, seed=seed, corners=corners), out_dir, **kwargs)
+
+
+def write_study_file(out: Path, spec: CampaignSpec) -> Path:
+    """The campaign's study as ``OUT/study.toml`` (its runs' reproduce commands name it).
+
+    A folder that already holds another study's file is refused: its runs belong to that study.
+    """
+    path = Path(out) / STUDY_FILE
+    text = spec.study.to_toml()
+    if os.path.lexists(path):
+        if path.is_symlink() or not path.is_file() or path.read_bytes() != text.encode():
+            raise CampaignError(f"{path} holds another study (or is not a plain file); use another --out for this "
+                                "campaign")
+        return path
+    tmp = path.with_name(f".{STUDY_FILE}.{os.getpid()}.tmp")
+    with open(tmp, "x", encoding="utf-8") as f:
+        f.write(text)
+    os.replace(tmp, path)
+    return path

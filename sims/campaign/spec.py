@@ -6,15 +6,15 @@ import math
 import re
 import shlex
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Optional
 
 import numpy as np
 
 from hsv_casadi.core.errors import HsvError
-from hsv_casadi.control.controller import ControllerSettings
 from hsv_casadi.core.params import VehicleParams, field_names
 from sims.scenarios import SCENARIOS, SimulationOptions
-from sims.uncertainty import UncertaintySettings
+from sims.study import Study
 
 #: Number of constant corners of the Table 1 box (2^5).
 N_CORNERS = 32
@@ -42,10 +42,15 @@ class CampaignError(HsvError, ValueError):
 class CampaignSpec:
     """What a campaign simulates.
 
+    A campaign flies one study (:class:`sims.study.Study`) for many realizations: either ``study``
+    (every value of the runs; the override fields below must then be left unset) or the shipped
+    study named ``scenario`` with the overrides below (the flags of ``hsv montecarlo``).
+
     Attributes
     ----------
     scenario : str
-        Name in :data:`sims.scenarios.SCENARIOS` (default ``"paper-case2"``).
+        A shipped study (:data:`sims.scenarios.SCENARIOS`, default ``"paper-case2"``); with ``study``,
+        that study's scenario name.
     runs : int
         Number N of random realizations, >= 0; realization i uses seed ``seed + i``.
     seed : int
@@ -63,23 +68,37 @@ class CampaignSpec:
         ``"nominal-trim"`` (default) or ``"uncertain-trim"`` (:class:`sims.scenarios.SimulationOptions`).
     uncertainty_timescale : float, optional
         Integral time scale of the Table 1 process, s (``math.inf``: constant; None: the default 10 s).
+    study : Study, optional
+        The study every run flies (seed or corner set per run).
     """
 
     scenario: str = "paper-case2"
     runs: int = 100
     seed: int = 1
     corners: bool = False
-    allocator: str = "closed-form"
-    controller_kind: str = "l1"
+    allocator: Optional[str] = None
+    controller_kind: Optional[str] = None
     duration: Optional[float] = None
-    backend: str = "compiled"
+    backend: Optional[str] = None
     vehicle: tuple = ()
-    start: str = "nominal-trim"
+    start: Optional[str] = None
     uncertainty_timescale: Optional[float] = None
+    study: Optional[Study] = None
 
     def __post_init__(self) -> None:
-        if self.scenario not in SCENARIOS:
-            raise CampaignError(f"unknown scenario {self.scenario!r}; valid names: {', '.join(SCENARIOS)}")
+        if self.study is not None:
+            if not isinstance(self.study, Study):
+                raise CampaignError(f"study must be a sims.study.Study, got {type(self.study).__name__}")
+            given = [k for k in _OVERRIDES if getattr(self, k) is not None] + (["vehicle"] if self.vehicle else [])
+            if given:
+                raise CampaignError(f"{', '.join(given)}: set these in the study (Study.replace) when a study is given")
+            object.__setattr__(self, "scenario", self.study.scenario.name)
+        else:
+            if self.scenario not in SCENARIOS:
+                raise CampaignError(f"unknown scenario {self.scenario!r}; valid names: {', '.join(SCENARIOS)}")
+            for k, v in _OVERRIDE_DEFAULTS.items():  # the shipped study's own values, named in the record
+                if getattr(self, k) is None:
+                    object.__setattr__(self, k, v)
         for name in ("runs", "seed"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
@@ -120,6 +139,8 @@ class CampaignSpec:
 
     def scenario_object(self):
         """The :class:`sims.scenarios.Scenario`, with the duration override applied."""
+        if self.study is not None:
+            return self.study.scenario
         sc = SCENARIOS[self.scenario]
         return sc if self.duration is None else dataclasses.replace(sc, duration=self.duration)
 
@@ -135,22 +156,39 @@ class CampaignSpec:
 
     def options(self, kind: str, number: int) -> SimulationOptions:
         """The :class:`~sims.scenarios.SimulationOptions` of one run (``kind`` "seed" or "corner")."""
+        if self.study is not None:
+            base = self.study.options
+            try:
+                if kind == "corner":
+                    return dataclasses.replace(base, seed=1, nominal=False, uncertainty_corner=int(number))
+                return dataclasses.replace(base, seed=int(number), nominal=False, uncertainty_corner=None)
+            except ValueError as err:
+                raise CampaignError(str(err.args[0] if err.args else err)) from None
         try:
-            params = VehicleParams().replace(**dict(self.vehicle))
-            common = dict(controller=ControllerSettings(allocator=self.allocator), controller_kind=self.controller_kind,
-                          backend=self.backend, params=params, start=self.start)
+            base = _shipped_options(self.scenario)
+            common = dict(controller=dataclasses.replace(base.controller, allocator=self.allocator),
+                          controller_kind=self.controller_kind, backend=self.backend,
+                          params=base.params.replace(**dict(self.vehicle)), start=self.start)
             if self.uncertainty_timescale is not None:
-                common["uncertainty"] = UncertaintySettings(correlation_time=float(self.uncertainty_timescale))
+                common["uncertainty"] = dataclasses.replace(base.uncertainty,
+                                                            correlation_time=float(self.uncertainty_timescale))
             if kind == "corner":
                 # seed 1 is hsv simulate's default; a corner replaces the random realization altogether.
-                return SimulationOptions(seed=1, uncertainty_corner=int(number), **common)
-            return SimulationOptions(seed=int(number), **common)
+                return dataclasses.replace(base, seed=1, nominal=False, uncertainty_corner=int(number), **common)
+            return dataclasses.replace(base, seed=int(number), nominal=False, uncertainty_corner=None, **common)
         except (ValueError, KeyError) as err:
             raise CampaignError(str(err.args[0] if err.args else err)) from None
 
     def reproduce_command(self, run_id: str) -> str:
-        """The ``hsv simulate`` command that reproduces run ``run_id`` exactly."""
+        """The ``hsv simulate`` command that reproduces run ``run_id`` exactly.
+
+        With a study, the command names the campaign folder's ``study.toml`` (run it from that folder).
+        """
         kind, number = parse_run_id(run_id)
+        if self.study is not None:
+            words = ["hsv", "simulate", "--study", STUDY_FILE]
+            words += ["--corner", str(number)] if kind == "corner" else ["--seed", str(number)]
+            return " ".join(shlex.quote(w) for w in words)
         words = ["hsv", "simulate", "--scenario", self.scenario]
         words += ["--corner", str(number)] if kind == "corner" else ["--seed", str(number)]
         words += ["--allocator", self.allocator, "--controller", self.controller_kind]
@@ -169,8 +207,10 @@ class CampaignSpec:
 
     def to_dict(self) -> dict:
         """JSON-ready fields (``vehicle`` as [name, value] lists)."""
-        d = dataclasses.asdict(self)
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "study"}
         d["vehicle"] = [list(p) for p in self.vehicle]
+        if self.study is not None:  # the whole study, as its file (no key at all for the shipped-study form)
+            d["study"] = self.study.to_toml()
         return d
 
     @classmethod
@@ -178,6 +218,10 @@ class CampaignSpec:
         """Inverse of :meth:`to_dict`."""
         d = dict(d)
         d["vehicle"] = tuple(tuple(p) for p in d.get("vehicle", ()))
+        if d.get("study") is not None:
+            d["study"] = Study.from_text(d["study"], "campaign file: study")
+            for k in _OVERRIDES:  # recorded as None with a study
+                d[k] = None
         return cls(**d)
 
     def simulation_key(self) -> dict:
@@ -186,6 +230,19 @@ class CampaignSpec:
         for k in ("runs", "seed", "corners"):
             d.pop(k)
         return d
+
+
+#: Override fields of the shipped-study form and the values they take when not given (the shipped studies').
+_OVERRIDE_DEFAULTS = {"allocator": "closed-form", "controller_kind": "l1", "backend": "compiled", "start": "nominal-trim"}
+_OVERRIDES = ("allocator", "controller_kind", "duration", "backend", "start", "uncertainty_timescale")
+#: The study file a campaign folder holds (written by ``hsv montecarlo``; its runs' reproduce commands name it).
+STUDY_FILE = "study.toml"
+
+
+@lru_cache(maxsize=None)
+def _shipped_options(name: str) -> SimulationOptions:
+    """The run options of the shipped study ``name`` (read once per process)."""
+    return Study.from_scenario(name).options
 
 
 def seed_id(seed: int) -> str:
