@@ -5,7 +5,7 @@ import itertools
 
 import pytest
 
-from hsv_casadi.cli import acceptance
+from hsv_casadi.bench import acceptance
 from hsv_casadi.cli.main import main
 
 
@@ -73,7 +73,7 @@ def test_reference_flights_scale_the_best_short_flight_to_800_s():
 
 
 def test_the_flag_reaches_the_benchmark_and_is_range_checked(monkeypatch, capsys, tmp_path):
-    import hsv_casadi.cli.bench as bench
+    import hsv_casadi.bench.benchmark as bench
     seen = {}
     monkeypatch.setattr(bench, "run_benchmark", lambda **kw: seen.update(kw) or {})
     monkeypatch.setattr(bench, "print_report", lambda report: None)

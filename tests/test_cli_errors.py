@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
-import hsv_casadi.cli.bench as bench
+import hsv_casadi.bench.benchmark as bench
 import sims.compare_allocation
 import sims.scenarios
 from hsv_casadi.cli import main

@@ -41,7 +41,7 @@ def _stubs() -> list[tuple[object, str]]:
     assert "mc.run_campaign(" in inspect.getsource(mc), "update the fuzz stubs: cmd_montecarlo no longer calls run_campaign"
     return [(importlib.import_module("sims.scenarios"), "simulate_scenario"),
             (importlib.import_module("sims.compare_allocation"), "run_comparison"),
-            (importlib.import_module("hsv_casadi.cli.bench"), "run_benchmark"),
+            (importlib.import_module("hsv_casadi.bench.benchmark"), "run_benchmark"),
             (importlib.import_module("hsv_casadi.export"), "export_c"),
             (importlib.import_module("hsv_casadi.export.fmu"), "export_fmus"),
             (importlib.import_module("sims.campaign"), "run_campaign")]

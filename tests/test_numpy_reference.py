@@ -10,8 +10,8 @@ import io
 import numpy as np
 import pytest
 
-from hsv_casadi.cli.numpy_reference import NumpyClosedLoop, nominal_flight_setup, time_numpy_loop
-from hsv_casadi.cli.python_reference import time_python_loop
+from hsv_casadi.bench.numpy_reference import NumpyClosedLoop, nominal_flight_setup, time_numpy_loop
+from hsv_casadi.bench.python_reference import time_python_loop
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from hsv_casadi.core.model import NX
 from sims.bookkeeping import OUTPUT_NAMES
@@ -160,7 +160,7 @@ def test_bench_reports_the_handwritten_reference_beside_the_others(monkeypatch):
     """``hsv bench`` times the hand-written loop as a third reference, with its speed-ups (the flights are stubbed)."""
     import types
 
-    import hsv_casadi.cli.bench as bench
+    import hsv_casadi.bench.benchmark as bench
 
     run = types.SimpleNamespace(compute_time_s=0.1, steps=800_000)
     monkeypatch.setattr(bench, "simulate_scenario", lambda *a, **k: types.SimpleNamespace(runs=[run]))

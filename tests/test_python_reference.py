@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from hsv_casadi.cli.python_reference import python_step
+from hsv_casadi.bench.python_reference import python_step
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from sims.closed_loop import closed_loop_function
 from trim import trim

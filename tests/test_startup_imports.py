@@ -14,11 +14,11 @@ import pytest
 
 from tests.snippets import assert_snippet_prints_ok
 
-#: Top-level modules (and packages, with their submodules) that ``hsv simulate --no-plots`` must not import;
-#: with the paper's controller, neither the other controllers' modules nor the figures.
+#: Top-level modules (and packages, with their submodules) that ``hsv simulate --no-plots`` must not import (the benchmark
+#: harness among them); with the paper's controller, neither the other controllers' modules nor the figures.
 FORBIDDEN = ("scipy", "sims.campaign", "matplotlib", "osqp", "distributed", "control", "hsv_casadi.control.baseline",
              "hsv_casadi.control.scheduled", "hsv_casadi.control.pitch_margins", "sims.plots",
-             "hsv_casadi.core.linearize")
+             "hsv_casadi.core.linearize", "hsv_casadi.bench")
 
 #: Functions that build CasADi graphs: a warm process reads the controller and the trim from the build memo
 #: (hsv_casadi/core/build_memo.py) and so must call none of them.

@@ -294,7 +294,7 @@ def cmd_export_fmu(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .bench import print_report, run_benchmark, save_report
+    from hsv_casadi.bench.benchmark import print_report, run_benchmark, save_report
     check_count("repeats", args.repeats, 1, MAX_BENCH_REPEATS)
     check_count("campaign-runs", args.campaign_runs, 0, MAX_BENCH_CAMPAIGN_RUNS)
     check_count("campaign-workers", args.campaign_workers, 1, 1024)

@@ -262,7 +262,7 @@ def nominal_flight_setup(duration: float):
 def time_numpy_loop(duration: float = 2.0) -> dict:
     """Fly nominal ``paper-case2`` for ``duration`` s with the hand-written NumPy loop; time it.
 
-    Same flight and return keys as :func:`hsv_casadi.cli.python_reference.time_python_loop`:
+    Same flight and return keys as :func:`hsv_casadi.bench.python_reference.time_python_loop`:
     ``{"simulated_s", "steps", "wall_time_s", "cpu_time_s", "us_per_step", "final_state"}``.
 
     Parameters

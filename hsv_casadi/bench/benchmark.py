@@ -138,14 +138,14 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     campaign_workers : int
         Workers of that campaign.
     python_reference_s : float
-        Simulated seconds of each reference loop (:mod:`hsv_casadi.cli.numpy_reference`, the hand-written
-        NumPy loop; :mod:`hsv_casadi.cli.python_reference`, the step's operation list on NumPy scalars
+        Simulated seconds of each reference loop (:mod:`hsv_casadi.bench.numpy_reference`, the hand-written
+        NumPy loop; :mod:`hsv_casadi.bench.python_reference`, the step's operation list on NumPy scalars
         and on Python floats), scaled linearly to 800 s (0: skip).
     callgrind : bool
         Count the compiled step's machine instructions with valgrind (if installed).
     acceptance_rounds : int
         If > 0, also measure issue 11's ratios interleaved in this many rounds
-        (:func:`~hsv_casadi.cli.acceptance.interleaved_ratios`; with the campaign if ``campaign_runs``).
+        (:func:`~hsv_casadi.bench.acceptance.interleaved_ratios`; with the campaign if ``campaign_runs``).
     """
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
