@@ -1,4 +1,4 @@
-"""Issue 11's speed-up ratios, measured interleaved: reference loop, target, reference loop, in rounds (``hsv bench --acceptance-rounds``).
+"""The acceptance speed-up ratios, measured interleaved: reference loop, target, reference loop, in rounds (``hsv bench --acceptance-rounds``).
 
 A ratio of two times measured minutes apart is only as good as the machine's steadiness between
 them; on a shared host whose speed changes from one minute to the next (the compiled code and the
@@ -17,7 +17,7 @@ from typing import Callable, Optional
 
 from .timing import best_process, best_reference, bytecode_env, simulate_command, time_campaign
 
-#: Issue 11's acceptance: whole process and 100-run campaign (2 workers) against the plain NumPy loop.
+#: The acceptance targets: whole process and 100-run campaign (2 workers) against the plain NumPy loop.
 TARGETS = {"whole_process": 200.0, "campaign": 700.0}
 #: The loops the ratios are quoted against: the two NumPy ones of :data:`.timing.REFERENCE_LOOPS`.
 JUDGED_BY = ("numpy_handwritten_reference", "numpy_reference")

@@ -43,7 +43,8 @@ def machine() -> dict:
             "platform": platform.platform()}
 
 
-#: Plain-Python reference flight of the issue (11), s per 800-s flight, for comparison with this session's.
+#: The plain NumPy loop's flight time quoted by the speed-up requirement, s per 800-s flight, for comparison
+#: with this session's.
 ISSUE_NUMPY_LOOP_S = 125.0
 #: The reference loops timed by :func:`run_benchmark` (report key -> what it is).
 REFERENCES = {key: what for key, (what, _) in REFERENCE_LOOPS.items()}
@@ -144,7 +145,7 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     callgrind : bool
         Count the compiled step's machine instructions with valgrind (if installed).
     acceptance_rounds : int
-        If > 0, also measure issue 11's ratios interleaved in this many rounds
+        If > 0, also measure the acceptance speed-up ratios interleaved in this many rounds
         (:func:`~hsv_casadi.bench.acceptance.interleaved_ratios`; with the campaign if ``campaign_runs``).
     """
     if repeats < 1:
@@ -181,9 +182,9 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     if callgrind:
         out["callgrind"] = callgrind_instructions()
     if python_reference_s > 0:
-        # The hand-written NumPy loop (issue 11's "plain numpy RK4 implementation", :mod:`.numpy_reference`) and
-        # two plain loops of the step's own operation list: on NumPy scalars and on Python floats (the fastest
-        # plain Python; the strictest reference).
+        # The hand-written NumPy loop (the "plain numpy RK4 implementation" of the speed-up requirement,
+        # :mod:`.numpy_reference`) and two plain loops of the step's own operation list: on NumPy scalars and on
+        # Python floats (the fastest plain Python; the strictest reference).
         for key in REFERENCE_LOOPS:
             ref = best_reference(key, python_reference_s, repeats)  # best of repeats, like every other figure here
             scale = scenario.duration / ref["simulated_s"]
@@ -265,7 +266,7 @@ def print_report(report: dict) -> None:
         for label, ratio in report.get(f"speedup_vs_{key}", {}).items():
             print(f"  speed-up vs the {what}, {label}: {ratio:.0f}x")
     if "acceptance" in report:
-        print("  issue 11's ratios, interleaved (reference, target, reference per round):")
+        print("  acceptance speed-up ratios, interleaved (reference, target, reference per round):")
         print_acceptance(report["acceptance"], REFERENCES)
 
 

@@ -1,7 +1,7 @@
 """The benchmark's hand-written NumPy reference: the closed loop as a Python user would write it.
 
-Issue 11 judges the generated flight against "a plain numpy RK4 implementation of the same closed
-loop (what a Python user would write)".  This module is that implementation, written by hand from
+The speed-up requirement judges the generated flight against "a plain numpy RK4 implementation of the
+same closed loop (what a Python user would write)".  This module is that implementation, written by hand from
 the paper's equations and the project's design objects, not generated from the CasADi graph:
 
 * the plant, eqs. (1)-(5) with the Table 1 multipliers, as ``dynamics(x, u, p)`` and ``rk4_step``
@@ -20,7 +20,7 @@ constants and the discretized matrices come from the project's design objects
 deliberately slow (no per-step allocation of big arrays, no per-step re-design, no CasADi call in
 the loop) and nothing is micro-optimised (no flattening to scalars, no code generation).
 
-Its purpose is the benchmark reference of issue 11 (``hsv bench``: ``numpy_handwritten_reference``)
+Its purpose is the benchmark reference of the speed-up requirement (``hsv bench``: ``numpy_handwritten_reference``)
 and an independent cross-check of the generated step: ``tests/test_numpy_reference.py`` checks it
 against :func:`sims.closed_loop.closed_loop_function` step by step and over a short flight.  It
 covers the paper's controller with the default options (``l1``, closed-form allocator, truncated or

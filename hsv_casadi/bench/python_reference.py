@@ -10,9 +10,9 @@ call costs ~1 us), so the speed-ups quoted against it are conservative.
 
 ``numpy=True`` runs the same operation list on NumPy scalars (``np.float64`` arithmetic and NumPy's
 ``sin``, ``exp``, ``minimum``...): the per-step arithmetic of a NumPy implementation of the loop,
-the stand-in for issue 11's "plain numpy RK4 loop" (≈ 125 s per flight there) until the hand-written
-NumPy implementation (:mod:`hsv_casadi.bench.numpy_reference`).  All three are timed in the same
-session by ``hsv bench``.
+the stand-in for the "plain numpy RK4 loop" of the speed-up requirement (≈ 125 s per flight there)
+until the hand-written NumPy implementation (:mod:`hsv_casadi.bench.numpy_reference`).  All three
+are timed in the same session by ``hsv bench``.
 """
 from __future__ import annotations
 

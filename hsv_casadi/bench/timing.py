@@ -17,7 +17,7 @@ from .python_reference import time_python_loop
 
 #: The reference loops: key -> (what it is, timer of a nominal paper-case2 flight of ``seconds``).
 REFERENCE_LOOPS = {
-    "numpy_handwritten_reference": ("hand-written NumPy loop", time_numpy_loop),  # issue 11's "plain numpy RK4"
+    "numpy_handwritten_reference": ("hand-written NumPy loop", time_numpy_loop),  # the requirement's "plain numpy RK4"
     "numpy_reference": ("NumPy-scalar loop", lambda seconds: time_python_loop(seconds, numpy=True)),
     "python_reference": ("Python-float loop", lambda seconds: time_python_loop(seconds, numpy=False)),  # strictest
 }

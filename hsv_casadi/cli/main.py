@@ -451,7 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "operation list on NumPy scalars and on Python floats), scaled to 800 s (default 2; 0 skips)")
     p.add_argument("--no-callgrind", action="store_true", help="skip the valgrind instruction count")
     p.add_argument("--acceptance-rounds", type=int, default=0, metavar="K",
-                   help="also measure issue 11's speed-up ratios interleaved (reference, target, reference) in K "
+                   help="also measure the acceptance speed-up ratios interleaved (reference, target, reference) in K "
                         "rounds, with the campaign if --campaign-runs > 0 (default 0: skip)")
     p.add_argument("--out", default="results/bench.json", metavar="FILE", help="JSON report")
     p.set_defaults(func=cmd_bench)
