@@ -255,7 +255,7 @@ def cmd_export_fmu(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .bench import print_report, run_benchmark, save_report
+    from hsv_casadi.bench.benchmark import print_report, run_benchmark, save_report
     check_count("repeats", args.repeats, 1, MAX_BENCH_REPEATS)
     check_count("campaign-runs", args.campaign_runs, 0, MAX_BENCH_CAMPAIGN_RUNS)
     check_count("campaign-workers", args.campaign_workers, 1, 1024)
@@ -462,7 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "operation list on NumPy scalars and on Python floats), scaled to 800 s (default 2; 0 skips)")
     p.add_argument("--no-callgrind", action="store_true", help="skip the valgrind instruction count")
     p.add_argument("--acceptance-rounds", type=int, default=0, metavar="K",
-                   help="also measure issue 11's speed-up ratios interleaved (reference, target, reference) in K "
+                   help="also measure the acceptance speed-up ratios interleaved (reference, target, reference) in K "
                         "rounds, with the campaign if --campaign-runs > 0 (default 0: skip)")
     p.add_argument("--out", default="results/bench.json", metavar="FILE", help="JSON report")
     p.set_defaults(func=cmd_bench)

@@ -43,7 +43,8 @@ def machine() -> dict:
             "platform": platform.platform()}
 
 
-#: Plain-Python reference flight of the issue (11), s per 800-s flight, for comparison with this session's.
+#: The plain NumPy loop's flight time quoted by the speed-up requirement, s per 800-s flight, for comparison
+#: with this session's.
 ISSUE_NUMPY_LOOP_S = 125.0
 #: The reference loops timed by :func:`run_benchmark` (report key -> what it is).
 REFERENCES = {key: what for key, (what, _) in REFERENCE_LOOPS.items()}
@@ -138,14 +139,14 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     campaign_workers : int
         Workers of that campaign.
     python_reference_s : float
-        Simulated seconds of each reference loop (:mod:`hsv_casadi.cli.numpy_reference`, the hand-written
-        NumPy loop; :mod:`hsv_casadi.cli.python_reference`, the step's operation list on NumPy scalars
+        Simulated seconds of each reference loop (:mod:`hsv_casadi.bench.numpy_reference`, the hand-written
+        NumPy loop; :mod:`hsv_casadi.bench.python_reference`, the step's operation list on NumPy scalars
         and on Python floats), scaled linearly to 800 s (0: skip).
     callgrind : bool
         Count the compiled step's machine instructions with valgrind (if installed).
     acceptance_rounds : int
-        If > 0, also measure issue 11's ratios interleaved in this many rounds
-        (:func:`~hsv_casadi.cli.acceptance.interleaved_ratios`; with the campaign if ``campaign_runs``).
+        If > 0, also measure the acceptance speed-up ratios interleaved in this many rounds
+        (:func:`~hsv_casadi.bench.acceptance.interleaved_ratios`; with the campaign if ``campaign_runs``).
     """
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
@@ -181,9 +182,9 @@ def run_benchmark(repeats: int = 3, backends=("compiled", "vm"), process: bool =
     if callgrind:
         out["callgrind"] = callgrind_instructions()
     if python_reference_s > 0:
-        # The hand-written NumPy loop (issue 11's "plain numpy RK4 implementation", :mod:`.numpy_reference`) and
-        # two plain loops of the step's own operation list: on NumPy scalars and on Python floats (the fastest
-        # plain Python; the strictest reference).
+        # The hand-written NumPy loop (the "plain numpy RK4 implementation" of the speed-up requirement,
+        # :mod:`.numpy_reference`) and two plain loops of the step's own operation list: on NumPy scalars and on
+        # Python floats (the fastest plain Python; the strictest reference).
         for key in REFERENCE_LOOPS:
             ref = best_reference(key, python_reference_s, repeats)  # best of repeats, like every other figure here
             scale = scenario.duration / ref["simulated_s"]
@@ -265,7 +266,7 @@ def print_report(report: dict) -> None:
         for label, ratio in report.get(f"speedup_vs_{key}", {}).items():
             print(f"  speed-up vs the {what}, {label}: {ratio:.0f}x")
     if "acceptance" in report:
-        print("  issue 11's ratios, interleaved (reference, target, reference per round):")
+        print("  acceptance speed-up ratios, interleaved (reference, target, reference per round):")
         print_acceptance(report["acceptance"], REFERENCES)
 
 
