@@ -17,6 +17,7 @@ import numpy as np
 
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from hsv_casadi.core.codegen import CodegenOptions, run_compiler
+from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
 from sims.bookkeeping import bookkeeping_step
 from sims.closed_loop import EXOGENOUS_NAMES, closed_loop_function, initial_accumulator, plant_step_function
 from sims.driver import flight_library
@@ -93,7 +94,7 @@ def callgrind_instructions(steps: int = 5000) -> dict:
     if shutil.which("valgrind") is None:
         return {}
     ctrl = build_controller()
-    point = trim(4590.28, 33528.0)
+    point = trim(NOMINAL_SPEED, NOMINAL_ALTITUDE)
     X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
     scenario = SCENARIOS["paper-case2"]
     t_u, p_u = uncertainty_realization(scenario.duration, SimulationOptions(nominal=True))
