@@ -12,6 +12,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from hsv_casadi.core.figures import pyplot, save_figure
 from hsv_casadi.core.units import DEG, to_deg
 from trim import trim
 
-from .scenarios import SCENARIOS, KappaSchedule, SimulationOptions, simulate_scenario
+from .scenarios import SCENARIOS, KappaSchedule, Scenario, SimulationOptions, simulate_scenario
 
 OPEN_LOOP_ALTITUDES = (28000.0, 33528.0, 38000.0, 42000.0)  # m: q_bar from ~280 to ~40 kPa at V = 4590 m/s, all trimmable
 
@@ -78,7 +79,8 @@ def open_loop_sweep(elevator_limit: float, kappa: float = 0.3, V: float = NOMINA
 
 
 def closed_loop_comparison(elevator_limit: float, seed: int = 1, duration: float = 800.0,
-                           progress: bool = True, controller: str = "l1") -> dict:
+                           progress: bool = True, controller: str = "l1", base_scenario: Optional[Scenario] = None,
+                           base_options: Optional[SimulationOptions] = None) -> dict:
     """paper-case2 references at kappa = 0 with a reduced elevator limit, closed form vs QP.
 
     Parameters
@@ -92,18 +94,25 @@ def closed_loop_comparison(elevator_limit: float, seed: int = 1, duration: float
     progress : bool
         Show progress bars.
     controller : str
-        ``"l1"`` (default), ``"l1-scheduled"`` or ``"baseline"``.
+        A registered controller (``"l1"`` by default).
+    base_scenario, base_options : optional
+        The study the comparison starts from (its references, vehicle, aero and controller settings;
+        default: paper-case2 and the defaults); the comparison sets kappa = 0, the elevator limit, the
+        seed, the duration, the controller and each allocator.
     """
-
-    scenario = dataclasses.replace(SCENARIOS["paper-case2"], name="thermal-elevator", duration=duration,
-                                   description=f"paper-case2 references, kappa = 0, elevator limit "
+    base = SCENARIOS["paper-case2"] if base_scenario is None else base_scenario
+    scenario = dataclasses.replace(base, name="thermal-elevator", duration=duration,
+                                   description=f"{base.name} references, kappa = 0, elevator limit "
                                                f"{elevator_limit / DEG:g} deg", runs=(KappaSchedule(0.0),))
-    params = VehicleParams(elevator_limit=elevator_limit)
+    start = SimulationOptions() if base_options is None else base_options
+    params = start.params.replace(elevator_limit=elevator_limit)
     results = {}
     for allocator in ("closed-form", "qp"):
-        results[allocator] = simulate_scenario(scenario, SimulationOptions(seed=seed, controller=ControllerSettings(allocator=allocator),
-                                                                           params=params, controller_kind=controller),
-                                               progress=progress)
+        options = dataclasses.replace(start, seed=seed, nominal=False, uncertainty_corner=None, params=params,
+                                      controller=dataclasses.replace(start.controller, allocator=allocator),
+                                      controller_kind=controller,
+                                      kind_settings=start.kind_settings if controller == start.controller_kind else None)
+        results[allocator] = simulate_scenario(scenario, options, progress=progress)
     return {"scenario": scenario, "results": results, "params": params}
 
 
@@ -198,7 +207,8 @@ def plot_comparison(open_loop: dict, closed: dict, out_dir) -> dict:
 
 
 def run_comparison(out_dir, elevator_limit_deg: float = 0.5, seed: int = 1, duration: float = 800.0,
-                   progress: bool = True, controller: str = "l1") -> dict:
+                   progress: bool = True, controller: str = "l1", base_scenario: Optional[Scenario] = None,
+                   base_options: Optional[SimulationOptions] = None) -> dict:
     """Open- and closed-loop comparison; writes ``comparison.json``, ``open_loop.json`` and figures.
 
     Parameters
@@ -214,13 +224,15 @@ def run_comparison(out_dir, elevator_limit_deg: float = 0.5, seed: int = 1, dura
     progress : bool
         Show progress bars.
     controller : str
-        Controller of both closed-loop runs: ``"l1"`` (default), ``"l1-scheduled"`` or ``"baseline"``.
+        Controller of both closed-loop runs: a registered one (``"l1"`` by default).
+    base_scenario, base_options : optional
+        The study to start from (see :func:`closed_loop_comparison`; the open-loop sweep uses its vehicle).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     limit = elevator_limit_deg * DEG
-    ol = open_loop_sweep(limit)
-    closed = closed_loop_comparison(limit, seed, duration, progress, controller)
+    ol = open_loop_sweep(limit, params=VehicleParams() if base_options is None else base_options.params)
+    closed = closed_loop_comparison(limit, seed, duration, progress, controller, base_scenario, base_options)
     qp_res = closed["results"]["qp"]
     check = osqp_cross_check(qp_res, closed["params"], qp_res.options.controller.dt)
     entries = []

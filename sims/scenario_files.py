@@ -29,7 +29,7 @@ from hsv_casadi.control.references import ReferenceScenario, step_sum
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.params import NOMINAL_ALTITUDE
 from hsv_casadi.core.tables import StudyFileError, check_keys, construct, convert, overlay
-from hsv_casadi.core.validation import ALTITUDE_RANGE, check_scalar
+from hsv_casadi.core.validation import ALTITUDE_RANGE, DURATION_RANGE, check_scalar
 
 _SCENARIO_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 
@@ -96,7 +96,9 @@ class Scenario:
         if not isinstance(runs, tuple) or not runs or not all(isinstance(r, KappaSchedule) for r in runs):
             raise InputRangeError("scenario runs must be one or more KappaSchedule (a kappa schedule per run)")
         object.__setattr__(self, "runs", runs)
-        check_scalar("scenario duration", self.duration, 1e-9, 1e5, "s")
+        if not (isinstance(self.duration, (int, float)) and DURATION_RANGE[0] < self.duration <= DURATION_RANGE[1]):
+            raise InputRangeError(f"scenario duration = {self.duration!r} s is outside the valid range "
+                                  f"({DURATION_RANGE[0]:g}, {DURATION_RANGE[1]:g}] s")
         check_scalar("scenario altitude", self.altitude, *ALTITUDE_RANGE, "m")
 
 

@@ -29,6 +29,7 @@ from hsv_casadi.core.registry import controller_entry
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.params import NOMINAL_ALTITUDE, UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
 from hsv_casadi.core.progress import text_progress
+from hsv_casadi.core.validation import SUBSTEPS_RANGE
 from trim import memoized_trim, trim
 
 from .closed_loop import RunResult, run_closed_loop
@@ -66,8 +67,9 @@ class SimulationOptions:
                                       f"{'None (it has no settings of its own)' if expected is None else expected.__name__}"
                                       f", got {type(self.kind_settings).__name__}")
         check_choice("start", self.start, STARTS)
-        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 100):
-            raise InputRangeError(f"substeps must be an integer in [1, 100], got {self.substeps!r}")
+        lo, hi = SUBSTEPS_RANGE
+        if not (isinstance(self.substeps, int) and lo <= self.substeps <= hi):
+            raise InputRangeError(f"substeps must be an integer in [{lo}, {hi}], got {self.substeps!r}")
         if not (isinstance(self.chunk, int) and self.chunk >= 1):
             raise InputRangeError(f"chunk must be an integer >= 1, got {self.chunk!r}")
         if self.uncertainty_corner is not None and not (isinstance(self.uncertainty_corner, int)

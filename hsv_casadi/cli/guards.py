@@ -7,8 +7,10 @@ a user who means it passes ``--allow-long`` / ``--allow-large``.
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 from hsv_casadi.core.errors import UsageError
+from hsv_casadi.core.validation import DURATION_RANGE
 
 #: Plant integration steps (duration / dt x substeps) per closed-loop run: 25 times the paper's
 #: 800 s at 1 kHz (about 10 s per run compiled on one core).
@@ -41,6 +43,14 @@ def check_grid_size(nV: int, nh: int, allow_large: bool = False) -> int:
         raise UsageError(f"--nV {nV} x --nh {nh} = {nV * nh:.3g} trim points, above the ceiling of "
                          f"{MAX_GRID_POINTS:,} (a 200 x 200 map); pass --allow-large to compute it anyway")
     return nV * nh
+
+
+def check_duration_flag(value: Optional[float], flag: str = "--duration") -> Optional[float]:
+    """``--duration`` in DURATION_RANGE (0, 1e5] s, or None (the study's)."""
+    lo, hi = DURATION_RANGE
+    if value is not None and not lo < value <= hi:
+        raise UsageError(f"{flag} must be in ({lo:g}, {hi:.0e}] s, got {value:g}".replace("e+0", "e"))
+    return value
 
 
 def check_seed(seed: int, flag: str = "--seed") -> int:

@@ -16,11 +16,11 @@ from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, DE
                                      VELOCITY_REFERENCES)
 from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
 from hsv_casadi.core.registry import controller_entry, controller_names, exportable_controller_names
-from hsv_casadi.core.validation import check_flight_condition, check_output_dir, check_output_file
+from hsv_casadi.core.validation import SUBSTEPS_RANGE, check_flight_condition, check_output_dir, check_output_file
 
 from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
-from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, check_grid_size, check_run_size,
-                     check_seed)
+from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, check_duration_flag, check_grid_size,
+                     check_run_size, check_seed)
 from .flags import add_choice, add_export_folder_flags, add_run_flags, add_vehicle_flags, parse_timescale
 from .montecarlo import add_montecarlo_parser
 from .study_args import DEFAULT_STUDY, add_study_flags, study_from_args, vehicle_from_args
@@ -142,10 +142,9 @@ def cmd_simulate(args) -> int:
 
     if args.seed is not None:
         check_seed(args.seed)
-    if args.substeps is not None and not (1 <= args.substeps <= 100):
-        raise UsageError(f"--substeps must be in [1, 100], got {args.substeps}")
-    if args.duration is not None and not 0 < args.duration <= 1e5:
-        raise UsageError(f"--duration must be in (0, 1e5] s, got {args.duration:g}")
+    if args.substeps is not None and not (SUBSTEPS_RANGE[0] <= args.substeps <= SUBSTEPS_RANGE[1]):
+        raise UsageError(f"--substeps must be in [{SUBSTEPS_RANGE[0]}, {SUBSTEPS_RANGE[1]}], got {args.substeps}")
+    check_duration_flag(args.duration)
     study = study_from_args(args)
     scenario, options = study.scenario, study.options
     settings = options.controller
@@ -233,7 +232,8 @@ def cmd_export_c(args) -> int:
     study = study_from_args(args)
     o = study.options
     report = export_c(args.out, settings=o.controller, params=o.params, aero=o.aero, force=args.force,
-                      controller=o.controller_kind, kind_settings=o.kind_settings, scenario=study.scenario)
+                      controller=o.controller_kind, kind_settings=o.kind_settings, scenario=study.scenario,
+                      study_text=study.to_toml())
     _print_export_report(report, args.out)
     print(f"build: make -C {args.out}  (or cmake -S {args.out} -B {args.out}/build)")
     return 0
@@ -244,11 +244,10 @@ def cmd_export_fmu(args) -> int:
 
     if args.seed is not None:
         check_seed(args.seed)
-    if args.duration is not None and not 0.001 <= args.duration <= 1e5:
-        raise UsageError(f"--duration must be in [0.001, 1e5] s, got {args.duration:g}")
+    check_duration_flag(args.duration)
     study = study_from_args(args)
     scenario, options = study.scenario, study.options
-    report = export_fmus(args.out, scenario, options, force=args.force)
+    report = export_fmus(args.out, scenario, options, force=args.force, study_text=study.to_toml())
     _print_export_report(report, args.out)
     print(f"run: {fmpy_command(args.out, scenario)}")
     return 0
@@ -271,17 +270,21 @@ def cmd_bench(args) -> int:
 
 
 def cmd_compare_allocation(args) -> int:
-    from hsv_casadi.control.controller import ControllerSettings
+    import argparse as _argparse
+
     from sims.compare_allocation import run_comparison
     if not 0 < args.elevator_limit_deg <= 20:
         raise UsageError(f"--elevator-limit-deg must be in (0, 20] deg, got {args.elevator_limit_deg:g}")
-    if not 1.0 <= args.duration <= 1e5:
-        raise UsageError(f"--duration must be in [1, 1e5] s, got {args.duration:g}")
+    check_duration_flag(args.duration)
     check_seed(args.seed)
-    check_run_size(args.duration, ControllerSettings().dt, 1, args.allow_long)
+    # The study supplies references, vehicle and controller settings; the comparison sets the rest.
+    study = study_from_args(_argparse.Namespace(study=args.study, controller=args.controller))
+    duration = study.scenario.duration if args.duration is None else args.duration
+    check_run_size(duration, study.options.controller.dt, study.options.substeps, args.allow_long)
     check_output_dir(args.out)
-    res = run_comparison(args.out, args.elevator_limit_deg, args.seed, args.duration, progress=not args.quiet,
-                         controller=args.controller)
+    res = run_comparison(args.out, args.elevator_limit_deg, args.seed, duration, progress=not args.quiet,
+                         controller=study.options.controller_kind, base_scenario=study.scenario,
+                         base_options=study.options)
     doc = res["document"]
     if args.json:
         print(json.dumps(doc))
@@ -472,9 +475,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--elevator-limit-deg", type=float, default=0.5,
                    help="thermally reduced elevator limit, deg (default 0.5)")
     p.add_argument("--seed", type=int, default=1, help="uncertainty seed of both closed-loop runs (default 1)")
-    p.add_argument("--duration", type=float, default=800.0, help="closed-loop simulated time, s (default 800)")
+    p.add_argument("--duration", type=float, help="closed-loop simulated time, s (default: the study's, 800)")
     p.add_argument("--allow-long", action="store_true", help="allow runs above 2e7 integration steps")
-    add_choice(p, "--controller", controller_names())
+    p.add_argument("--study", metavar="FILE", help="the study whose references, vehicle and controller settings "
+                   "the comparison starts from (default paper-case2)")
+    add_choice(p, "--controller", controller_names(), from_study=True)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="print comparison.json to stdout")
     p.set_defaults(func=cmd_compare_allocation)

@@ -16,7 +16,7 @@ from hsv_casadi.core.options import ALLOCATORS, BACKENDS, EXECUTORS
 from hsv_casadi.core.params import VehicleParams, parse_assignments, split_assignments
 
 from .flags import add_choice, add_run_flags, add_vehicle_flags, parse_timescale
-from .guards import check_run_size
+from .guards import check_duration_flag, check_run_size
 from .study_args import DEFAULT_STUDY, add_study_flags, shipped_study_names, study_from_args
 
 #: Threshold flags: (option, attribute, scalar name in sims.campaign.SCALARS).
@@ -34,8 +34,7 @@ def _parse_vehicle(pairs) -> tuple:
 def _campaign_spec(args, mc):
     """The campaign of the command line: a study file (``--study``, or ``--scenario`` naming a file) with the
     flags applied, or a shipped study by name with the flags as the spec's overrides (its record names them)."""
-    if args.duration is not None and not 0 < args.duration <= 1e5:
-        raise UsageError(f"--duration must be in (0, 1e5] s, got {args.duration:g}")
+    check_duration_flag(args.duration)
     shipped = args.study is None and (args.scenario is None or args.scenario in shipped_study_names())
     if shipped and not split_assignments(args.set)[1]:  # aero coefficients are study values
         return mc.CampaignSpec(scenario=args.scenario or DEFAULT_STUDY, runs=args.runs, seed=args.seed,

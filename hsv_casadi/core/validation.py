@@ -19,6 +19,10 @@ from .errors import InputRangeError, OutputLocationError
 SPEED_RANGE = (1.0, 10_000.0)  # m/s
 ALTITUDE_RANGE = (0.0, 100_000.0)  # m
 FLIGHT_PATH_RANGE = (-math.radians(89.0), math.radians(89.0))  # rad
+#: Simulated time of a run, s: (0, 1e5] (1e5 s of 1 kHz steps is 1e8 steps, beyond any study's need).
+DURATION_RANGE = (0.0, 1e5)
+#: RK4 steps of the plant per controller period: [1, 100].
+SUBSTEPS_RANGE = (1, 100)
 
 
 @dataclass(frozen=True)

@@ -17,10 +17,12 @@ aside and moved into place only when everything succeeded, never overwriting a u
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import re
 import string
 from importlib import resources
+from typing import Optional
 
 import casadi as ca
 
@@ -112,7 +114,7 @@ def limit_values(settings: ControllerSettings, params: VehicleParams) -> dict:
 
 def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
              aero: AeroCoefficients = AeroCoefficients(), force: bool = False, controller: str = "l1",
-             kind_settings=None, scenario=None) -> ExportReport:
+             kind_settings=None, scenario=None, study_text: Optional[str] = None) -> ExportReport:
     """Write the standalone C library and example to ``out_dir``; return what was written.
 
     The target is checked first (:func:`hsv_casadi.core.output_folder.prepare_export`), everything is
@@ -138,6 +140,9 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
         The controller's own settings (its registry entry's settings class; None: the defaults).
     scenario : sims.scenarios.Scenario, optional
         The flight of the example ``main.c`` (its first run's kappa schedule; default ``paper-case2``).
+    study_text : str, optional
+        The resolved study file of the export (``hsv export-c --study``): recorded in the manifest with
+        its SHA-256 (provenance).
 
     Raises
     ------
@@ -152,7 +157,14 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
     except BaseException:
         stage.discard()
         raise
-    return stage.commit(manifest)
+    return stage.commit({**manifest, **study_provenance(study_text)})
+
+
+def study_provenance(study_text: Optional[str]) -> dict:
+    """The manifest keys that record the study an export was made from (none without one)."""
+    if study_text is None:
+        return {}
+    return {"study_sha256": hashlib.sha256(study_text.encode()).hexdigest(), "study": study_text}
 
 
 def _renamed(fn: ca.Function, name: str) -> ca.Function:

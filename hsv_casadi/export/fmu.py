@@ -48,7 +48,7 @@ from sims.closed_loop import OUTPUT_NAMES, closed_loop_function, plant_step_func
 from sims.scenarios import Scenario, SimulationOptions, controller_for, uncertainty_realization
 from trim import trim
 
-from .c_library import template_text
+from .c_library import study_provenance, template_text
 
 TEMPLATES = Path(__file__).with_name("fmu_templates")
 WRAPPER_SOURCE = "hsv_fmi2_cs.c"
@@ -483,7 +483,7 @@ def write_command_file(path: Path, scenario: Scenario, options: SimulationOption
 
 
 def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = SimulationOptions(),
-                force: bool = False) -> ExportReport:
+                force: bool = False, study_text: Optional[str] = None) -> ExportReport:
     """Write ``hsv_plant.fmu``, ``hsv_controller.fmu``, ``hsv_closed_loop.fmu`` and the command file(s).
 
     The folder is written like ``export-c``'s (:mod:`hsv_casadi.core.output_folder`): checked before
@@ -501,6 +501,8 @@ def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = Simula
         Controller kind and settings, vehicle, ``nominal`` / ``seed`` of the multipliers in the command file.
     force : bool
         Accept a non-empty folder that is not an export, and replace edited owned files.
+    study_text : str, optional
+        The resolved study file (``hsv export-fmu --study``), recorded in the manifest with its SHA-256.
 
     Returns
     -------
@@ -528,7 +530,7 @@ def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = Simula
     return stage.commit({"tool": "hsv-casadi", "version": importlib.metadata.version("hsv-casadi"),
                          "command": "export-fmu", "scenario": scenario.name, "duration_s": scenario.duration,
                          "controller": options.controller_kind, "nominal": options.nominal, "seed": options.seed,
-                         "vehicle_params": dataclasses.asdict(options.params)})
+                         "vehicle_params": dataclasses.asdict(options.params), **study_provenance(study_text)})
 
 
 def _write_fmus(out: Path, scenario: Scenario, options: SimulationOptions, runs) -> None:

@@ -13,6 +13,7 @@ import numpy as np
 
 from hsv_casadi.core.errors import HsvError
 from hsv_casadi.core.params import VehicleParams, field_names
+from hsv_casadi.core.validation import DURATION_RANGE
 from sims.scenarios import SCENARIOS, SimulationOptions
 from sims.study import Study
 
@@ -109,8 +110,9 @@ class CampaignSpec:
             raise CampaignError("the campaign is empty: ask for runs >= 1 or for the corners")
         if self.duration is not None:
             d = self.duration
-            if isinstance(d, bool) or not isinstance(d, (int, float)) or not 0 < d <= 1e5:
-                raise CampaignError(f"duration must be in (0, 1e5] s, got {d!r}")
+            lo, hi = DURATION_RANGE
+            if isinstance(d, bool) or not isinstance(d, (int, float)) or not lo < d <= hi:
+                raise CampaignError(f"duration must be in ({lo:g}, {hi:g}] s, got {d!r}")
             object.__setattr__(self, "duration", float(d))
         items = self.vehicle.items() if isinstance(self.vehicle, dict) else self.vehicle
         try:
