@@ -86,7 +86,8 @@ def baseline_gains(x0, u0, settings: BaselineSettings = BaselineSettings(), para
         Nominal vehicle.
     """
     x0, u0 = np.asarray(x0, float), np.asarray(u0, float)
-    A, B, _, _ = (np.array(M) for M in jacobian_function(vehicle_model(params, aero))(x0, u0, np.ones(5)))
+    model = vehicle_model(params, aero)  # the nominal vehicle: every multiplier 1
+    A, B, _, _ = (np.array(M) for M in jacobian_function(model)(x0, u0, np.ones(model.n_parameters)))
     M_alpha, M_q = A[4, 2], A[4, 4]
     Z_alpha, X_V, X_beta = A[3, 2], A[0, 0], A[0, 5]
     a2, a1, a0 = np.poly(np.r_[np.roots([1.0, -E2_THETA, -E1_THETA]), -settings.pitch_integrator_pole])[1:]

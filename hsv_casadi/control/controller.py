@@ -337,7 +337,8 @@ def _l1_init_function(ctrl: Controller) -> ca.Function:
     # The trim moment as the allocation's own model computes it (eq. (2) with nominal c_e, T(beta_c)).
     qbar = dynamic_pressure(V, h, P)
     delta_M = delivered_moment(qbar, thrust(qbar, beta_c, P, A), delta_e, phi, P)
-    J = ca.jacobian(vehicle_model(P, A).dynamics(x0, u0, ca.DM.ones(5)), x0)
+    model = vehicle_model(P, A)  # the nominal vehicle: every multiplier 1
+    J = ca.jacobian(model.dynamics(x0, u0, ca.DM.ones(model.n_parameters)), x0)
     parts = {"ref": ca.vertcat(V0, V0, 0, gamma0, gamma0, 0), "kappa": ca.vertcat(kappa0, kappa0, 0)}
     loops = {"velocity": (S.velocity, V - V0, beta_c, J[0, 5] / S.velocity.b[0]),
              "flight_path": (S.flight_path, gamma, theta, J[3, 2] / S.flight_path.b[0]),

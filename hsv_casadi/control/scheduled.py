@@ -124,7 +124,8 @@ def flight_path_schedule(settings: ScheduleSettings = ScheduleSettings(), params
 @lru_cache(maxsize=8)
 def _flight_path_schedule(settings: ScheduleSettings, params: VehicleParams, aero: AeroCoefficients,
                           b_gamma: float) -> FlightPathSchedule:
-    jac = jacobian_function(vehicle_model(params, aero))
+    model = vehicle_model(params, aero)  # the nominal vehicle: every multiplier 1
+    jac = jacobian_function(model)
     V = float(settings.schedule_speed)
     rows = []
     for h in np.arange(settings.h_min, settings.h_max + 0.5 * settings.h_step, settings.h_step):
@@ -132,7 +133,7 @@ def _flight_path_schedule(settings: ScheduleSettings, params: VehicleParams, aer
             p = trim(V, float(h), 0.0, 0.0, params=params, aero=aero)
         except TrimInfeasibleError:
             break  # the throttle limit: nothing above is trimmable either
-        A = np.array(jac(p.x, p.u, np.ones(5))[0])
+        A = np.array(jac(p.x, p.u, np.ones(model.n_parameters))[0])
         rows.append((float(h), p.dynamic_pressure, p.alpha, A[3, 2]))
     if len(rows) < 4:
         raise InputRangeError(f"only {len(rows)} trimmable grid points at V = {V:g} m/s from h = {settings.h_min:g} m; "

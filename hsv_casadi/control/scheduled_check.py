@@ -32,7 +32,8 @@ from hsv_casadi.core.l1_norm import l1_norm
 from hsv_casadi.core.linearize import jacobian_function
 from hsv_casadi.core.lti import tf_to_minimal_ss
 from hsv_casadi.core.model import vehicle_model
-from hsv_casadi.core.params import UNCERTAINTY_BOUNDS, AeroCoefficients, VehicleParams
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams
+from hsv_casadi.core.uncertain import UNCERTAIN_PARAMETERS
 from trim import trim
 
 from .controller import ControllerSettings
@@ -86,12 +87,13 @@ def scheduled_check(settings: ControllerSettings = ControllerSettings(), params:
     """
     ctrl = build_scheduled_controller(settings, params, aero, schedule)
     sched = ctrl.schedule
-    jac = jacobian_function(vehicle_model(params, aero))
+    model = vehicle_model(params, aero)  # the nominal vehicle: every multiplier 1
+    jac = jacobian_function(model)
     fp, vel, pitch = ctrl.settings.flight_path, ctrl.settings.velocity, ctrl.settings.pitch  # D_gamma as scheduled
     A_p = np.array(pitch.A_m)
     pitch_g = l1_condition(e1=A_p[1, 0], e2=A_p[1, 1], k=pitch.feedback_gain, omega_c=OMEGA_C_THETA).g_norm
     L_theta, L_gamma = max(map(abs, pitch.bounds.chi)), max(map(abs, fp.bounds.chi))
-    eps_lift = UNCERTAINTY_BOUNDS[0]
+    eps_lift = UNCERTAIN_PARAMETERS["eps_CL_alpha"].bounds
     rows = []
     for V in speeds:
         for h in altitudes:
@@ -100,7 +102,7 @@ def scheduled_check(settings: ControllerSettings = ControllerSettings(), params:
             except TrimInfeasibleError:
                 break
             qbar = float(dynamic_pressure(V, h, params))
-            A = np.array(jac(p.x, p.u, np.ones(5))[0])
+            A = np.array(jac(p.x, p.u, np.ones(model.n_parameters))[0])
             k_scale = float(sched.gain_scale(V, qbar)) if schedule.gain_schedule else 1.0
             k = fp.feedback_gain * k_scale * schedule.gain_factor
             at = dict(V=float(V), h=float(h), qbar=qbar)

@@ -23,8 +23,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import HsvError
-from .model import INPUT_NAMES, NP, NU, NX, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
-from .params import NOMINAL_UNCERTAINTY
+from .model import INPUT_NAMES, NU, NX, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
 from .validation import check_finite_array
 
 #: State groups used to name the modes ("slow" is split into phugoid and height).
@@ -163,7 +162,7 @@ def python_control():
 @lru_cache(maxsize=32)
 def jacobian_function(model: VehicleModel) -> ca.Function:
     """``(x, u, p) -> (A, B, C, D)`` for one vehicle, built once."""
-    x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("p", NP)
+    x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("p", model.n_parameters)
     f = model.dynamics(x, u, p)
     y = model.output(x)
     return ca.Function("hsv_jacobians", [x, u, p],
@@ -181,15 +180,15 @@ def linearize(x0: Sequence[float], u0: Sequence[float], p0: Optional[Sequence[fl
         State [V, h, alpha, gamma, q, beta, beta_dot] (SI, rad).
     u0 : sequence of 3 floats
         Input [beta_c, delta_e, phi] (-, rad, rad).
-    p0 : sequence of 5 floats, optional
-        Table 1 multipliers; nominal by default.
+    p0 : sequence of floats, optional
+        The multipliers of the model's parameter set (Table 1's five by default); nominal by default.
     model : VehicleModel, optional
         Defaults to the nominal vehicle.
     """
     model = model or vehicle_model()
     x0 = check_finite_array("x0", x0, (NX,))
     u0 = check_finite_array("u0", u0, (NU,))
-    p0 = check_finite_array("p0", NOMINAL_UNCERTAINTY if p0 is None else p0, (NP,))
+    p0 = check_finite_array("p0", (1.0,) * model.n_parameters if p0 is None else p0, (model.n_parameters,))
     A, B, C, D = (np.array(M, dtype=float) for M in jacobian_function(model)(x0, u0, p0))
     eigenvalues, modes = modal_analysis(A)
     return LinearModel(A, B, C, D, x0, u0, p0, eigenvalues, modes)

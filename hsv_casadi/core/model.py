@@ -4,9 +4,11 @@ State, input and parameter vectors
 ----------------------------------
 x = [V, h, alpha, gamma, q, beta, beta_dot]   (m/s, m, rad, rad, rad/s, -, 1/s)
 u = [beta_c, delta_e, phi]                    (-, rad, rad)
-p = the five multiplicative uncertainties of Table 1, order of eq. (42), nominally 1.
+p = the multipliers of the model's parameter set (``parameters``, names of
+    :data:`hsv_casadi.core.uncertain.UNCERTAIN_PARAMETERS`), nominally 1; by default the
+    five of Table 1 in the order of eq. (42).
 
-All Functions are built once per ``(VehicleParams, AeroCoefficients)`` pair and
+All Functions are built once per ``(VehicleParams, AeroCoefficients, parameters)`` and
 cached (:func:`vehicle_model`); call them numerically as often as needed, or
 call them on MX/SX symbols to embed them in larger expressions (controllers,
 integrators, code generation).
@@ -19,7 +21,8 @@ from functools import lru_cache
 import casadi as ca
 
 from .effectiveness import air_density, thrust_coefficient, thrust_coefficient_slope
-from .params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+from .params import AeroCoefficients, VehicleParams
+from .uncertain import MODEL_TERMS, PAPER_PARAMETERS, UNCERTAIN_PARAMETERS, check_parameter_set
 
 STATE_NAMES: tuple[str, ...] = ("V", "h", "alpha", "gamma", "q", "beta", "beta_dot")
 STATE_UNITS: tuple[str, ...] = ("m/s", "m", "rad", "rad", "rad/s", "-", "1/s")
@@ -27,28 +30,41 @@ INPUT_NAMES: tuple[str, ...] = ("beta_c", "delta_e", "phi")
 INPUT_UNITS: tuple[str, ...] = ("-", "rad", "rad")
 OUTPUT_NAMES: tuple[str, ...] = ("V", "gamma")
 OUTPUT_UNITS: tuple[str, ...] = ("m/s", "rad")
-NX, NU, NP = len(STATE_NAMES), len(INPUT_NAMES), len(UNCERTAINTY_NAMES)
+NX, NU = len(STATE_NAMES), len(INPUT_NAMES)
+#: Size of ``p`` for the paper's parameter set (a model of another set: ``VehicleModel.n_parameters``).
+NP = len(PAPER_PARAMETERS)
 
 
-def _terms(x, u, p, params: VehicleParams, aero: AeroCoefficients) -> dict:
+def multipliers(p, parameters: tuple[str, ...]) -> dict:
+    """``{model term: p[i]}`` for the parameter set ``parameters`` (terms outside the set are absent: factor 1)."""
+    return {UNCERTAIN_PARAMETERS[name].term: p[i] for i, name in enumerate(parameters)}
+
+
+def _scaled(eps: dict, term: str, value):
+    """``eps[term] * value``, or ``value`` itself when the set has no multiplier on ``term`` (no ``* 1`` in the graph)."""
+    return eps[term] * value if term in eps else value
+
+
+def _terms(x, u, p, params: VehicleParams, aero: AeroCoefficients, parameters: tuple[str, ...] = PAPER_PARAMETERS) -> dict:
     """Every intermediate quantity of eqs. (1)-(5), as symbolic expressions."""
     V, h, alpha, gamma, q, beta, beta_dot = (x[i] for i in range(NX))
     beta_c, delta_e, phi = (u[i] for i in range(NU))
-    eps_CL, eps_CD, eps_CMa, eps_CMq, eps_CMde = (p[i] for i in range(NP))
+    eps = multipliers(p, parameters)
     P, A = params, aero
 
     rho = air_density(h, P)
     dynamic_pressure = 0.5 * rho * V**2
     r = h + P.earth_radius
-    c_e = eps_CMde * P.elevator_coefficient  # Table 1: uncertainty on the elevator derivative
+    mass = _scaled(eps, "mass", P.mass)
+    c_e = _scaled(eps, "c_e", P.elevator_coefficient)  # Table 1: uncertainty on the elevator derivative
 
-    # eq. (5), each coefficient scaled by its Table 1 multiplier.
-    C_L = eps_CL * A.lift_alpha * alpha
-    C_D = eps_CD * (A.drag_alpha2 * alpha**2 + A.drag_alpha * alpha + A.drag_zero)
-    C_T = thrust_coefficient(beta, A)
-    C_M_alpha = eps_CMa * (A.moment_alpha2 * alpha**2 + A.moment_alpha * alpha + A.moment_zero)
+    # eq. (5), each coefficient scaled by its multiplier (when the set has one).
+    C_L = _scaled(eps, "C_L", A.lift_alpha) * alpha
+    C_D = _scaled(eps, "C_D", A.drag_alpha2 * alpha**2 + A.drag_alpha * alpha + A.drag_zero)
+    C_T = _scaled(eps, "C_T", thrust_coefficient(beta, A))
+    C_M_alpha = _scaled(eps, "C_M_alpha", A.moment_alpha2 * alpha**2 + A.moment_alpha * alpha + A.moment_zero)
     pitch_damping_poly = A.pitch_damping_alpha2 * alpha**2 + A.pitch_damping_alpha * alpha + A.pitch_damping_zero
-    C_M_q = eps_CMq * q * P.mean_chord / (2 * V) * pitch_damping_poly
+    C_M_q = _scaled(eps, "C_M_q", q) * P.mean_chord / (2 * V) * pitch_damping_poly
     C_M_de0 = -c_e * alpha
 
     # eq. (2)
@@ -62,8 +78,8 @@ def _terms(x, u, p, params: VehicleParams, aero: AeroCoefficients) -> dict:
 
     # eq. (1)
     mu = P.gravitational_parameter
-    V_dot = (thrust * ca.cos(alpha + phi) - drag) / P.mass - mu * ca.sin(gamma) / r**2
-    gamma_dot = (lift + thrust * ca.sin(alpha + phi)) / (P.mass * V) - (mu - V**2 * r) * ca.cos(gamma) / (V * r**2)
+    V_dot = (thrust * ca.cos(alpha + phi) - drag) / mass - mu * ca.sin(gamma) / r**2
+    gamma_dot = (lift + thrust * ca.sin(alpha + phi)) / (mass * V) - (mu - V**2 * r) * ca.cos(gamma) / (V * r**2)
     h_dot = V * ca.sin(gamma)
     alpha_dot = q - gamma_dot
     q_dot = pitching_moment / P.pitch_inertia
@@ -72,7 +88,7 @@ def _terms(x, u, p, params: VehicleParams, aero: AeroCoefficients) -> dict:
     beta_ddot = -2 * zeta * wn * beta_dot - wn**2 * beta + wn**2 * beta_c
 
     return dict(
-        V=V, h=h, alpha=alpha, gamma=gamma, q=q, beta=beta, phi=phi, delta_e=delta_e, r=r, rho=rho,
+        V=V, h=h, alpha=alpha, gamma=gamma, q=q, beta=beta, phi=phi, delta_e=delta_e, r=r, rho=rho, eps=eps, mass=mass,
         dynamic_pressure=dynamic_pressure, c_e=c_e, C_L=C_L, C_D=C_D, C_T=C_T, C_M_alpha=C_M_alpha,
         C_M_q=C_M_q, C_M_de0=C_M_de0, pitch_damping_poly=pitch_damping_poly,
         lift=lift, drag=drag, thrust=thrust, elevator_moment=elevator_moment, nozzle_moment=nozzle_moment,
@@ -88,7 +104,7 @@ class VehicleModel:
     Attributes
     ----------
     dynamics : casadi.Function
-        ``(x[7], u[3], p[5]) -> xdot[7]``, eqs. (1) and (4).
+        ``(x[7], u[3], p[n_parameters]) -> xdot[7]``, eqs. (1) and (4).
     forces : casadi.Function
         ``(x, u, p) -> (lift, drag, thrust, pitching_moment, control_moment, dynamic_pressure)``,
         N, N, N, N m, N m, Pa; eqs. (2), (3), (5).  ``pitching_moment`` is M_yy and
@@ -100,6 +116,8 @@ class VehicleModel:
         the terms of eqs. (8), (10) and (28) (1/s, rad/s^2, rad/s, m/s^2, N).
     params, aero :
         The constants the Functions were built from.
+    parameters : tuple of str
+        The parameter set: the names of the multipliers in ``p``, in order.
     """
 
     params: VehicleParams
@@ -109,10 +127,17 @@ class VehicleModel:
     output: ca.Function
     decomposition: ca.Function
     trim_terms: ca.Function
+    parameters: tuple = PAPER_PARAMETERS
+
+    @property
+    def n_parameters(self) -> int:
+        """Number of multipliers in ``p``."""
+        return len(self.parameters)
 
 
-def vehicle_model(params: VehicleParams = VehicleParams(), aero: AeroCoefficients = AeroCoefficients()) -> VehicleModel:
-    """Build (once per constant set) and return the vehicle's CasADi Functions.
+def vehicle_model(params: VehicleParams = VehicleParams(), aero: AeroCoefficients = AeroCoefficients(),
+                  parameters: tuple = PAPER_PARAMETERS) -> VehicleModel:
+    """Build (once per constant set and parameter set) and return the vehicle's CasADi Functions.
 
     Parameters
     ----------
@@ -120,16 +145,23 @@ def vehicle_model(params: VehicleParams = VehicleParams(), aero: AeroCoefficient
         Mass, geometry, environment, engine and actuator constants.
     aero : AeroCoefficients
         The eq. (5) fits.
+    parameters : sequence of str
+        The uncertain parameters ``p`` holds, names of :data:`hsv_casadi.core.uncertain.UNCERTAIN_PARAMETERS`
+        (default: the paper's five, eq. (42)); each multiplies its model term, the others are 1.
     """
-    return _vehicle_model(params, aero)  # positional, so vehicle_model() and vehicle_model(VehicleParams()) share
+    # positional, so vehicle_model() and vehicle_model(VehicleParams()) share
+    return _vehicle_model(params, aero, check_parameter_set(parameters))
 
 
 @lru_cache(maxsize=32)
-def _vehicle_model(params: VehicleParams, aero: AeroCoefficients) -> VehicleModel:
+def _vehicle_model(params: VehicleParams, aero: AeroCoefficients, parameters: tuple = PAPER_PARAMETERS) -> VehicleModel:
+    unknown = sorted({UNCERTAIN_PARAMETERS[n].term for n in parameters} - set(MODEL_TERMS))
+    if unknown:  # a registry entry naming a term this model does not apply
+        raise ValueError(f"the model applies no multiplier to term(s) {', '.join(unknown)}")
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
-    p = ca.SX.sym("p", NP)
-    t = _terms(x, u, p, params, aero)
+    p = ca.SX.sym("p", len(parameters))
+    t = _terms(x, u, p, params, aero, parameters)
 
     dynamics = ca.Function("hsv_dynamics", [x, u, p], [t["xdot"]], ["x", "u", "p"], ["xdot"])
     forces = ca.Function(
@@ -140,10 +172,12 @@ def _vehicle_model(params: VehicleParams, aero: AeroCoefficients) -> VehicleMode
 
     # eqs. (7)-(11) and (27)-(28): the split the L1 loops are designed on.
     V, alpha, gamma, r = t["V"], t["alpha"], t["gamma"], t["r"]
-    mu, m, I_yy = params.gravitational_parameter, params.mass, params.pitch_inertia
+    mu, m, I_yy = params.gravitational_parameter, t["mass"], params.pitch_inertia
     theta = alpha + gamma
-    M_q = (t["rho"] * V * params.reference_area * params.mean_chord**2 / (4 * I_yy)
-           * p[3] * t["pitch_damping_poly"])  # eq. (8), with the Table 1 multiplier on C_M(q)
+    M_q = t["rho"] * V * params.reference_area * params.mean_chord**2 / (4 * I_yy)
+    if "C_M_q" in t["eps"]:
+        M_q = M_q * t["eps"]["C_M_q"]
+    M_q = M_q * t["pitch_damping_poly"]  # eq. (8), with the Table 1 multiplier on C_M(q)
     M_star = t["dynamic_pressure"] * params.reference_area * params.mean_chord / I_yy * (t["C_M_alpha"] + t["C_M_de0"])
     T_over_mV = t["thrust"] / (m * V)
     gamma_dot = t["xdot"][3]
@@ -151,7 +185,8 @@ def _vehicle_model(params: VehicleParams, aero: AeroCoefficients) -> VehicleMode
     V_r = ca.SX.sym("V_r")
     V_r_dot = ca.SX.sym("V_r_dot")
     V_e = V - V_r
-    thrust_per_throttle = t["dynamic_pressure"] * params.reference_area * thrust_coefficient_slope(t["beta"], aero)
+    thrust_per_throttle = t["dynamic_pressure"] * params.reference_area * _scaled(
+        t["eps"], "C_T", thrust_coefficient_slope(t["beta"], aero))
     sigma_V = (-thrust_per_throttle / m * t["beta"] + 2 * mu * ca.sin(gamma) / r**2 * V_e
                + t["xdot"][0] - V_r_dot)  # eq. (28)
     decomposition = ca.Function(
@@ -172,4 +207,4 @@ def _vehicle_model(params: VehicleParams, aero: AeroCoefficients) -> VehicleMode
         [ca.vertcat(scale_V, scale_gamma, scale_q), t["elevator_moment"], t["nozzle_moment"], qSc],
         ["x", "u", "p"], ["scales", "elevator_moment", "nozzle_moment", "qSc"])
 
-    return VehicleModel(params, aero, dynamics, forces, output, decomposition, trim_terms)
+    return VehicleModel(params, aero, dynamics, forces, output, decomposition, trim_terms, parameters)

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, fields
 from typing import Optional
 
 from .errors import InputRangeError, UsageError
+from .uncertain import PAPER_PARAMETERS, UNCERTAIN_PARAMETERS
 from .validation import Interval, check_field, check_fields
 from .units import DEG
 
@@ -133,17 +134,12 @@ class AeroCoefficients:
         check_fields(self, "aerodynamic coefficient")
 
 
-#: Names of the multiplicative aerodynamic uncertainties, in the order of eq. (42).
-UNCERTAINTY_NAMES: tuple[str, ...] = ("eps_CL_alpha", "eps_CD_alpha", "eps_CM_alpha", "eps_CM_q", "eps_CM_delta_e")
+#: Names of the multiplicative aerodynamic uncertainties, in the order of eq. (42): the paper's parameter set
+#: (:data:`hsv_casadi.core.uncertain.PAPER_PARAMETERS`; the facts live in that registry).
+UNCERTAINTY_NAMES: tuple[str, ...] = PAPER_PARAMETERS
 
-#: 3-sigma bounds of Table 1, in the order of :data:`UNCERTAINTY_NAMES`.
-UNCERTAINTY_BOUNDS: tuple[tuple[float, float], ...] = (
-    (0.745, 1.255),  # Table 1, eps_{C_L^alpha}
-    (0.88, 1.12),    # Table 1, eps_{C_D^alpha}
-    (0.85, 1.15),    # Table 1, eps_{C_M^alpha}
-    (0.475, 1.525),  # Table 1, eps_{C_M^q}
-    (0.925, 1.075),  # Table 1, eps_{C_M^delta_e}
-)
+#: 3-sigma bounds of Table 1, in the order of :data:`UNCERTAINTY_NAMES` (from the registry).
+UNCERTAINTY_BOUNDS: tuple[tuple[float, float], ...] = tuple(UNCERTAIN_PARAMETERS[n].bounds for n in PAPER_PARAMETERS)
 
 #: Nominal value of every uncertainty multiplier.
 NOMINAL_UNCERTAINTY: tuple[float, ...] = (1.0,) * len(UNCERTAINTY_NAMES)
@@ -153,14 +149,18 @@ NOMINAL_UNCERTAINTY: tuple[float, ...] = (1.0,) * len(UNCERTAINTY_NAMES)
 UNCERTAINTY_RANGE = Interval(0.0, 10.0)
 
 
-def check_uncertainty(values) -> tuple[float, ...]:
-    """The five Table 1 multipliers as floats; :class:`InputRangeError` names the first outside :data:`UNCERTAINTY_RANGE`."""
+def check_uncertainty(values, parameters: tuple[str, ...] = PAPER_PARAMETERS) -> tuple[float, ...]:
+    """The multipliers of the parameter set ``parameters`` (default: the five of Table 1) as floats.
+
+    :class:`InputRangeError` on a wrong count (naming the expected count and names) or names the first
+    value outside :data:`UNCERTAINTY_RANGE`.
+    """
     values = tuple(values)
-    if len(values) != len(UNCERTAINTY_NAMES):
-        raise InputRangeError(f"uncertainty must have {len(UNCERTAINTY_NAMES)} multipliers "
-                              f"({', '.join(UNCERTAINTY_NAMES)}), got {len(values)}")
+    if len(values) != len(parameters):
+        raise InputRangeError(f"uncertainty must have {len(parameters)} multipliers "
+                              f"({', '.join(parameters)}), got {len(values)}")
     return tuple(check_field("uncertainty multiplier", name, float(v) if hasattr(v, "__float__") else v,
-                             UNCERTAINTY_RANGE) for name, v in zip(UNCERTAINTY_NAMES, values))
+                             UNCERTAINTY_RANGE) for name, v in zip(parameters, values))
 
 
 def field_names(cls) -> list[str]:
