@@ -15,16 +15,16 @@ chunk is padded) and its result is good; the statistics follow the rules the Pyt
 """
 from __future__ import annotations
 
-from functools import lru_cache
-
 import casadi as ca
 
 from hsv_casadi.control.controller import AUX_NAMES, Controller
-from hsv_casadi.core.model import NP, NX, STATE_NAMES, vehicle_model
+from hsv_casadi.control.closed_loop_function import LOGGED_FORCES, exogenous_names, logged_forces
+from hsv_casadi.core.model import NX, STATE_NAMES, vehicle_model
+from hsv_casadi.core.plant_step import plant_step_function
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS
 
 #: Names of the per-step outputs of the closed-loop step, in order.
-OUTPUT_NAMES: tuple[str, ...] = ("beta_c", "delta_e", "phi") + AUX_NAMES + (
-    "dynamic_pressure", "thrust", "control_moment")
+OUTPUT_NAMES: tuple[str, ...] = ("beta_c", "delta_e", "phi") + AUX_NAMES + LOGGED_FORCES
 #: Outputs the bookkeeping needs at every step (the others are computed only on logged steps).
 LEAN_OUTPUTS = 3 + len(AUX_NAMES)
 #: Physical envelope beyond which a run is declared diverged (the model and its fits mean nothing there).
@@ -43,24 +43,6 @@ STAT_NAMES: tuple[str, ...] = (
 _CSE = {"cse": True}
 
 
-@lru_cache(maxsize=16)
-def plant_step_function(params, aero, dt: float, substeps: int = 1) -> ca.Function:
-    """``(x, u, p) -> x_next``: RK4 over ``dt`` (``substeps`` steps) with ``u`` and ``p`` held."""
-    if not (isinstance(substeps, int) and substeps >= 1):
-        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-    model = vehicle_model(params, aero)
-    x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", 3), ca.SX.sym("p", NP)
-    h = dt / substeps
-    xk = x
-    for _ in range(substeps):
-        k1 = model.dynamics(xk, u, p)
-        k2 = model.dynamics(xk + h / 2 * k1, u, p)
-        k3 = model.dynamics(xk + h / 2 * k2, u, p)
-        k4 = model.dynamics(xk + h * k3, u, p)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("hsv_plant_rk4", [x, u, p], [xk], ["x", "u", "p"], ["x_next"])
-
-
 def _all_finite(values, zero: ca.SX) -> ca.SX:
     total = 0
     for v in values:
@@ -75,7 +57,8 @@ def _all(flags) -> ca.SX:
     return out
 
 
-def bookkeeping_step(controller: Controller, n_w: int, substeps: int, full: bool) -> ca.Function:
+def bookkeeping_step(controller: Controller, n_w: int, substeps: int, full: bool,
+                     parameters: tuple = PAPER_PARAMETERS) -> ca.Function:
     """``(Z, w) -> Z_next`` (``full``: ``-> (Z_next, sample)``, sample = [plant state at the step's start; outputs]).
 
     Parameters
@@ -88,7 +71,12 @@ def bookkeeping_step(controller: Controller, n_w: int, substeps: int, full: bool
         RK4 steps per controller period.
     full : bool
         Also compute the outputs only the log needs (dynamic pressure, thrust, control moment).
+    parameters : tuple of str
+        The plant's uncertain parameters (``p``, default: the paper's five); ``n_w`` is 3 + their number.
     """
+    if n_w != len(exogenous_names(parameters)):
+        raise ValueError(f"n_w = {n_w} exogenous inputs, expected {len(exogenous_names(parameters))}: "
+                         f"{', '.join(exogenous_names(parameters))}")
     dt = controller.settings.dt
     nX = NX + controller.n_state
     ns = len(STAT_NAMES)
@@ -98,7 +86,7 @@ def bookkeeping_step(controller: Controller, n_w: int, substeps: int, full: bool
     s = {n: S[i] for i, n in enumerate(STAT_NAMES)}
     x, c, p = X[:NX], X[NX:], w[3:]
     c_next, u, aux = controller.step(c, x, w[0], w[1], w[2])
-    x_next = plant_step_function(controller.params, controller.aero, dt, substeps)(x, u, p)
+    x_next = plant_step_function(controller.params, controller.aero, dt, substeps, parameters)(x, u, p)
     out = ca.vertcat(u, aux)
     o = {n: out[i] for i, n in enumerate(OUTPUT_NAMES[:LEAN_OUTPUTS])}
     # Inside the envelope (comparisons are false for NaN), and every other value finite.
@@ -142,24 +130,25 @@ def bookkeeping_step(controller: Controller, n_w: int, substeps: int, full: bool
     Z_next = ca.vertcat(x_next, c_next, *[nxt[n] for n in STAT_NAMES])
     if not full:
         return ca.Function("hsv_closed_loop_lean_step", [Z, w], [Z_next], ["Z", "w"], ["Z_next"], _CSE)
-    forces = vehicle_model(controller.params, controller.aero).forces(x, u, p)
-    sample = ca.vertcat(x, out, forces[5], forces[2], forces[4])
+    model = vehicle_model(controller.params, controller.aero, parameters)
+    sample = ca.vertcat(x, out, *logged_forces(model, x, u, p))
     return ca.Function("hsv_closed_loop_logged_step", [Z, w], [Z_next, sample], ["Z", "w"], ["Z_next", "sample"],
                        _CSE)
 
 
-def interval_chunk(controller: Controller, n_w: int, n_intervals: int, log_every: int, substeps: int) -> ca.Function:
+def interval_chunk(controller: Controller, n_w: int, n_intervals: int, log_every: int, substeps: int,
+                   parameters: tuple = PAPER_PARAMETERS) -> ca.Function:
     """``(Z0, W[n_w x n_intervals log_every]) -> (Z after each interval, sample of each interval)`` (VM Function).
 
     Each interval is one logged step (all outputs) and ``log_every - 1`` lean steps (a ``fold``);
     the intervals are rolled by ``mapaccum``.
     """
-    logged = bookkeeping_step(controller, n_w, substeps, full=True)
+    logged = bookkeeping_step(controller, n_w, substeps, full=True, parameters=parameters)
     Z = ca.MX.sym("Z", logged.size1_in(0))
     W = ca.MX.sym("W", n_w, log_every)
     Z1, sample = logged(Z, W[:, 0])
     if log_every > 1:
-        Z1 = bookkeeping_step(controller, n_w, substeps, full=False).fold(log_every - 1)(Z1, W[:, 1:])
+        Z1 = bookkeeping_step(controller, n_w, substeps, full=False, parameters=parameters).fold(log_every - 1)(Z1, W[:, 1:])
     interval = ca.Function("hsv_log_interval", [Z, W], [Z1, sample], ["Z", "W"], ["Z_next", "sample"])
     rolled = interval.mapaccum("hsv_closed_loop_chunk", n_intervals)
     # CasADi names a long mapaccum after its nesting (e.g. ..._acc10_acc10): give the chunk one fixed name.

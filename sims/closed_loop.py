@@ -21,15 +21,21 @@ from typing import Callable, Optional, Union
 import casadi as ca
 import numpy as np
 
+from hsv_casadi.control.closed_loop_function import closed_loop_function, exogenous_names
 from hsv_casadi.control.controller import Controller
 from hsv_casadi.core.errors import HsvError
-from hsv_casadi.core.model import NX, STATE_NAMES, vehicle_model
+from hsv_casadi.core.model import NX, STATE_NAMES
 from hsv_casadi.core.options import BACKENDS, check_choice
+from hsv_casadi.core.plant_step import plant_step_function
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, check_parameter_set
 
-from .bookkeeping import (CONTROL_NAMES, DIVERGENCE_LIMITS, OUTPUT_NAMES, SATURATION_NAMES, STAT_NAMES,
-                          interval_chunk, plant_step_function)
+from .bookkeeping import CONTROL_NAMES, DIVERGENCE_LIMITS, OUTPUT_NAMES, SATURATION_NAMES, STAT_NAMES, interval_chunk
 from .driver import flight_library
-from .exogenous import EXOGENOUS_NAMES, RunInputs
+from .exogenous import EXOGENOUS_NAMES, RunInputs, history_names
+
+# Defined in the layers below; imported from here by callers of the closed loop.
+__all__ = ["EXOGENOUS_NAMES", "OUTPUT_NAMES", "RunResult", "SimulationDiverged", "closed_loop_function",
+           "initial_accumulator", "plant_step_function", "run_closed_loop", "vm_chunk_function"]
 
 
 class SimulationDiverged(HsvError, RuntimeError):
@@ -43,33 +49,16 @@ class SimulationDiverged(HsvError, RuntimeError):
         self.time_s = time_s
 
 
-@lru_cache(maxsize=16)
-def closed_loop_function(controller: Controller, substeps: int = 1) -> ca.Function:
-    """``(X = [x; c], w = [V_c, gamma_c, kappa_c, p]) -> (X_next, out)`` for one controller period."""
-    dt = controller.settings.dt
-    nc = controller.n_state
-    X = ca.SX.sym("X", NX + nc)
-    w = ca.SX.sym("w", len(EXOGENOUS_NAMES))
-    x, c = X[:NX], X[NX:]
-    p = w[3:]
-    c_next, u, aux = controller.step(c, x, w[0], w[1], w[2])
-    plant = plant_step_function(controller.params, controller.aero, dt, substeps)
-    x_next = plant(x, u, p)
-    forces = vehicle_model(controller.params, controller.aero).forces(x, u, p)
-    out = ca.vertcat(u, aux, forces[5], forces[2], forces[4])
-    return ca.Function("hsv_closed_loop_step", [X, w], [ca.vertcat(x_next, c_next), out], ["X", "w"],
-                       ["X_next", "out"])
-
-
 @lru_cache(maxsize=32)
-def vm_chunk_function(controller: Controller, n_intervals: int, log_every: int, substeps: int = 1) -> ca.Function:
+def vm_chunk_function(controller: Controller, n_intervals: int, log_every: int, substeps: int = 1,
+                      parameters: tuple = PAPER_PARAMETERS) -> ca.Function:
     """``n_intervals`` log intervals of ``log_every`` steps in one call of CasADi's virtual machine (``backend="vm"``).
 
     ``(Z0, W[n_w x n_intervals log_every]) -> (Z after each interval, sample at each interval's start)``:
     the same step Functions as the compiled flight (:mod:`sims.driver`), rolled by ``fold`` and
     ``mapaccum`` instead of the C driver; for debugging and as the compiled flight's reference.
     """
-    return interval_chunk(controller, len(EXOGENOUS_NAMES), n_intervals, log_every, substeps)
+    return interval_chunk(controller, len(exogenous_names(parameters)), n_intervals, log_every, substeps, parameters)
 
 
 @dataclass
@@ -111,7 +100,8 @@ class RunResult:
 def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Union[RunInputs, Callable[[int, int], np.ndarray]],
                     n_steps: int, *, chunk: int = 5000,
                     log_every: int = 50, substeps: int = 1, backend: str = "compiled", on_divergence: str = "raise",
-                    progress: Optional[Callable[[int, int], None]] = None) -> RunResult:
+                    progress: Optional[Callable[[int, int], None]] = None,
+                    parameters: tuple = PAPER_PARAMETERS) -> RunResult:
     """Run ``n_steps`` closed-loop steps from ``X0``.
 
     Parameters
@@ -139,8 +129,14 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Union[Run
         last good step with :attr:`RunResult.diverged` saying when and where.
     progress : callable(done, total), optional
         Called after each chunk.
+    parameters : tuple of str
+        The plant's uncertain parameters (default: the paper's five): the multipliers in ``w[3:]``.
     """
     check_choice("backend", backend, BACKENDS)
+    parameters = check_parameter_set(parameters)
+    if isinstance(exogenous, RunInputs) and exogenous.p_u.shape[1] != len(parameters):
+        raise ValueError(f"the run's inputs hold {exogenous.p_u.shape[1]} multipliers; the parameter set has "
+                         f"{len(parameters)} ({', '.join(parameters)})")
     dt = controller.settings.dt
     n_int = max(1, chunk // log_every)
     steps_per_call = n_int * log_every
@@ -148,8 +144,8 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Union[Run
     nX = NX + controller.n_state
     si = {n: nX + i for i, n in enumerate(STAT_NAMES)}
     Z = initial_accumulator(controller, X0, n_steps)
-    call = (_compiled_call(controller, substeps, exogenous, evaluate, n_int, log_every) if backend == "compiled"
-            else _vm_call(controller, substeps, evaluate, n_int, log_every))
+    call = (_compiled_call(controller, substeps, exogenous, evaluate, n_int, log_every, parameters)
+            if backend == "compiled" else _vm_call(controller, substeps, evaluate, n_int, log_every, parameters))
     kept_samples, kept_w = [], []
     t_start = time.perf_counter()
     diverged = diverged_at_s = None
@@ -168,7 +164,7 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Union[Run
             j = (bad - done) // log_every  # the failing interval starts from Z_hist[j - 1]
             first = done + j * log_every
             diverged = _divergence_message(controller, substeps, (Z_hist[j - 1] if j else Z_start)[:nX],
-                                           evaluate(first, bad + 1), first, bad, dt)
+                                           evaluate(first, bad + 1), first, bad, dt, parameters)
             if on_divergence == "raise":
                 raise SimulationDiverged(diverged, diverged_at_s)
             m = bad - done  # keep the steps before the failure
@@ -182,7 +178,8 @@ def run_closed_loop(controller: Controller, X0: np.ndarray, exogenous: Union[Run
         if diverged:
             break
     wall = time.perf_counter() - t_start
-    return _result(Z, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, diverged, diverged_at_s)
+    return _result(Z, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, diverged, diverged_at_s,
+                   history_names(parameters))
 
 
 def initial_accumulator(controller: Controller, X0: np.ndarray, n_steps: int) -> np.ndarray:
@@ -197,33 +194,34 @@ def initial_accumulator(controller: Controller, X0: np.ndarray, n_steps: int) ->
     return Z
 
 
-def _compiled_call(controller: Controller, substeps: int, exogenous, evaluate, n_int: int, log_every: int):
+def _compiled_call(controller: Controller, substeps: int, exogenous, evaluate, n_int: int, log_every: int,
+                   parameters: tuple):
     """``call(Z, start, m) -> (Z after each interval, samples, w of each sample)`` on the compiled flight."""
-    lib = flight_library(controller, substeps)
+    lib = flight_library(controller, substeps, parameters)
     tables = exogenous.tables() if isinstance(exogenous, RunInputs) else None
     Z_hist = np.zeros((n_int, lib.n_Z))
     out = np.zeros((n_int, lib.n_sample + lib.n_w))
 
     def call(Z, start, m):
-        W = None if tables is not None else np.ascontiguousarray(_inputs(evaluate, start, m, lib.n_w).T)
+        W = None if tables is not None else np.ascontiguousarray(_inputs(evaluate, start, m, lib.n_w, parameters).T)
         lib.run(Z, start, m, log_every, W, tables, Z_hist, out)
         return Z_hist, out[:, :lib.n_sample], out[:, lib.n_sample:]
 
     return call
 
 
-def _inputs(evaluate, start: int, m: int, n_w: int) -> np.ndarray:
+def _inputs(evaluate, start: int, m: int, n_w: int, parameters: tuple = PAPER_PARAMETERS) -> np.ndarray:
     """``evaluate(start, start + m)`` as floats, checked to have the shape (n_w, m) the loop reads."""
     W = np.asarray(evaluate(start, start + m), dtype=float)
     if W.shape != (n_w, m):
         raise ValueError(f"exogenous({start}, {start + m}) returned shape {W.shape}; expected ({n_w}, {m}): "
-                         f"one row per input {EXOGENOUS_NAMES}, one column per step")
+                         f"one row per input {exogenous_names(parameters)}, one column per step")
     return W
 
 
-def _vm_call(controller: Controller, substeps: int, evaluate, n_int: int, log_every: int):
+def _vm_call(controller: Controller, substeps: int, evaluate, n_int: int, log_every: int, parameters: tuple):
     """The same ``call`` in CasADi's virtual machine: whole padded chunks of ``n_int`` intervals."""
-    F = vm_chunk_function(controller, n_int, log_every, substeps)
+    F = vm_chunk_function(controller, n_int, log_every, substeps, parameters)
     steps = n_int * log_every
     # Zero-copy evaluation: CasADi is column-major, so an (n x m) matrix is a C-order (m, n) array.
     Z_in, W_buf = np.zeros(F.size1_in(0)), np.zeros((steps, F.size1_in(1)))
@@ -235,7 +233,7 @@ def _vm_call(controller: Controller, substeps: int, evaluate, n_int: int, log_ev
         buf.set_res(i, memoryview(a))
 
     def call(Z, start, m, buf=buf):  # buf must outlive every run(): it holds the evaluation's memory
-        W = _inputs(evaluate, start, m, F.size1_in(1))
+        W = _inputs(evaluate, start, m, F.size1_in(1), parameters)
         W_buf[:m] = W.T
         W_buf[m:] = W[:, -1]  # padding of the last call: run, but not counted (k >= n_end)
         Z_in[:] = Z
@@ -246,7 +244,8 @@ def _vm_call(controller: Controller, substeps: int, evaluate, n_int: int, log_ev
     return call
 
 
-def _result(Z, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, diverged, diverged_at_s) -> RunResult:
+def _result(Z, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, diverged, diverged_at_s,
+            w_names: tuple) -> RunResult:
     stat = {n: float(Z[i]) for n, i in si.items()}
     acc = _Accumulator(**{f.name: (int(stat[f.name]) if f.name == "n" else stat[f.name])
                           for f in dataclasses.fields(_Accumulator)})
@@ -259,7 +258,7 @@ def _result(Z, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, 
     history["theta"] = history["alpha"] + history["gamma"]
     for i, n in enumerate(OUTPUT_NAMES):
         history[n] = samples[NX + i]
-    for i, n in enumerate(EXOGENOUS_NAMES):
+    for i, n in enumerate(w_names):  # the multipliers as p0, p1, ... (the keys histories.npz has always had)
         history[n] = Wh[i]
     history["V_error"] = history["V"] - history["V_r"]
     history["gamma_error"] = history["gamma"] - history["gamma_r"]
@@ -270,11 +269,11 @@ def _result(Z, si, kept_samples, kept_w, log_every, dt, n_steps, wall, compute, 
 
 
 def _divergence_message(controller: Controller, substeps: int, X_start: np.ndarray, W: np.ndarray, first: int,
-                        bad: int, dt: float) -> str:
+                        bad: int, dt: float, parameters: tuple = PAPER_PARAMETERS) -> str:
     """Why step ``bad`` failed: replay steps ``first .. bad`` (at most one log interval) from ``X_start``
     with the plain step in CasADi's VM and name the states that are NaN/inf or outside the envelope."""
     where = f"simulation stopped at t = {(bad + 1) * dt:.4f} s (step {bad + 1}): "
-    step = closed_loop_function(controller, substeps)
+    step = closed_loop_function(controller, substeps, parameters)
     X = np.asarray(X_start, dtype=float)
     for j in range(bad - first + 1):
         X_next, out = (np.asarray(v).ravel() for v in step(X, W[:, j]))

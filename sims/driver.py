@@ -25,10 +25,11 @@ import hsv_casadi
 from hsv_casadi.control.controller import Controller
 from hsv_casadi.core.codegen import generate_c, library_by_key, package_fingerprint
 from hsv_casadi.core.errors import HsvError
+from hsv_casadi.control.closed_loop_function import exogenous_names
 from hsv_casadi.core.model import NX
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, check_parameter_set
 
 from .bookkeeping import OUTPUT_NAMES, STAT_NAMES, bookkeeping_step
-from .exogenous import EXOGENOUS_NAMES
 
 #: Library and C-file name (also what ``hsv: compiling ...`` names).
 LIBRARY_NAME = "hsv_closed_loop_chunk"
@@ -88,15 +89,22 @@ class FlightLibrary:
         return out.T
 
 
+def flight_library(controller: Controller, substeps: int = 1, parameters: tuple = PAPER_PARAMETERS) -> FlightLibrary:
+    """The compiled flight of ``controller`` with ``substeps`` RK4 steps per period (built once, cached on disk).
+
+    The plant holds the multipliers of the parameter set ``parameters`` (default: the paper's five).
+    """
+    return _flight_library(controller, substeps, check_parameter_set(parameters))
+
+
 @lru_cache(maxsize=32)
-def flight_library(controller: Controller, substeps: int = 1) -> FlightLibrary:
-    """The compiled flight of ``controller`` with ``substeps`` RK4 steps per period (built once, cached on disk)."""
-    n_w = len(EXOGENOUS_NAMES)
+def _flight_library(controller: Controller, substeps: int, parameters: tuple) -> FlightLibrary:
+    n_w = len(exogenous_names(parameters))
     n_Z = NX + controller.n_state + len(STAT_NAMES)
     n_sample = NX + len(OUTPUT_NAMES)
 
-    lib = library_by_key(LIBRARY_NAME, flight_key(controller, substeps), lambda: flight_source(controller, substeps),
-                         lambda path: ctypes.CDLL(str(path)))
+    lib = library_by_key(LIBRARY_NAME, flight_key(controller, substeps, parameters),
+                         lambda: flight_source(controller, substeps, parameters), lambda path: ctypes.CDLL(str(path)))
     sizes = (ctypes.c_longlong * 3)()
     lib.hsv_flight_sizes(sizes)
     if tuple(sizes) != (n_Z, n_sample, n_w):  # a library of another layout under this key: never run it
@@ -111,11 +119,11 @@ def flight_library(controller: Controller, substeps: int = 1) -> FlightLibrary:
     return FlightLibrary(n_Z, n_sample, n_w, entry, inputs_entry, lib._name)
 
 
-def flight_source(controller: Controller, substeps: int = 1) -> str:
+def flight_source(controller: Controller, substeps: int = 1, parameters: tuple = PAPER_PARAMETERS) -> str:
     """The C of the compiled flight: prelude, the CasADi-generated logged and lean steps, the driver."""
-    n_w = len(EXOGENOUS_NAMES)
-    logged = bookkeeping_step(controller, n_w, substeps, full=True)
-    lean = bookkeeping_step(controller, n_w, substeps, full=False)
+    n_w = len(exogenous_names(parameters))
+    logged = bookkeeping_step(controller, n_w, substeps, full=True, parameters=parameters)
+    lean = bookkeeping_step(controller, n_w, substeps, full=False, parameters=parameters)
     fill = {"LOGGED": logged.name(), "LEAN": lean.name(), "NZ": NX + controller.n_state + len(STAT_NAMES),
             "NSAMPLE": NX + len(OUTPUT_NAMES), "NW": n_w, "NP": n_w - 3, "NP_LAST": n_w - 4,
             "ALIVE": NX + controller.n_state + STAT_NAMES.index("alive"),
@@ -126,11 +134,13 @@ def flight_source(controller: Controller, substeps: int = 1) -> str:
     return PRELUDE.read_text() + generate_c(LIBRARY_NAME, [logged, lean]).source + text
 
 
-def flight_key(controller: Controller, substeps: int) -> tuple:
+def flight_key(controller: Controller, substeps: int, parameters: tuple = PAPER_PARAMETERS) -> tuple:
     """What the generated flight depends on: the source of the packages that build it and the driver
-    template, the controller step (its serialized graph: settings, gains, allocator), the vehicle, substeps."""
-    return (_package_sources(), hashlib.sha256(controller.step.serialize().encode()).hexdigest(),
-            repr(controller.params), repr(controller.aero), repr(controller.settings), controller.kind, str(substeps))
+    template, the controller step (its serialized graph: settings, gains, allocator), the vehicle, substeps
+    and the plant's parameter set (added to the key only when it is not the paper's)."""
+    key = (_package_sources(), hashlib.sha256(controller.step.serialize().encode()).hexdigest(),
+           repr(controller.params), repr(controller.aero), repr(controller.settings), controller.kind, str(substeps))
+    return key if tuple(parameters) == PAPER_PARAMETERS else key + (",".join(parameters),)
 
 
 @lru_cache(maxsize=1)

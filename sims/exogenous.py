@@ -1,4 +1,9 @@
-"""The exogenous inputs of a run, w = [V_c, gamma_c, kappa_c, p0..p4] at every controller step.
+"""The exogenous inputs of a run, w = [V_c, gamma_c, kappa_c, p] at every controller step.
+
+``p`` holds the multipliers of the run's parameter set (:mod:`hsv_casadi.core.uncertain`; the
+paper's five by default), named by the registry in :func:`exogenous_names`; in a run's history
+(and ``histories.npz``) the j-th multiplier is stored as ``p<j>``, as before the registry existed
+(:func:`history_names`), so the files of the paper's set keep their keys.
 
 One definition, two evaluators.  :meth:`RunInputs.evaluate` is the definition: the Section 4.1
 command steps (:func:`hsv_casadi.control.references.command_steps`), the kappa schedule
@@ -15,6 +20,8 @@ Table layout (float64, read by ``hsv_flight_chunk`` in ``sims/templates/flight_d
     [dt, n_V, T_V[n_V], L_V[n_V + 1], n_g, T_g, L_g, n_k, T_k, L_k,
      n_u, t_u[n_u], p_u[n_u x NP] (row-major), slope[(n_u - 1) x NP] (row-major)]
 
+with NP the number of multipliers (columns of ``p_u``).
+
 Level ``L[j]`` holds for ``T[j-1] <= t < T[j]`` (``T`` sorted, distinct; ``L[0]`` before the first).
 """
 from __future__ import annotations
@@ -24,10 +31,16 @@ from typing import Callable
 
 import numpy as np
 
-from hsv_casadi.core.model import NP
+from hsv_casadi.control.closed_loop_function import COMMAND_NAMES, exogenous_names
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, check_parameter_set
 
-#: Exogenous inputs per step, in order: commands, kappa command, Table 1 multipliers.
-EXOGENOUS_NAMES: tuple[str, ...] = ("V_c", "gamma_c", "kappa_c") + tuple(f"p{i}" for i in range(NP))
+#: Exogenous inputs per step of the paper's parameter set, in order: commands, kappa command, Table 1 multipliers.
+EXOGENOUS_NAMES: tuple[str, ...] = exogenous_names(PAPER_PARAMETERS)
+
+
+def history_names(parameters: tuple = PAPER_PARAMETERS) -> tuple[str, ...]:
+    """Keys of the exogenous inputs in a run's history: the commands, then ``p0``, ``p1``, ... (one per multiplier)."""
+    return COMMAND_NAMES + tuple(f"p{i}" for i in range(len(check_parameter_set(parameters))))
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,17 +73,18 @@ class RunInputs:
     kappa: Callable[[np.ndarray], np.ndarray]  # t -> kappa_c
     kappa_step_times: tuple
     t_u: np.ndarray  # multipliers' sampling grid, s
-    p_u: np.ndarray  # (len(t_u), NP) samples
+    p_u: np.ndarray  # (len(t_u), NP) samples, NP multipliers
     constant: bool  # all samples equal (nominal and corner runs)
 
     def evaluate(self, start: int, stop: int) -> np.ndarray:
         """w for steps ``start .. stop - 1``, shape (3 + NP, stop - start): the definition."""
         t = np.arange(start, stop) * self.dt
         V_c, gamma_c = self.commands(t)
+        n_p = self.p_u.shape[1]
         if self.constant:  # what np.interp returns for a constant sequence, without the search
-            p = np.broadcast_to(self.p_u[0][:, None], (NP, t.size))
+            p = np.broadcast_to(self.p_u[0][:, None], (n_p, t.size))
         else:
-            p = [np.interp(t, self.t_u, self.p_u[:, j]) for j in range(NP)]
+            p = [np.interp(t, self.t_u, self.p_u[:, j]) for j in range(n_p)]
         return np.vstack([V_c, gamma_c, self.kappa(t), *p])
 
     def tables(self) -> np.ndarray:

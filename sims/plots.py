@@ -5,7 +5,6 @@ import math
 from pathlib import Path
 
 
-from hsv_casadi.core.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
 from hsv_casadi.core.figures import pyplot as _plt
 from hsv_casadi.core.figures import save_figure
 from hsv_casadi.core.units import to_deg
@@ -79,8 +78,11 @@ def scenario_figures(result) -> dict:
         ("dynamic_pressure", 1e-3, "q̄ [kPa]", "(e) dynamic pressure"), ("h", 1e-3, "h [km]", "(f) altitude")],
         f"{name}: vehicle states, {tag} (cf. Figure 7c-f)")
 
-    fig, axes = plt.subplots(len(UNCERTAINTY_NAMES), 1, figsize=(7, 8), sharex=True, constrained_layout=True)
-    for ax, name_u, (lo, hi), j in zip(axes, UNCERTAINTY_NAMES, UNCERTAINTY_BOUNDS, range(5)):
+    settings = result.options.uncertainty  # the run's parameter set and bounds (Table 1 for the paper's five)
+    fig, axes = plt.subplots(len(settings.parameters), 1, figsize=(7, 8), sharex=True, constrained_layout=True,
+                             squeeze=False)
+    axes = axes[:, 0]
+    for j, (ax, name_u, (lo, hi)) in enumerate(zip(axes, settings.parameters, settings.bounds)):
         ax.plot(result.uncertainty_t, result.uncertainty[:, j], lw=1.0, label="realization")
         ax.axhline(lo, color="r", ls=":", lw=0.8, label="3σ bound")
         ax.axhline(hi, color="r", ls=":", lw=0.8)

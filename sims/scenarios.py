@@ -25,7 +25,7 @@ from hsv_casadi.control.controller import ControllerSettings, build_controller
 from hsv_casadi.control.references import ReferenceScenario, command_steps, step_sum, time_grid
 from hsv_casadi.core.options import BACKENDS, CONTROLLERS, STARTS, BackendKind, ControllerKind, StartKind, check_choice
 from hsv_casadi.core.errors import InputRangeError
-from hsv_casadi.core.params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.progress import text_progress
 from trim import memoized_trim, trim
 
@@ -115,9 +115,11 @@ class SimulationOptions:
             raise InputRangeError(f"substeps must be an integer in [1, 100], got {self.substeps!r}")
         if not (isinstance(self.chunk, int) and self.chunk >= 1):
             raise InputRangeError(f"chunk must be an integer >= 1, got {self.chunk!r}")
+        n_corners = 2 ** len(self.uncertainty.parameters)  # the corners of the run's parameter set
         if self.uncertainty_corner is not None and not (isinstance(self.uncertainty_corner, int)
-                                                        and 0 <= self.uncertainty_corner < 32):
-            raise InputRangeError(f"uncertainty_corner must be an integer in [0, 31], got {self.uncertainty_corner!r}")
+                                                        and 0 <= self.uncertainty_corner < n_corners):
+            raise InputRangeError(f"uncertainty_corner must be an integer in [0, {n_corners - 1}], "
+                                  f"got {self.uncertainty_corner!r}")
         if self.nominal and self.uncertainty_corner is not None:  # the record would name a corner that did not run
             raise InputRangeError(f"nominal and uncertainty_corner = {self.uncertainty_corner} are mutually exclusive")
     uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
@@ -215,7 +217,7 @@ def uncertainty_realization(duration: float, options: SimulationOptions):
     constant = options.nominal or options.uncertainty_corner is not None
     if constant and options.seed is not None:  # the random draws would be discarded: only the grid is needed
         t = time_grid(duration + options.uncertainty_interval, options.uncertainty_interval)
-        values = np.empty((len(t), len(UNCERTAINTY_NAMES)))
+        values = np.empty((len(t), len(options.uncertainty.parameters)))
     else:
         ready = _PREFETCHED.get((duration, options.seed, options.uncertainty_interval, options.uncertainty), None)
         t, values = ready if ready is not None else sample_uncertainty(
@@ -264,7 +266,8 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         result = run_closed_loop(ctrl, X0, exogenous, n_steps, chunk=options.chunk,
                                  log_every=max(1, int(round(options.log_interval / dt))),
                                  substeps=options.substeps, backend=options.backend, on_divergence="stop",
-                                 progress=text_progress(label) if progress else None)
+                                 progress=text_progress(label) if progress else None,
+                                 parameters=options.uncertainty.parameters)
         runs.append(result)
         metrics.append(run_metrics(result, schedule, scenario, options))
     return ScenarioResult(scenario, options, list(scenario.runs), runs, metrics, t_u, p_u)
@@ -388,7 +391,8 @@ def save_results(result: ScenarioResult, out_dir) -> dict:
     # Uncompressed: the float histories deflate by a third only, and compressing took longer than the flight.
     np.savez(paths["histories"], **arrays)
     table = np.column_stack([result.uncertainty_t, result.uncertainty])
-    paths["uncertainty"].write_text("\n".join(["t_s," + ",".join(UNCERTAINTY_NAMES), *csv_rows(table)]) + "\n")
+    names = result.options.uncertainty.parameters
+    paths["uncertainty"].write_text("\n".join(["t_s," + ",".join(names), *csv_rows(table)]) + "\n")
     return paths
 
 

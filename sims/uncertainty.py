@@ -28,26 +28,32 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
 from hsv_casadi.core.codegen import CompilationError, library_by_key
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.linalg_memo import expm, solve_continuous_lyapunov  # SciPy's, memoized (start-up time)
-from hsv_casadi.core.params import UNCERTAINTY_BOUNDS, UNCERTAINTY_NAMES
+from hsv_casadi.core.params import UNCERTAINTY_NAMES
 from hsv_casadi.control.references import time_grid
 from hsv_casadi.core.params import sourced as _f
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, check_parameter_set, parameter_bounds
 
+#: Number of multipliers of the paper's set (a settings object's own: ``len(settings.parameters)``).
 NP = len(UNCERTAINTY_NAMES)
-
-
 
 
 @dataclass(frozen=True)
 class UncertaintySettings:
-    """Statistics of the multipliers; order of ``UNCERTAINTY_NAMES`` (eq. (42))."""
+    """Statistics of the multipliers of a parameter set; columns in the order of ``parameters``.
 
-    bounds: tuple[tuple[float, float], ...] = _f(UNCERTAINTY_BOUNDS, "-", "Table 1 error bounds")
+    ``bounds`` None (the default) takes the registry's bounds of ``parameters``
+    (:mod:`hsv_casadi.core.uncertain`; Table 1 for the paper's five).
+    """
+
+    bounds: Optional[tuple[tuple[float, float], ...]] = _f(None, "-", "Table 1 error bounds (None: the registry's "
+                                                           "bounds of the parameters)")
     n_sigma: float = _f(3.0, "-", "Table 1 header and Section 4.1: the bounds are three-sigma limits")
     mean: float = _f(1.0, "-", "eq. (42): multiplicative uncertainties with unity nominal values")
     correlation_time: float = _f(10.0, "s", "assumption (paper: only 'time-varying'): integral time scale of "
@@ -55,14 +61,20 @@ class UncertaintySettings:
                                              "~100 s reference maneuvers, so the multipliers wander within every maneuver; "
                                              "math.inf ('constant'): each multiplier holds the value the process of "
                                              "the same seed starts at")
+    parameters: tuple[str, ...] = _f(PAPER_PARAMETERS, "-", "the uncertain parameters (core/uncertain.py registry "
+                                     "names; default the paper's five, order of eq. (42))")
 
     def __post_init__(self) -> None:
+        names = check_parameter_set(self.parameters)
+        object.__setattr__(self, "parameters", names)
+        n = len(names)
+        bounds = parameter_bounds(names) if self.bounds is None else self.bounds
         try:
-            b = tuple((float(lo), float(hi)) for lo, hi in self.bounds)
+            b = tuple((float(lo), float(hi)) for lo, hi in bounds)
         except (TypeError, ValueError):
-            raise InputRangeError(f"bounds must be {NP} pairs (lo, hi), got {self.bounds!r}") from None
-        if len(b) != NP:
-            raise InputRangeError(f"bounds must have {NP} pairs, one per {', '.join(UNCERTAINTY_NAMES)}; got {len(b)}")
+            raise InputRangeError(f"bounds must be {n} pairs (lo, hi), got {self.bounds!r}") from None
+        if len(b) != n:
+            raise InputRangeError(f"bounds must have {n} pairs, one per {', '.join(names)}; got {len(b)}")
         for name, v, lo in (("n_sigma", self.n_sigma, 0.0), ("correlation_time", self.correlation_time, 0.0)):
             infinite_ok = name == "correlation_time" and v == math.inf  # a constant realization
             if not (isinstance(v, (int, float)) and (math.isfinite(v) or infinite_ok) and v > lo):
@@ -70,7 +82,7 @@ class UncertaintySettings:
                 raise InputRangeError(f"{name} must be a finite number > 0{extra}, got {v!r}")
         if not (isinstance(self.mean, (int, float)) and math.isfinite(self.mean)):
             raise InputRangeError(f"mean must be finite, got {self.mean!r}")
-        for name, (lo, hi) in zip(UNCERTAINTY_NAMES, b):
+        for name, (lo, hi) in zip(names, b):
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
                 raise InputRangeError(f"bounds of {name} must be finite with lo < hi, got [{lo}, {hi}]")
             # sigma = (hi - lo) / (2 n_sigma) is the 3-sigma reading of Table 1 only for a box centred on the mean.
@@ -79,23 +91,28 @@ class UncertaintySettings:
         object.__setattr__(self, "bounds", b)
 
     @property
+    def n_parameters(self) -> int:
+        """Number of multipliers (columns of a realization)."""
+        return len(self.parameters)
+
+    @property
     def lower(self) -> np.ndarray:
-        """Lower bounds, shape (5,)."""
+        """Lower bounds, shape (n_parameters,)."""
         return np.array([lo for lo, _ in self.bounds])
 
     @property
     def upper(self) -> np.ndarray:
-        """Upper bounds, shape (5,)."""
+        """Upper bounds, shape (n_parameters,)."""
         return np.array([hi for _, hi in self.bounds])
 
     @property
     def sigma(self) -> np.ndarray:
-        """Standard deviations (hi - lo) / (2 n_sigma), shape (5,)."""
+        """Standard deviations (hi - lo) / (2 n_sigma), shape (n_parameters,)."""
         return (self.upper - self.lower) / (2.0 * self.n_sigma)
 
 
 def sample_uncertainty(duration: float, dt: float, seed, settings: UncertaintySettings = UncertaintySettings()):
-    """Seeded time histories of the five multipliers on t_k = k dt (see module docstring).
+    """Seeded time histories of the multipliers of ``settings.parameters`` on t_k = k dt (see module docstring).
 
     Parameters
     ----------
@@ -106,13 +123,15 @@ def sample_uncertainty(duration: float, dt: float, seed, settings: UncertaintySe
     seed : int or numpy.random.SeedSequence
         Passed to ``numpy.random.default_rng``; equal seeds give identical samples, and a longer
         duration with the same seed and dt extends the same history (draws are row-major in time).
+        The draws of a seed depend on the number of multipliers: a set of six is a different
+        realization, not the paper's five plus a column.
     settings : UncertaintySettings
 
     Returns
     -------
     t : ndarray, shape (n,)
-    values : ndarray, shape (n, 5)
-        Columns in the order of ``UNCERTAINTY_NAMES``, clipped to the Table 1 bounds.
+    values : ndarray, shape (n, n_parameters)
+        Columns in the order of ``settings.parameters``, clipped to their bounds.
     """
     t, values = sample_uncertainty_batch(duration, dt, [seed], settings)
     return t, values[0]
@@ -133,13 +152,13 @@ def sample_uncertainty_batch(duration: float, dt: float, seeds, settings: Uncert
     Returns
     -------
     t : ndarray, shape (n,)
-    values : ndarray, shape (len(seeds), n, 5)
+    values : ndarray, shape (len(seeds), n, n_parameters)
     """
     seeds = list(seeds)
     if any(s is None for s in seeds):
         raise InputRangeError("seed must be given (an int >= 0 or a SeedSequence) so that samples are reproducible")
     t = time_grid(duration, dt)
-    n, b = t.size, len(seeds)
+    n, b, NP = t.size, len(seeds), settings.n_parameters
     w = np.concatenate([np.random.default_rng(s).standard_normal((n, 2, NP)) for s in seeds], axis=2)
     sigma, lower, upper = (np.tile(v, b) for v in (settings.sigma, settings.lower, settings.upper))
     if settings.correlation_time == math.inf:
@@ -229,17 +248,18 @@ def _psd_factor(Q: np.ndarray) -> np.ndarray:
 
 
 def clipped_fraction(values, settings: UncertaintySettings = UncertaintySettings()) -> np.ndarray:
-    """Fraction of samples of each multiplier lying on a Table 1 bound (i.e. clipped), shape (5,).
+    """Fraction of samples of each multiplier lying on a bound (i.e. clipped), shape (n_parameters,).
 
     The unclipped process hits a bound exactly with probability 0, so this counts the clipping.
 
     Parameters
     ----------
-    values : array_like, shape (n, 5)
+    values : array_like, shape (n, n_parameters)
         Samples from :func:`sample_uncertainty`.
     settings : UncertaintySettings
         Supplies the bounds.
     """
+    NP = settings.n_parameters
     v = np.asarray(values, dtype=float)
     if v.ndim != 2 or v.shape[1] != NP or v.shape[0] == 0:
         raise InputRangeError(f"values must have shape (n, {NP}) with n >= 1, got {v.shape}")
@@ -259,11 +279,11 @@ def expected_clipped_fraction(settings: UncertaintySettings = UncertaintySetting
 
 def constant_uncertainty(values, n: int, settings: UncertaintySettings = UncertaintySettings(),
                          check_bounds: bool = True) -> np.ndarray:
-    """Time-invariant history: ``values`` (5 multipliers, order of ``UNCERTAINTY_NAMES``) repeated ``n`` times.
+    """Time-invariant history: ``values`` (one per multiplier, order of ``settings.parameters``) repeated ``n`` times.
 
     Parameters
     ----------
-    values : array_like, shape (5,)
+    values : array_like, shape (n_parameters,)
         The multipliers.
     n : int
         Number of samples, >= 1.
@@ -274,7 +294,7 @@ def constant_uncertainty(values, n: int, settings: UncertaintySettings = Uncerta
 
     Returns
     -------
-    ndarray, shape (n, 5)
+    ndarray, shape (n, n_parameters)
 
     Raises
     ------
@@ -283,11 +303,12 @@ def constant_uncertainty(values, n: int, settings: UncertaintySettings = Uncerta
         its Table 1 bounds; the message names the multiplier and its range.
     """
     v = np.asarray(values, dtype=float).reshape(-1)
-    if v.size != NP:
-        raise InputRangeError(f"values must have {NP} entries ({', '.join(UNCERTAINTY_NAMES)}), got {v.size}")
+    names = settings.parameters
+    if v.size != len(names):
+        raise InputRangeError(f"values must have {len(names)} entries ({', '.join(names)}), got {v.size}")
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise InputRangeError(f"n must be an integer >= 1, got {n!r}")
-    for name, x, (lo, hi) in zip(UNCERTAINTY_NAMES, v, settings.bounds):
+    for name, x, (lo, hi) in zip(names, v, settings.bounds):
         if not math.isfinite(x):
             raise InputRangeError(f"{name} must be finite, got {x}")
         if check_bounds and not lo <= x <= hi:
@@ -296,7 +317,9 @@ def constant_uncertainty(values, n: int, settings: UncertaintySettings = Uncerta
 
 
 def corners(settings: UncertaintySettings = UncertaintySettings()) -> np.ndarray:
-    """The 2^5 = 32 corners of the Table 1 box, shape (32, 5), columns in the order of ``UNCERTAINTY_NAMES``.
+    """The 2^n corners of the box of the n multipliers, shape (2^n, n), columns in the order of ``settings.parameters``.
+
+    2^5 = 32 for the paper's five of Table 1.
 
     Rows follow ``itertools.product`` over (lo, hi): the first multiplier varies slowest.
 
