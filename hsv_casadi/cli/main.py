@@ -16,6 +16,7 @@ from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, CO
                                      EXPORTABLE_CONTROLLERS, NORMS,
                                      VELOCITY_REFERENCES)
 from hsv_casadi.core.params import parse_assignments
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, n_corners
 from hsv_casadi.core.validation import check_flight_condition, check_output_dir, check_output_file
 
 from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
@@ -38,8 +39,9 @@ def _add_trim_flags(p: argparse.ArgumentParser) -> None:
     fix = p.add_mutually_exclusive_group()
     fix.add_argument("--fix-elevator", type=float, metavar="RAD", help="hold the elevator at this deflection, rad")
     fix.add_argument("--fix-nozzle", type=float, metavar="RAD", help="hold the nozzle at this deflection, rad")
-    p.add_argument("--uncertainty", type=float, nargs=5, metavar="EPS",
-                   help="Table 1 multipliers in the order of eq. (42) (default: all 1)")
+    p.add_argument("--uncertainty", type=float, nargs="+", metavar="EPS",
+                   help=f"the {len(PAPER_PARAMETERS)} Table 1 multipliers in the order of eq. (42), "
+                        f"{', '.join(PAPER_PARAMETERS)} (default: all 1)")
     add_vehicle_flags(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
@@ -47,6 +49,9 @@ def _add_trim_flags(p: argparse.ArgumentParser) -> None:
 def _trim_from_args(args):
     from trim import trim
     params = parse_assignments(args.set)
+    if args.uncertainty is not None and len(args.uncertainty) != len(PAPER_PARAMETERS):
+        raise UsageError(f"--uncertainty expects {len(PAPER_PARAMETERS)} multipliers ({', '.join(PAPER_PARAMETERS)}), "
+                         f"got {len(args.uncertainty)}")
     return trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa, fix_elevator=args.fix_elevator,
                 fix_nozzle=args.fix_nozzle, uncertainty=args.uncertainty, params=params), params
 
@@ -402,8 +407,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="seed of the Table 1 uncertainty realization (default 1)")
     which = p.add_mutually_exclusive_group()
     which.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1")
-    which.add_argument("--corner", type=int, metavar="K", help="constant Table 1 corner K in [0, 31] instead of the "
-                   "random process (order of itertools.product over the bounds, first multiplier slowest)")
+    which.add_argument("--corner", type=int, metavar="K", help=f"constant Table 1 corner K in [0, 2^n - 1] = "
+                       f"[0, {n_corners(PAPER_PARAMETERS) - 1}] (n = {len(PAPER_PARAMETERS)} multipliers) instead of the "
+                       "random process (order of itertools.product over the bounds, first multiplier slowest)")
     add_choice(p, "--allocator", ALLOCATORS)
     add_run_flags(p)
     p.add_argument("--duration", type=float, help="simulated time, s (default: the scenario's 800 s)")

@@ -14,6 +14,7 @@ from pathlib import Path
 from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.options import ALLOCATORS, BACKENDS, EXECUTORS
 from hsv_casadi.core.params import VehicleParams, parse_assignments
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, n_corners
 
 from .flags import add_choice, add_run_flags, add_vehicle_flags, parse_timescale
 from .guards import check_run_size
@@ -52,7 +53,8 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     """
     p = subparsers.add_parser("montecarlo", help="Monte Carlo robustness campaign over the Table 1 uncertainty",
                               description="Run N seeded realizations of the Table 1 uncertainty (seeds S..S+N-1) and "
-                              "optionally the 32 box corners; resume an interrupted campaign by rerunning the command. "
+                              f"optionally the {n_corners(PAPER_PARAMETERS)} box corners; resume an interrupted "
+                              "campaign by rerunning the command. "
                               "Exit code 0: every run passed; 1: some runs failed (diverged, invalid, or above a "
                               "threshold); 2: bad input.")
     p.add_argument("--scenario", default="paper-case2",
@@ -62,7 +64,7 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--allow-large", action="store_true", help="allow a campaign above the run-count ceiling")
     p.add_argument("--allow-long", action="store_true", help="allow runs above 2e7 integration steps each")
     p.add_argument("--seed", type=int, default=1, help="base seed S: realization i uses seed S+i (default 1)")
-    p.add_argument("--corners", action="store_true", help="also run the 32 constant corners of the Table 1 box")
+    p.add_argument("--corners", action="store_true", help=f"also run the {n_corners(PAPER_PARAMETERS)} constant corners of the Table 1 box")
     add_choice(p, "--allocator", ALLOCATORS)
     add_run_flags(p)  # --controller, --start, --uncertainty-timescale
     p.add_argument("--workers", type=int, help="worker processes of the local pool or local dask cluster "

@@ -53,7 +53,7 @@ def validate_record(record) -> dict:
     """
     if not isinstance(record, dict):
         raise CampaignError(f"run record is not a mapping ({type(record).__name__})")
-    kind, number = parse_run_id(record.get("id"))
+    kind, number = parse_run_id(record.get("id"), None)  # the form; the campaign's spec bounds the corners
     if record.get("kind") != kind or record.get(kind) != number or not isinstance(record.get("reproduce"), str):
         raise CampaignError(f"run record {record.get('id')!r} has an inconsistent kind, seed/corner or reproduce field")
     if record.get("status") not in STATUSES:
@@ -190,7 +190,7 @@ def format_summary(campaign, max_failing: int = 20) -> str:
     a, s = campaign.aggregates, campaign.spec
     seeds = f"seeds {s.seed}..{s.seed + s.runs - 1}" if s.runs else "no random runs"
     lines = [f"Monte Carlo campaign {s.scenario}: {s.runs} random realizations ({seeds})"
-             + (" + 32 Table 1 corners" if s.corners else "")
+             + (f" + {s.n_corners} Table 1 corners" if s.corners else "")
              + f", allocator {s.allocator}, controller {s.controller_kind}, {s.effective_duration:g} s per run"
              + ("".join(f", {k}={v:g}" for k, v in s.vehicle))]
     rows = (("max_abs_gamma_error_deg", "max |γ−γ_r| [deg]", ".4g"), ("max_abs_V_error_mps", "max |V−V_r| [m/s]", ".4g"),

@@ -35,7 +35,7 @@ def campaign_figures(campaign: Campaign) -> dict:
     """
     plt = _plt()
     spec = campaign.spec
-    title = f"{spec.scenario}: {spec.runs} random realizations" + (" + 32 Table 1 corners" if spec.corners else "")
+    title = f"{spec.scenario}: {spec.runs} random realizations" + (f" + {spec.n_corners} Table 1 corners" if spec.corners else "")
     figs = {}
     t = np.asarray(campaign.t, dtype=float)
     te = np.r_[t, t[-1] + ENVELOPE_WINDOW_S] if t.size else t

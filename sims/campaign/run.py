@@ -19,7 +19,6 @@ import allocation
 import hsv_casadi
 import sims
 import trim
-from hsv_casadi.core.params import UNCERTAINTY_NAMES
 from sims.closed_loop import SimulationDiverged
 from sims.scenarios import clear_prefetched, prefetch_uncertainty, simulate_scenario
 from sims.uncertainty import corners as table1_corners
@@ -104,13 +103,14 @@ def run_one(spec: CampaignSpec, run_id: str) -> dict:
     run_id : str
         ``seed-SSSSS`` or ``corner-KK`` (see :meth:`CampaignSpec.run_ids`).
     """
-    kind, number = parse_run_id(run_id)
+    kind, number = parse_run_id(run_id, spec.n_corners)
     options = spec.options(kind, number)
     scenario = spec.scenario_object()
     record = {"id": run_id, "kind": kind, "seed": number if kind == "seed" else None,
               "corner": number if kind == "corner" else None}
     if kind == "corner":
-        record["corner_multipliers"] = dict(zip(UNCERTAINTY_NAMES, map(float, table1_corners(options.uncertainty)[number])))
+        record["corner_multipliers"] = dict(zip(options.uncertainty.parameters,
+                                                map(float, table1_corners(options.uncertainty)[number])))
     n = spec.n_envelope
     envelopes = {k: np.full(n, np.nan, dtype=np.float32) for k in ENVELOPE_NAMES}
     t0 = time.perf_counter()
@@ -160,7 +160,7 @@ def run_batch(spec: CampaignSpec, run_ids) -> list:
         Ids of :meth:`CampaignSpec.run_ids`.
     """
     scenario = spec.scenario_object()
-    options = [spec.options(*parse_run_id(rid)) for rid in run_ids]
+    options = [spec.options(*parse_run_id(rid, spec.n_corners)) for rid in run_ids]
     with _RUN_LOCK:
         prefetch_uncertainty(scenario.duration, [o for o in options if not o.nominal and o.uncertainty_corner is None])
     try:

@@ -13,11 +13,13 @@ import numpy as np
 from hsv_casadi.core.errors import HsvError
 from hsv_casadi.control.controller import ControllerSettings
 from hsv_casadi.core.params import VehicleParams, field_names
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, n_corners
 from sims.scenarios import SCENARIOS, SimulationOptions
 from sims.uncertainty import UncertaintySettings
 
-#: Number of constant corners of the Table 1 box (2^5).
-N_CORNERS = 32
+#: Number of constant corners of the Table 1 box of the paper's parameter set (2^5 = 32); a campaign's own
+#: count is :attr:`CampaignSpec.n_corners`.
+N_CORNERS = n_corners(PAPER_PARAMETERS)
 #: Width of the envelope windows, s (the envelopes are the maxima over [k, k + 1) s of the 20 Hz history).
 ENVELOPE_WINDOW_S = 1.0
 #: Names of the envelope arrays (units in the name).
@@ -51,7 +53,8 @@ class CampaignSpec:
     seed : int
         Base seed S, >= 0.
     corners : bool
-        Also run the 32 constant corners of the Table 1 box (``uncertainty_corner = 0..31``).
+        Also run the :attr:`n_corners` constant corners of the box of the uncertain parameters
+        (``uncertainty_corner = 0 .. n_corners - 1``; 32 for the paper's Table 1).
     allocator, controller_kind, backend : str
         Passed unchanged to :class:`sims.scenarios.SimulationOptions`.
     duration : float, optional
@@ -109,13 +112,18 @@ class CampaignSpec:
     @property
     def n_runs(self) -> int:
         """Number of runs: the random realizations plus the corners if asked."""
-        return self.runs + (N_CORNERS if self.corners else 0)
+        return self.runs + (self.n_corners if self.corners else 0)
+
+    @property
+    def n_corners(self) -> int:
+        """Number of constant corners of the box of the runs' uncertain parameters: 2^n (32 for the paper's five)."""
+        return 2 ** len(self.options("seed", self.seed).uncertainty.parameters)
 
     def run_ids(self) -> list:
-        """Ids of every run in campaign order: ``seed-SSSSS`` for S..S+N-1, then ``corner-00`` .. ``corner-31``."""
+        """Ids of every run in campaign order: ``seed-SSSSS`` for S..S+N-1, then ``corner-00`` .. ``corner-<n_corners - 1>``."""
         ids = [seed_id(self.seed + i) for i in range(self.runs)]
         if self.corners:
-            ids += [corner_id(k) for k in range(N_CORNERS)]
+            ids += [corner_id(k) for k in range(self.n_corners)]
         return ids
 
     def scenario_object(self):
@@ -150,7 +158,7 @@ class CampaignSpec:
 
     def reproduce_command(self, run_id: str) -> str:
         """The ``hsv simulate`` command that reproduces run ``run_id`` exactly."""
-        kind, number = parse_run_id(run_id)
+        kind, number = parse_run_id(run_id, self.n_corners)
         words = ["hsv", "simulate", "--scenario", self.scenario]
         words += ["--corner", str(number)] if kind == "corner" else ["--seed", str(number)]
         words += ["--allocator", self.allocator, "--controller", self.controller_kind]
@@ -200,7 +208,7 @@ def seed_id(seed: int) -> str:
 
 
 def corner_id(k: int) -> str:
-    """Run id of Table 1 corner ``k`` (0..31), e.g. ``corner-07``.
+    """Run id of corner ``k`` (0 .. n_corners - 1; at least two digits), e.g. ``corner-07``.
 
     Parameters
     ----------
@@ -210,17 +218,21 @@ def corner_id(k: int) -> str:
     return f"corner-{int(k):02d}"
 
 
-def parse_run_id(run_id: str) -> tuple:
+def parse_run_id(run_id: str, n_corners: Optional[int] = N_CORNERS) -> tuple:
     """``("seed", S)`` or ``("corner", k)`` from a run id.
 
     Parameters
     ----------
     run_id : str
         ``seed-SSSSS`` or ``corner-KK``.
+    n_corners : int or None
+        Corners of the campaign (:attr:`CampaignSpec.n_corners`; default the paper's 32): ``k`` must be
+        below it.  None checks the id's form only.
     """
     m = _RUN_ID.match(str(run_id))
-    if not m or (m.group(1) == "corner" and not 0 <= int(m.group(2)) < N_CORNERS):
-        raise CampaignError(f"bad run id {run_id!r}: expected seed-<N> or corner-<0..31>")
+    if not m or (m.group(1) == "corner" and n_corners is not None and not 0 <= int(m.group(2)) < n_corners):
+        which = "corner-<N>" if n_corners is None else f"corner-<0..{n_corners - 1}>"
+        raise CampaignError(f"bad run id {run_id!r}: expected seed-<N> or {which}")
     return m.group(1), int(m.group(2))
 
 
