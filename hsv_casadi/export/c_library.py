@@ -2,7 +2,7 @@
 
 The C is what CasADi generates (:func:`hsv_casadi.core.codegen.generate_c`, the generator the compiled
 backend uses too) from the very Functions the Python simulations run
-(:func:`hsv_casadi.core.model.vehicle_model`, :func:`sims.closed_loop.plant_step_function`,
+(:func:`hsv_casadi.core.model.vehicle_model`, :func:`hsv_casadi.core.plant_step.plant_step_function`,
 :func:`hsv_casadi.control.controller.build_controller`, :func:`hsv_casadi.control.controller.init_function`,
 :func:`allocation.closed_form.closed_form_allocation_function`,
 :func:`allocation.qp.exact_allocation_function`), plus a small hand-written API (``hsv_api.h``)
@@ -28,8 +28,7 @@ import hsv_casadi
 
 from allocation.closed_form import closed_form_allocation_function
 from allocation.qp import exact_allocation_function
-from sims.closed_loop import plant_step_function
-from sims.scenarios import SCENARIOS
+from sims.scenarios import SCENARIOS  # the example's flight (main.c)
 from trim import trim
 
 from hsv_casadi.control.controller import AUX_NAMES, ControllerSettings, build_controller, init_function
@@ -38,7 +37,9 @@ from hsv_casadi.core.options import EXPORTABLE_CONTROLLERS, check_choice
 from hsv_casadi.core.codegen import generate_c
 from hsv_casadi.core.model import INPUT_NAMES, STATE_NAMES, vehicle_model
 from hsv_casadi.core.output_folder import ExportReport, prepare_export
-from hsv_casadi.core.params import UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams
+from hsv_casadi.core.plant_step import plant_step_function
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, check_parameter_set
 
 EXAMPLE_DECIMATION = 50  # print every 50th step (20 Hz at 1 kHz)
 EXAMPLE_SCENARIO = "paper-case2"
@@ -111,7 +112,8 @@ def limit_values(settings: ControllerSettings, params: VehicleParams) -> dict:
 
 
 def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
-             aero: AeroCoefficients = AeroCoefficients(), force: bool = False, controller: str = "l1") -> ExportReport:
+             aero: AeroCoefficients = AeroCoefficients(), force: bool = False, controller: str = "l1",
+             parameters: tuple = PAPER_PARAMETERS) -> ExportReport:
     """Write the standalone C library and example to ``out_dir``; return what was written.
 
     The target is checked first (:func:`hsv_casadi.core.output_folder.prepare_export`), everything is
@@ -133,6 +135,9 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
     controller : str
         ``"l1"`` (the paper's loops) or ``"l1-scheduled"`` (:mod:`hsv_casadi.control.scheduled`); the C API
         calls either ``l1_controller_step`` / ``l1_controller_init``.
+    parameters : sequence of str
+        The plant's uncertain parameters (registry names, :mod:`hsv_casadi.core.uncertain`; default the
+        paper's five): ``p`` of ``hsv_plant_dynamics`` / ``hsv_plant_step`` holds ``HSV_NP`` of them, in order.
 
     Raises
     ------
@@ -140,9 +145,10 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
         The folder cannot take the export without destroying something (nothing was written).
     """
     check_choice("controller", controller, EXPORTABLE_CONTROLLERS)  # the baseline is designed at a trim
+    parameters = check_parameter_set(parameters)
     stage = prepare_export(out_dir, list(EXPORT_FILES), force, command="export-c")
     try:
-        manifest = _write_export(stage.path, settings, params, aero, controller)
+        manifest = _write_export(stage.path, settings, params, aero, controller, parameters)
     except BaseException:
         stage.discard()
         raise
@@ -156,7 +162,7 @@ def _renamed(fn: ca.Function, name: str) -> ca.Function:
 
 
 def _write_export(out, settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients,
-                  controller: str = "l1") -> dict:
+                  controller: str = "l1", parameters: tuple = PAPER_PARAMETERS) -> dict:
     scenario = SCENARIOS[EXAMPLE_SCENARIO]
     sched = scenario.runs[0]
     ref = scenario.reference
@@ -168,8 +174,8 @@ def _write_export(out, settings: ControllerSettings, params: VehicleParams, aero
     else:
         ctrl = build_controller(settings, params, aero)
         ctrl_functions = [ctrl.step, init_function(ctrl)]
-    model = vehicle_model(params, aero)
-    groups = {"hsv_plant": [model.dynamics, plant_step_function(params, aero, settings.dt, 1)],
+    model = vehicle_model(params, aero, parameters)
+    groups = {"hsv_plant": [model.dynamics, plant_step_function(params, aero, settings.dt, 1, parameters)],
               "hsv_controller": ctrl_functions,
               "hsv_allocation": [closed_form_allocation_function(params),
                                  exact_allocation_function(params, settings.qp)]}
@@ -181,10 +187,11 @@ def _write_export(out, settings: ControllerSettings, params: VehicleParams, aero
 
     limits = limit_values(settings, params)
     common = {"nc": str(ctrl.n_state), "naux": str(len(AUX_NAMES)), "states": ", ".join(STATE_NAMES),
-              "tool_version": tool_version()}
-    header = {**common, **limits, "inputs": ", ".join(INPUT_NAMES), "uncertainty": ", ".join(UNCERTAINTY_NAMES),
+              "tool_version": tool_version(), "np": str(len(parameters)),
+              "uncertainty_kind": "Table 1 multipliers" if parameters == PAPER_PARAMETERS else "uncertainty multipliers"}
+    header = {**common, **limits, "inputs": ", ".join(INPUT_NAMES), "uncertainty": ", ".join(parameters),
               "aux": "\n".join(f" *   [{i:2d}] {n}" for i, n in enumerate(AUX_NAMES))}
-    example = {"scenario": scenario.name, "V0": repr(ref.V0), "altitude": f"{scenario.altitude:g}",
+    example = {"scenario": scenario.name, "p_nominal": ", ".join(["1.0"] * len(parameters)), "V0": repr(ref.V0), "altitude": f"{scenario.altitude:g}",
                "x0": _c_array(point.x), "u0": _c_array(point.u), "kappa0": repr(sched.initial),
                "gamma0": repr(ref.gamma0), "n_steps": str(int(round(scenario.duration / settings.dt))),
                "dec": str(EXAMPLE_DECIMATION), "V_times": _c_array(ref.V_step_times),
@@ -200,8 +207,10 @@ def _write_export(out, settings: ControllerSettings, params: VehicleParams, aero
              "CMakeLists.txt": render("CMakeLists.txt", {}), "README.md": render("README.md", readme)}
     for name, text in texts.items():
         (out / name).write_text(text)
+    # The parameter set is recorded when it is not the paper's (whose manifests stay as they were).
+    extra = {} if parameters == PAPER_PARAMETERS else {"uncertain_parameters": list(parameters)}
     return {"tool": "hsv-casadi", "version": tool_version(), "command": "export-c", "controller_kind": controller,
-            "vehicle_params": dataclasses.asdict(params), "aero": dataclasses.asdict(aero),
+            **extra, "vehicle_params": dataclasses.asdict(params), "aero": dataclasses.asdict(aero),
             "controller": {"dt": settings.dt, "norm": settings.norm, "velocity_reference": settings.velocity_reference,
                            "adaptation_input": settings.adaptation_input, "allocator": settings.allocator,
                            "elevator_rate_limit": settings.qp.elevator_rate_limit,

@@ -9,10 +9,11 @@ platform (``binaries/linux64/<modelIdentifier>.so``) and shipped with its source
   inputs ``v`` held, and the outputs ``y`` of the sample at ``s``.
 
 They are built from the Functions the simulations and ``export-c`` run:
-:func:`sims.closed_loop.plant_step_function` (RK4 over one period), the controller's ``step`` and
-``init`` (:func:`hsv_casadi.control.controller.build_controller` or the baseline) and
-:func:`sims.closed_loop.closed_loop_function`, so the closed-loop FMU steps exactly as
-``hsv simulate`` does.  ``<scenario>_inputs.csv`` holds the scenario's commands (and Table 1
+:func:`hsv_casadi.core.plant_step.plant_step_function` (RK4 over one period), the controller's ``step``
+and ``init`` (:func:`hsv_casadi.control.controller.build_controller` or the baseline) and
+:func:`hsv_casadi.control.closed_loop_function.closed_loop_function`, so the closed-loop FMU steps exactly
+as ``hsv simulate`` does.  The multipliers are those of the run's parameter set
+(``options.uncertainty.parameters``, the paper's five by default).  ``<scenario>_inputs.csv`` holds the scenario's commands (and Table 1
 multipliers) in FMPy's input-file format: steps as repeated time rows at the controller sample
 that first sees them, the multipliers on their 0.1-s grid (FMPy interpolates linearly, as the
 simulation does).
@@ -36,14 +37,16 @@ from xml.sax.saxutils import escape
 import casadi as ca
 import numpy as np
 
+from hsv_casadi.control.closed_loop_function import closed_loop_function
 from hsv_casadi.control.controller import AUX_NAMES, Controller
 from hsv_casadi.control.references import command_steps
 from hsv_casadi.core.codegen import CompilationError, generate_c, run_compiler
 from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.model import NX, STATE_NAMES, vehicle_model
 from hsv_casadi.core.output_folder import ExportReport, prepare_export
-from hsv_casadi.core.params import UNCERTAINTY_NAMES
-from sims.closed_loop import OUTPUT_NAMES, closed_loop_function, plant_step_function
+from hsv_casadi.core.plant_step import plant_step_function
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, UNCERTAIN_PARAMETERS
+from sims.bookkeeping import OUTPUT_NAMES
 from sims.scenarios import Scenario, SimulationOptions, controller_for, uncertainty_realization
 from trim import trim
 
@@ -139,10 +142,10 @@ def plant_fmu(options: SimulationOptions, point) -> FmuModel:
         Start values of the initial state and of the inputs.
     """
     params, aero, dt = options.params, options.aero, options.controller.dt
-    model = vehicle_model(params, aero)
-    rk4 = plant_step_function(params, aero, dt, options.substeps)
-    eps = tuple(Variable(n, "parameter", "tunable", None, "Table 1 uncertainty multiplier (1 = nominal)", 1.0)
-                for n in UNCERTAINTY_NAMES)
+    parameters = options.uncertainty.parameters
+    model = vehicle_model(params, aero, parameters)
+    rk4 = plant_step_function(params, aero, dt, options.substeps, parameters)
+    eps = tuple(Variable(n, "parameter", "tunable", None, _multiplier_text(n), 1.0) for n in parameters)
     x0 = tuple(Variable(f"{n}_0", "parameter", "fixed", u, f"initial {d}", float(v))
                for n, u, d, v in zip(STATE_NAMES, STATE_UNITS, _STATE_TEXT, point.x))
     inputs = tuple(Variable(n, "input", "continuous", u, d, float(v)) for n, u, d, v in
@@ -158,11 +161,18 @@ def plant_fmu(options: SimulationOptions, point) -> FmuModel:
     init = ca.Function("hsv_fmu_init", [q], [q[len(eps):npar]], ["q"], ["s0"])
     s, v = ca.SX.sym("s", NX), ca.SX.sym("v", npar + len(inputs))
     p, u = v[0:len(eps)], v[npar:npar + 3]
-    forces = model.forces(s, u, p)
-    y = ca.vertcat(s, s[2] + s[3], forces[5], forces[2])
+    forces = model.forces(x=s, u=u, p=p)
+    y = ca.vertcat(s, s[2] + s[3], forces["dynamic_pressure"], forces["thrust"])
     step = ca.Function("hsv_fmu_step", [s, v], [rk4(s, u, p), y], ["s", "v"], ["s_next", "y"])
     return FmuModel("hsv_plant", "Winged-cone hypersonic vehicle, longitudinal dynamics (eqs. (1)-(5))",
                     eps + x0, inputs, outputs, init, step)
+
+
+def _multiplier_text(name: str) -> str:
+    """Description of a multiplier's FMU variable."""
+    if name in PAPER_PARAMETERS:
+        return "Table 1 uncertainty multiplier (1 = nominal)"
+    return f"{UNCERTAIN_PARAMETERS[name].description} (1 = nominal; beyond the paper's Table 1)"
 
 
 _KIND_TEXT = {"l1": "L1 adaptive", "baseline": "fixed-gain baseline"}
@@ -242,8 +252,8 @@ def closed_loop_fmu(options: SimulationOptions, point, ctrl: Controller, kappa0:
         Initial nozzle share, speed command (m/s) and flight-path command (rad).
     """
     params = _trim_parameters(point, kappa0, V0, gamma0)
-    eps = tuple(Variable(n, "input", "continuous", None, "Table 1 uncertainty multiplier (1 = nominal)", 1.0)
-                for n in UNCERTAINTY_NAMES)
+    parameters = options.uncertainty.parameters
+    eps = tuple(Variable(n, "input", "continuous", None, _multiplier_text(n), 1.0) for n in parameters)
     inputs = _command_inputs(V0, gamma0, kappa0) + eps
     outputs = tuple(Variable(n, "output", "continuous", u, d) for n, u, d in _CLOSED_LOOP_OUTPUTS)
     npar = len(params)
@@ -255,7 +265,7 @@ def closed_loop_fmu(options: SimulationOptions, point, ctrl: Controller, kappa0:
                        ["s0"])
     s = ca.SX.sym("s", nX + 2)
     v = ca.SX.sym("v", npar + len(inputs))
-    X_next, out = closed_loop_function(ctrl, options.substeps)(s[:nX], v[npar:])
+    X_next, out = closed_loop_function(ctrl, options.substeps, parameters)(s[:nX], v[npar:])
     V_err = s[0] - out[OUTPUT_NAMES.index("V_r")]
     gamma_err = s[3] - out[OUTPUT_NAMES.index("gamma_r")]
     s_next = ca.vertcat(X_next, ca.fmax(s[nX], ca.fabs(V_err)), ca.fmax(s[nX + 1], ca.fabs(gamma_err)))
@@ -458,7 +468,7 @@ def command_table(scenario: Scenario, options: SimulationOptions, run: int = 0):
             rows += [row(time, k - 1), row(time, k)]
         else:
             rows.append(row(time, k))
-    return ("time", "V_cmd", "gamma_cmd", "kappa_cmd") + UNCERTAINTY_NAMES, rows
+    return ("time", "V_cmd", "gamma_cmd", "kappa_cmd") + options.uncertainty.parameters, rows
 
 
 def write_command_file(path: Path, scenario: Scenario, options: SimulationOptions, run: int = 0) -> Path:
@@ -493,7 +503,9 @@ def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = Simula
     scenario : Scenario
         Initial trim (its first run's kappa), commands and duration (the DefaultExperiment stop time).
     options : SimulationOptions
-        Controller kind and settings, vehicle, ``nominal`` / ``seed`` of the multipliers in the command file.
+        Controller kind and settings, vehicle, ``nominal`` / ``seed`` of the multipliers in the command file,
+        and the parameter set of the multipliers (``uncertainty.parameters``: the plant's and the closed
+        loop's multiplier variables and the command file's columns).
     force : bool
         Accept a non-empty folder that is not an export, and replace edited owned files.
 
@@ -523,6 +535,8 @@ def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = Simula
     return stage.commit({"tool": "hsv-casadi", "version": importlib.metadata.version("hsv-casadi"),
                          "command": "export-fmu", "scenario": scenario.name, "duration_s": scenario.duration,
                          "controller": options.controller_kind, "nominal": options.nominal, "seed": options.seed,
+                         **({} if options.uncertainty.parameters == PAPER_PARAMETERS
+                            else {"uncertain_parameters": list(options.uncertainty.parameters)}),
                          "vehicle_params": dataclasses.asdict(options.params)})
 
 
