@@ -38,8 +38,13 @@ from hsv_casadi.control.kappa_filter import kappa_filter_state_space
 from hsv_casadi.control.references import command_steps, discretize_reference_filters
 from hsv_casadi.core.lti import discretize, zoh_discretize
 from hsv_casadi.core.model import NX
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, UNCERTAIN_PARAMETERS, check_parameter_set
 from sims.scenarios import SCENARIOS, SimulationOptions
 from trim import trim
+
+
+#: The model terms a multiplier can scale, in the order :meth:`NumpyClosedLoop.dynamics` unpacks them.
+_TERMS = ("C_L", "C_D", "C_M_alpha", "C_M_q", "c_e", "C_T", "mass")
 
 
 @dataclass(frozen=True)
@@ -78,8 +83,9 @@ def loop_matrices(ctrl: Controller, name: str) -> LoopMatrices:
 class NumpyClosedLoop:
     """One closed-loop period ``(X, w) -> X_next`` of the paper's L1 controller and the plant, in NumPy.
 
-    ``X = [x (7 plant states); c (controller state)]``, ``w = [V_c, gamma_c, kappa_c, p (5 multipliers)]``,
-    as for :func:`sims.closed_loop.closed_loop_function`.
+    ``X = [x (7 plant states); c (controller state)]``, ``w = [V_c, gamma_c, kappa_c, p]`` (``p``: the
+    multipliers of ``parameters``, the paper's five by default), as for
+    :func:`hsv_casadi.control.closed_loop_function.closed_loop_function`.
 
     Parameters
     ----------
@@ -88,9 +94,11 @@ class NumpyClosedLoop:
         vehicle constants, the period and the state layout.
     substeps : int
         RK4 steps per controller period.
+    parameters : sequence of str
+        The plant's uncertain parameters (registry names of :mod:`hsv_casadi.core.uncertain`).
     """
 
-    def __init__(self, ctrl: Controller, substeps: int = 1):
+    def __init__(self, ctrl: Controller, substeps: int = 1, parameters: tuple = PAPER_PARAMETERS):
         S = ctrl.settings
         if ctrl.step.name() != "l1_controller_step" or S.allocator != "closed-form" or S.adaptation_input != "applied":
             raise ValueError("the NumPy reference implements the paper's l1 controller with the closed-form "
@@ -107,6 +115,9 @@ class NumpyClosedLoop:
         Ad, Bd = zoh_discretize(A, B, S.dt)
         self.kappa = (Ad, Bd.ravel(), C.ravel())
         self.c_next = np.zeros(ctrl.n_state)  # filled in place each step
+        # Where each model term's multiplier sits in p (None: not in the set, factor 1).
+        at = {UNCERTAIN_PARAMETERS[n].term: i for i, n in enumerate(check_parameter_set(parameters))}
+        self.term_index = tuple(at.get(t) for t in _TERMS)
 
     # --- plant, eqs. (1)-(5) ------------------------------------------------------------------
     def thrust_coefficient(self, beta):
@@ -114,11 +125,11 @@ class NumpyClosedLoop:
         return A.thrust_lean_slope * beta if beta < 1 else A.thrust_rich_offset + A.thrust_rich_slope * beta
 
     def dynamics(self, x, u, p):
-        """dx/dt of eqs. (1) and (4) with the Table 1 multipliers ``p`` (order of eq. (42))."""
+        """dx/dt of eqs. (1) and (4) with the multipliers ``p`` (order of the parameter set)."""
         P, A = self.params, self.aero
         V, h, alpha, gamma, q, beta, beta_dot = x
         beta_c, delta_e, phi = u
-        eps_CL, eps_CD, eps_CMa, eps_CMq, eps_CMde = p
+        eps_CL, eps_CD, eps_CMa, eps_CMq, eps_CMde, eps_CT, eps_m = (1.0 if i is None else p[i] for i in self.term_index)
         rho = P.sea_level_density * np.exp(-h / P.density_scale_height)  # eq. (3)
         qS = 0.5 * rho * V**2 * P.reference_area
         r = h + P.earth_radius
@@ -129,10 +140,10 @@ class NumpyClosedLoop:
         damping = A.pitch_damping_alpha2 * alpha**2 + A.pitch_damping_alpha * alpha + A.pitch_damping_zero
         C_M_q = eps_CMq * q * P.mean_chord / (2 * V) * damping
         C_M_de0 = -c_e * alpha
-        lift, drag, thrust = qS * C_L, qS * C_D, qS * self.thrust_coefficient(beta)  # eq. (2)
+        lift, drag, thrust = qS * C_L, qS * C_D, qS * (eps_CT * self.thrust_coefficient(beta))  # eq. (2)
         control_moment = qS * P.mean_chord * c_e * delta_e + thrust * P.nozzle_arm * np.sin(phi)
         moment = qS * P.mean_chord * (C_M_alpha + C_M_de0 + C_M_q) + control_moment
-        mu, m = P.gravitational_parameter, P.mass
+        mu, m = P.gravitational_parameter, eps_m * P.mass
         V_dot = (thrust * np.cos(alpha + phi) - drag) / m - mu * np.sin(gamma) / r**2  # eq. (1)
         gamma_dot = (lift + thrust * np.sin(alpha + phi)) / (m * V) - (mu - V**2 * r) * np.cos(gamma) / (V * r**2)
         wn, zeta = P.engine_natural_frequency, P.engine_damping
