@@ -256,7 +256,7 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         point = (memoized_trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, params=options.params,
                                aero=options.aero) if p_start is None else
                  trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, uncertainty=p_start,
-                      params=options.params, aero=options.aero))
+                      params=options.params, aero=options.aero, parameters=options.uncertainty.parameters))
         ctrl = controller_for(point, options)
         X0 = np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)])
 

@@ -272,3 +272,28 @@ def test_export_fmu_names_the_multipliers_of_the_set(tmp_path):
         xml = zipfile.ZipFile(tmp_path / f"{fmu}.fmu").read("modelDescription.xml").decode()
         assert xml.count('name="eps_') == 6 and 'name="eps_CT"' in xml, fmu
         assert f'name="eps_CT" valueReference' in xml and f'causality="{causality}"' in xml
+
+
+def test_trim_with_eps_CT_is_the_paper_trim_with_the_throttle_divided_by_it():
+    """On the lean branch C_T = 0.02576 beta, so 1.1 C_T(beta') = C_T(beta) at beta' = beta / 1.1 and every other
+    unknown is the paper set's trim (eq. (5) written out; the trim equations are otherwise the same)."""
+    from trim import trim
+    c5, c6 = corners(UncertaintySettings()), corners(UncertaintySettings(parameters=SIX))
+    a = trim(4590.28, 33528.0, 0.0, 0.2, uncertainty=c5[3])
+    b = trim(4590.28, 33528.0, 0.0, 0.2, uncertainty=c6[7], parameters=SIX)
+    assert c6[7][5] == 1.1 and a.beta < 1 and b.p == tuple(c6[7])
+    assert b.beta == pytest.approx(a.beta / 1.1, rel=1e-9)
+    for k in ("alpha", "delta_e", "phi", "thrust", "lift", "drag"):
+        assert getattr(b, k) == pytest.approx(getattr(a, k), rel=1e-9), k
+    with pytest.raises(InputRangeError, match="uncertainty"):
+        trim(4590.28, 33528.0, 0.0, 0.2, uncertainty=c5[3], parameters=SIX)
+
+
+def test_a_six_parameter_run_can_start_from_its_own_trim():
+    options = SimulationOptions(uncertainty_corner=7, start="uncertain-trim",
+                                uncertainty=UncertaintySettings(parameters=SIX))
+    h = simulate_scenario(SHORT, options, progress=False).runs[0].history
+    paper = simulate_scenario(SHORT, dataclasses.replace(options, uncertainty=UncertaintySettings(),
+                                                         uncertainty_corner=3), progress=False).runs[0].history
+    assert h["beta"][0] == pytest.approx(paper["beta"][0] / 1.1, rel=1e-9)  # trimmed with the thrust multiplier
+    assert np.max(np.abs(h["V"] - h["V"][0])) < 1.0 and np.max(np.abs(h["q"])) < 1e-3  # and it stays there

@@ -17,7 +17,7 @@ from typing import Optional
 import numpy as np
 
 from hsv_casadi.core.errors import TrimInfeasibleError
-from hsv_casadi.core.model import VehicleModel
+from hsv_casadi.core.model import VehicleModel, term_multipliers
 
 #: Largest |alpha| (rad) a trim may have: the eq. (5) fits are Mach 15 cruise fits; 20 deg is well past
 #: every trim the throttle range allows (beta = 2 is reached near alpha = 0.19 rad in level flight)
@@ -44,11 +44,13 @@ class _Branch:
 
     def __init__(self, model: VehicleModel, V, h, gamma, p):
         self.model, self.V, self.h, self.gamma, self.p = model, V, h, gamma, np.asarray(p, dtype=float)
+        self.e = {k: np.float64(v) for k, v in term_multipliers(self.p, model.parameters).items()}  # 1.0 outside the set
         P = model.params
         r = np.float64(h) + P.earth_radius  # NumPy floats: extreme constants give inf/NaN, not exceptions
         self.g_local = P.gravitational_parameter / r**2
-        self.weight = P.mass * (self.g_local - V**2 / r) * math.cos(gamma)  # N, for lift + T sin(alpha)
-        self.along = P.mass * self.g_local * math.sin(gamma)  # N, thrust must cover drag plus this
+        mass = P.mass * self.e["mass"]
+        self.weight = mass * (self.g_local - V**2 / r) * math.cos(gamma)  # N, for lift + T sin(alpha)
+        self.along = mass * self.g_local * math.sin(gamma)  # N, thrust must cover drag plus this
         self.qbar = self._forces(0.0, 0.0)[5]
         self.qS = self.qbar * P.reference_area
 
@@ -67,7 +69,7 @@ class _Branch:
         """(beta, thrust, normal force lift + T sin alpha) with V_dot = 0 at ``alpha``."""
         lift, drag = self._forces(alpha, 0.0)[:2]
         thrust = (drag + self.along) / math.cos(alpha)
-        return self.throttle(thrust / self.qS), thrust, lift + thrust * math.sin(alpha)
+        return self.throttle(thrust / self.qS / self.e["C_T"]), thrust, lift + thrust * math.sin(alpha)
 
     def alpha_needed(self) -> tuple[float, bool]:
         """(alpha, reached): the alpha carrying the weight, or the alpha limit and False if it cannot."""
@@ -100,7 +102,7 @@ def physical_estimate(model: VehicleModel, V, h, gamma, kappa, p) -> Optional[np
             alpha, reached = branch.alpha_needed()
             beta, thrust, _ = branch.at(alpha)
             dM = branch.control_moment_needed(alpha, beta)
-            E = branch.qS * model.params.mean_chord * model.params.elevator_coefficient * branch.p[4]
+            E = branch.qS * model.params.mean_chord * model.params.elevator_coefficient * branch.e["c_e"]
             ratio = kappa * dM / (thrust * model.params.nozzle_arm) if thrust else 0.0
         except (ArithmeticError, ValueError):
             return None
@@ -138,7 +140,7 @@ def _diagnose(model: VehicleModel, V, h, gamma, kappa, mode, share, p) -> None:
             f"of the effective weight {abs(branch.weight):.4g} N (q_bar = {branch.qbar:.4g} Pa, throttle "
             f"beta = {beta:.4g})")
     dM = branch.control_moment_needed(alpha, beta)
-    E = branch.qS * P.mean_chord * P.elevator_coefficient * float(branch.p[4])
+    E = branch.qS * P.mean_chord * P.elevator_coefficient * float(branch.e["c_e"])
     nozzle_authority = thrust * P.nozzle_arm
     if mode == "kappa":
         delta_e, nozzle_moment = (1 - kappa) * dM / E, kappa * dM

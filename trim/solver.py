@@ -31,8 +31,9 @@ import hsv_casadi.core
 from hsv_casadi.core.build_memo import exact_text, memoized_build, prime_fingerprint
 from hsv_casadi.core.effectiveness import dynamic_pressure
 from hsv_casadi.core.errors import InputRangeError, TrimInfeasibleError
-from hsv_casadi.core.model import NP, VehicleModel, vehicle_model
-from hsv_casadi.core.params import NOMINAL_UNCERTAINTY, AeroCoefficients, VehicleParams, check_uncertainty
+from hsv_casadi.core.model import VehicleModel, term_multipliers, vehicle_model
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams, check_uncertainty
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS
 from hsv_casadi.core.validation import check_finite_array, check_flight_condition, check_kappa, check_scalar
 
 from .diagnosis import ALPHA_LIMIT, diagnose, physical_estimate, throttle_error, where
@@ -95,7 +96,7 @@ def _state_input(z, V, h, gamma):
 def _trim_functions(model: VehicleModel, mode: str):
     """Rootfinder and residual evaluator for one vehicle and one trim mode (built once)."""
     z = ca.SX.sym("z", 4)
-    par = ca.SX.sym("par", 4 + NP)  # V, h, gamma, kappa | fixed deflection, p
+    par = ca.SX.sym("par", 4 + model.n_parameters)  # V, h, gamma, kappa | fixed deflection, p
     V, h, gamma, share = par[0], par[1], par[2], par[3]
     p = par[4:]
     x, u = _state_input(z, V, h, gamma)
@@ -130,16 +131,20 @@ def _initial_guess(model: VehicleModel, V, h, gamma, kappa, p) -> np.ndarray:
     qS = float(dynamic_pressure(V, h, P)) * P.reference_area
     if not (math.isfinite(qS) and qS > 0):  # no dynamic pressure (e.g. a density scale height in km)
         return np.full(4, np.nan)
+    # NumPy scalars, as the entries of p always were; 1.0 for the terms outside the set (exact).
+    e = {k: np.float64(v) for k, v in term_multipliers(p, model.parameters).items()}
     try:
         with np.errstate(all="ignore"):  # extreme constants: inf/NaN go on to the finiteness test
             g_eff = P.gravitational_parameter / r**2 - V**2 / r
-            alpha = P.mass * g_eff * math.cos(gamma) / (qS * A.lift_alpha * p[0])
-            C_D = p[1] * (A.drag_alpha2 * alpha**2 + A.drag_alpha * alpha + A.drag_zero)
-            C_T = C_D + P.mass * P.gravitational_parameter * math.sin(gamma) / (r**2 * qS)
-            beta = (C_T / A.thrust_lean_slope if C_T < A.thrust_lean_slope
-                    else (C_T - A.thrust_rich_offset) / A.thrust_rich_slope)
-            c_e = p[4] * P.elevator_coefficient
-            C_M = p[2] * (A.moment_alpha2 * alpha**2 + A.moment_alpha * alpha + A.moment_zero) - c_e * alpha
+            mass = P.mass * e["mass"]
+            alpha = mass * g_eff * math.cos(gamma) / (qS * A.lift_alpha * e["C_L"])
+            C_D = e["C_D"] * (A.drag_alpha2 * alpha**2 + A.drag_alpha * alpha + A.drag_zero)
+            C_T = C_D + mass * P.gravitational_parameter * math.sin(gamma) / (r**2 * qS)
+            C_fit = C_T / e["C_T"]  # the fit's value giving that thrust coefficient
+            beta = (C_fit / A.thrust_lean_slope if C_fit < A.thrust_lean_slope
+                    else (C_fit - A.thrust_rich_offset) / A.thrust_rich_slope)
+            c_e = e["c_e"] * P.elevator_coefficient
+            C_M = e["C_M_alpha"] * (A.moment_alpha2 * alpha**2 + A.moment_alpha * alpha + A.moment_zero) - c_e * alpha
             dM = -qS * P.mean_chord * C_M
             delta_e = (1 - kappa) * dM / (qS * P.mean_chord * c_e)
             phi = math.asin(max(-0.99, min(0.99, kappa * dM / (qS * C_T * P.nozzle_arm))))
@@ -152,7 +157,7 @@ def trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
          fix_elevator: Optional[float] = None, fix_nozzle: Optional[float] = None,
          uncertainty: Optional[Sequence[float]] = None,
          params: Optional[VehicleParams] = None, aero: Optional[AeroCoefficients] = None,
-         initial_guess: Optional[Sequence[float]] = None) -> TrimPoint:
+         initial_guess: Optional[Sequence[float]] = None, parameters: tuple = PAPER_PARAMETERS) -> TrimPoint:
     """Trim the vehicle at a flight condition.
 
     Parameters
@@ -170,13 +175,16 @@ def trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
         T l sin(phi) / Delta M (which may lie outside [0, 1]).
     fix_elevator, fix_nozzle : float, optional
         Hold delta_e (or phi), rad, at this value instead of splitting by kappa.
-    uncertainty : sequence of 5 floats, optional
-        Table 1 multipliers, order of eq. (42); nominal (all 1) by default.
+    uncertainty : sequence of floats, optional
+        The multipliers of ``parameters`` in its order (Table 1's five, order of eq. (42), by default);
+        nominal (all 1) by default.
     params, aero : optional
         Vehicle constants; the defaults of :mod:`hsv_casadi.core.params`.
     initial_guess : sequence of 4 floats, optional
         (alpha, beta, delta_e, phi) to start Newton from, e.g. a neighbouring
         trim (:attr:`TrimPoint.unknowns`); a closed-form estimate otherwise.
+    parameters : sequence of str
+        The uncertain parameters ``uncertainty`` holds (:mod:`hsv_casadi.core.uncertain`; default the paper's five).
 
     Returns
     -------
@@ -191,7 +199,7 @@ def trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
         beyond its limit, |kappa Delta M / (T l)| > 1, or no convergence.
     """
     return _trim(V, h, gamma, kappa, fix_elevator, fix_nozzle, uncertainty, params or VehicleParams(),
-                 aero or AeroCoefficients(), initial_guess)
+                 aero or AeroCoefficients(), initial_guess, parameters)
 
 
 def memoized_trim(V: float, h: float, gamma: float = 0.0, kappa: float = 0.0, *,
@@ -244,11 +252,13 @@ def _memo_key(args: tuple) -> Optional[tuple]:
     return tuple(parts)
 
 
-def _trim(V, h, gamma, kappa, fix_elevator, fix_nozzle, uncertainty, params, aero, initial_guess) -> TrimPoint:
-    model = vehicle_model(params, aero)
+def _trim(V, h, gamma, kappa, fix_elevator, fix_nozzle, uncertainty, params, aero, initial_guess,
+          parameters: tuple = PAPER_PARAMETERS) -> TrimPoint:
+    model = vehicle_model(params, aero, parameters)
     V, h, gamma = check_flight_condition(V, h, gamma)
-    p = check_finite_array("uncertainty", NOMINAL_UNCERTAINTY if uncertainty is None else uncertainty, (NP,))
-    p = np.array(check_uncertainty(p))
+    n = model.n_parameters
+    p = check_finite_array("uncertainty", (1.0,) * n if uncertainty is None else uncertainty, (n,))
+    p = np.array(check_uncertainty(p, model.parameters))
     if fix_elevator is not None and fix_nozzle is not None:
         raise InputRangeError("give at most one of fix_elevator and fix_nozzle")
     if fix_elevator is not None:

@@ -40,6 +40,14 @@ def multipliers(p, parameters: tuple[str, ...]) -> dict:
     return {UNCERTAIN_PARAMETERS[name].term: p[i] for i, name in enumerate(parameters)}
 
 
+def term_multipliers(p, parameters: tuple) -> dict:
+    """``{model term: float}`` for every term of :data:`MODEL_TERMS`: the values of ``p`` by name, 1.0 outside the set.
+
+    For numerical estimates (a trim's initial guess); the Functions multiply only the terms in the set.
+    """
+    return {**{t: 1.0 for t in MODEL_TERMS}, **{k: float(v) for k, v in multipliers(p, parameters).items()}}
+
+
 def _scaled(eps: dict, term: str, value):
     """``eps[term] * value``, or ``value`` itself when the set has no multiplier on ``term`` (no ``* 1`` in the graph)."""
     return eps[term] * value if term in eps else value
