@@ -19,7 +19,6 @@ import numpy as np
 from allocation.closed_form import allocate
 from allocation.osqp_allocator import QPAllocator
 from allocation.qp import QPAllocatorSettings, exact_allocation
-from hsv_casadi.control.controller import ControllerSettings
 from hsv_casadi.core.effectiveness import elevator_effectiveness, nozzle_authority
 from hsv_casadi.core.params import NOMINAL_SPEED, VehicleParams
 from hsv_casadi.core.figures import pyplot, save_figure

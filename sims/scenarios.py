@@ -23,17 +23,17 @@ from typing import Any, Optional
 import numpy as np
 
 from hsv_casadi.control.controller import ControllerSettings
-from hsv_casadi.control.references import ReferenceScenario, command_steps, step_sum, time_grid
+from hsv_casadi.control.references import command_steps, time_grid
 from hsv_casadi.core.options import BACKENDS, STARTS, BackendKind, ControllerKind, StartKind, check_choice, check_controller
 from hsv_casadi.core.registry import controller_entry
 from hsv_casadi.core.errors import InputRangeError
-from hsv_casadi.core.params import NOMINAL_ALTITUDE, UNCERTAINTY_NAMES, AeroCoefficients, VehicleParams
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.progress import text_progress
 from hsv_casadi.core.validation import SUBSTEPS_RANGE
 from trim import memoized_trim, trim
 
 from .closed_loop import RunResult, run_closed_loop
-from .scenario_files import SCENARIOS, KappaSchedule, Scenario
+from .scenario_files import SCENARIOS, KappaSchedule, Scenario  # noqa: F401 - the scenario types, re-exported
 from .exogenous import RunInputs
 from .uncertainty import UncertaintySettings, corners, sample_uncertainty, sample_uncertainty_batch
 
@@ -72,9 +72,11 @@ class SimulationOptions:
             raise InputRangeError(f"substeps must be an integer in [{lo}, {hi}], got {self.substeps!r}")
         if not (isinstance(self.chunk, int) and self.chunk >= 1):
             raise InputRangeError(f"chunk must be an integer >= 1, got {self.chunk!r}")
+        n_corners = 2 ** len(self.uncertainty.parameters)  # the corners of the run's parameter set
         if self.uncertainty_corner is not None and not (isinstance(self.uncertainty_corner, int)
-                                                        and 0 <= self.uncertainty_corner < 32):
-            raise InputRangeError(f"uncertainty_corner must be an integer in [0, 31], got {self.uncertainty_corner!r}")
+                                                        and 0 <= self.uncertainty_corner < n_corners):
+            raise InputRangeError(f"uncertainty_corner must be an integer in [0, {n_corners - 1}], "
+                                  f"got {self.uncertainty_corner!r}")
         if self.nominal and self.uncertainty_corner is not None:  # the record would name a corner that did not run
             raise InputRangeError(f"nominal and uncertainty_corner = {self.uncertainty_corner} are mutually exclusive")
     uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
@@ -166,7 +168,7 @@ def uncertainty_realization(duration: float, options: SimulationOptions):
     constant = options.nominal or options.uncertainty_corner is not None
     if constant and options.seed is not None:  # the random draws would be discarded: only the grid is needed
         t = time_grid(duration + options.uncertainty_interval, options.uncertainty_interval)
-        values = np.empty((len(t), len(UNCERTAINTY_NAMES)))
+        values = np.empty((len(t), len(options.uncertainty.parameters)))
     else:
         ready = _PREFETCHED.get((duration, options.seed, options.uncertainty_interval, options.uncertainty), None)
         t, values = ready if ready is not None else sample_uncertainty(
@@ -205,7 +207,7 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         point = (memoized_trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, params=options.params,
                                aero=options.aero) if p_start is None else
                  trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, uncertainty=p_start,
-                      params=options.params, aero=options.aero))
+                      params=options.params, aero=options.aero, parameters=options.uncertainty.parameters))
         ctrl = controller_for(point, options)
         X0 = np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)])
 
@@ -215,7 +217,8 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         result = run_closed_loop(ctrl, X0, exogenous, n_steps, chunk=options.chunk,
                                  log_every=max(1, int(round(options.log_interval / dt))),
                                  substeps=options.substeps, backend=options.backend, on_divergence="stop",
-                                 progress=text_progress(label) if progress else None)
+                                 progress=text_progress(label) if progress else None,
+                                 parameters=options.uncertainty.parameters)
         runs.append(result)
         metrics.append(run_metrics(result, schedule, scenario, options))
     return ScenarioResult(scenario, options, list(scenario.runs), runs, metrics, t_u, p_u)
@@ -354,7 +357,8 @@ def save_results(result: ScenarioResult, out_dir, study_text: Optional[str] = No
     # Uncompressed: the float histories deflate by a third only, and compressing took longer than the flight.
     np.savez(paths["histories"], **arrays)
     table = np.column_stack([result.uncertainty_t, result.uncertainty])
-    paths["uncertainty"].write_text("\n".join(["t_s," + ",".join(UNCERTAINTY_NAMES), *csv_rows(table)]) + "\n")
+    names = result.options.uncertainty.parameters
+    paths["uncertainty"].write_text("\n".join(["t_s," + ",".join(names), *csv_rows(table)]) + "\n")
     return paths
 
 

@@ -310,3 +310,29 @@ def test_the_readme_study_reference_is_generated_from_the_dataclasses():
     block = re.search(r"<!-- study-reference:start -->\n(.*?)<!-- study-reference:end -->", readme, re.S)
     assert block is not None and block.group(1) == reference_markdown()
     assert "`vehicle.mass`" in block.group(1) and "`controller.qp.elevator_rate_limit`" in block.group(1)
+
+
+def test_a_study_with_a_sixth_uncertain_parameter_flies_campaigns_of_64_corners_and_exports(tmp_path, capsys):
+    six = ["eps_CL_alpha", "eps_CD_alpha", "eps_CM_alpha", "eps_CM_q", "eps_CM_delta_e", "eps_CT"]
+    path = tmp_path / "six.toml"
+    path.write_text(f'[scenario]\nname = "six"\nduration = 0.2\n[uncertainty]\nparameters = {json.dumps(six)}\n')
+    study = Study.load(path)
+    assert study.options.uncertainty.parameters == tuple(six)
+    assert study.options.uncertainty.bounds[5] == (0.9, 1.1)  # the registry's bounds of the new set
+    code, _, err = _run(["simulate", "--study", str(path), "--corner", "63", "--no-plots", "--quiet",
+                         "--out", str(tmp_path / "run")], capsys)
+    assert code == 0, err
+    header, first = (tmp_path / "run" / "uncertainty.csv").read_text().splitlines()[:2]
+    assert header.split(",")[1:] == six and first.split(",")[1:] == ["1.255", "1.12", "1.15", "1.525", "1.075", "1.1"]
+    code, _, err = _run(["simulate", "--study", str(path), "--corner", "64", "--out", str(tmp_path / "x")], capsys)
+    assert code == 2 and "[0, 63]" in err
+    code, out, err = _run(["montecarlo", "--study", str(path), "--runs", "0", "--corners", "--workers", "1",
+                           "--no-plots", "--quiet", "--json", "--out", str(tmp_path / "mc")], capsys)
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["corner_runs"] == 64 and summary["ok"] == 64
+    code, _, err = _run(["export-c", "--study", str(path), "--out", str(tmp_path / "c")], capsys)
+    assert code == 0, err
+    assert "#define HSV_NP 6" in (tmp_path / "c" / "hsv_api.h").read_text()
+    manifest = json.loads((tmp_path / "c" / "hsv-export.json").read_text())
+    assert manifest["study_sha256"] == study.sha256 and Study.from_text(manifest["study"]) == study

@@ -16,12 +16,13 @@ from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, DE
                                      VELOCITY_REFERENCES)
 from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
 from hsv_casadi.core.registry import controller_entry, controller_names, exportable_controller_names
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, n_corners
 from hsv_casadi.core.validation import SUBSTEPS_RANGE, check_flight_condition, check_output_dir, check_output_file
 
 from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
 from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, check_duration_flag, check_grid_size,
                      check_run_size, check_seed)
-from .flags import add_choice, add_export_folder_flags, add_run_flags, add_vehicle_flags, parse_timescale
+from .flags import add_choice, add_export_folder_flags, add_run_flags, add_vehicle_flags
 from .montecarlo import add_montecarlo_parser
 from .study_args import DEFAULT_STUDY, add_study_flags, study_from_args, vehicle_from_args
 
@@ -37,8 +38,9 @@ def _add_trim_flags(p: argparse.ArgumentParser) -> None:
     fix = p.add_mutually_exclusive_group()
     fix.add_argument("--fix-elevator", type=float, metavar="RAD", help="hold the elevator at this deflection, rad")
     fix.add_argument("--fix-nozzle", type=float, metavar="RAD", help="hold the nozzle at this deflection, rad")
-    p.add_argument("--uncertainty", type=float, nargs=5, metavar="EPS",
-                   help="Table 1 multipliers in the order of eq. (42) (default: all 1)")
+    p.add_argument("--uncertainty", type=float, nargs="+", metavar="EPS",
+                   help=f"the {len(PAPER_PARAMETERS)} Table 1 multipliers in the order of eq. (42), "
+                        f"{', '.join(PAPER_PARAMETERS)} (default: all 1)")
     p.add_argument("--study", metavar="FILE", help="take the vehicle and aero constants of this study file "
                    "(--set overrides them)")
     add_vehicle_flags(p)
@@ -47,9 +49,13 @@ def _add_trim_flags(p: argparse.ArgumentParser) -> None:
 
 def _trim_from_args(args):
     from trim import trim
-    params, aero = vehicle_from_args(args)
+    params, aero, parameters = vehicle_from_args(args)
+    if args.uncertainty is not None and len(args.uncertainty) != len(parameters):
+        raise UsageError(f"--uncertainty expects {len(parameters)} multipliers ({', '.join(parameters)}), "
+                         f"got {len(args.uncertainty)}")
     return trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa, fix_elevator=args.fix_elevator,
-                fix_nozzle=args.fix_nozzle, uncertainty=args.uncertainty, params=params, aero=aero), params, aero
+                fix_nozzle=args.fix_nozzle, uncertainty=args.uncertainty, params=params, aero=aero,
+                parameters=parameters), params, aero, parameters
 
 
 def _angle(x: float) -> str:
@@ -57,7 +63,7 @@ def _angle(x: float) -> str:
 
 
 def cmd_trim(args) -> int:
-    point, _, _ = _trim_from_args(args)
+    point, _, _, _ = _trim_from_args(args)
     if args.json:
         d = point.to_dict()
         keys = ("alpha", "beta", "delta_e", "phi", "theta", "dynamic_pressure", "thrust", "residual")
@@ -86,8 +92,8 @@ def cmd_linearize(args) -> int:
     from hsv_casadi.core.model import vehicle_model
     for path in args.out or ():
         check_output_file(path, "--out", LINEARIZATION_SUFFIXES)
-    point, params, aero = _trim_from_args(args)
-    lin = linearize_trim(point, vehicle_model(params, aero))
+    point, params, aero, parameters = _trim_from_args(args)
+    lin = linearize_trim(point, vehicle_model(params, aero, parameters))
     for path in args.out or ():
         lin.save(path)
     if args.json:
@@ -115,7 +121,7 @@ def cmd_linearize(args) -> int:
 def cmd_trim_map(args) -> int:
     from trim.trim_map import plot_trim_map, trim_map
     from hsv_casadi.core.progress import text_progress
-    params, aero = vehicle_from_args(args)
+    params, aero, _ = vehicle_from_args(args)
     check_grid_size(args.nV, args.nh, args.allow_large)
     for lo, hi in ((args.V_min, args.h_min), (args.V_max, args.h_max)):
         check_flight_condition(lo, hi, math.radians(args.gamma_deg))
@@ -233,7 +239,7 @@ def cmd_export_c(args) -> int:
     o = study.options
     report = export_c(args.out, settings=o.controller, params=o.params, aero=o.aero, force=args.force,
                       controller=o.controller_kind, kind_settings=o.kind_settings, scenario=study.scenario,
-                      study_text=study.to_toml())
+                      study_text=study.to_toml(), parameters=o.uncertainty.parameters)
     _print_export_report(report, args.out)
     print(f"build: make -C {args.out}  (or cmake -S {args.out} -B {args.out}/build)")
     return 0
@@ -415,8 +421,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="seed of the Table 1 uncertainty realization (default: the study's, 1)")
     which = p.add_mutually_exclusive_group()
     which.add_argument("--nominal", action="store_true", help="all uncertainty multipliers at 1")
-    which.add_argument("--corner", type=int, metavar="K", help="constant Table 1 corner K in [0, 31] instead of the "
-                   "random process (order of itertools.product over the bounds, first multiplier slowest)")
+    which.add_argument("--corner", type=int, metavar="K", help=f"constant Table 1 corner K in [0, 2^n - 1] = "
+                       f"[0, {n_corners(PAPER_PARAMETERS) - 1}] (n = {len(PAPER_PARAMETERS)} multipliers of the paper's "
+                       "set; a study's own set has its own n) instead of the "
+                       "random process (order of itertools.product over the bounds, first multiplier slowest)")
     add_choice(p, "--allocator", ALLOCATORS, from_study=True)
     add_run_flags(p)
     p.add_argument("--duration", type=float, help="simulated time, s (default: the study's; the paper's 800 s)")

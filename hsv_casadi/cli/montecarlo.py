@@ -14,6 +14,7 @@ from pathlib import Path
 from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.options import ALLOCATORS, BACKENDS, EXECUTORS
 from hsv_casadi.core.params import VehicleParams, parse_assignments, split_assignments
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, n_corners
 
 from .flags import add_choice, add_run_flags, add_vehicle_flags, parse_timescale
 from .guards import check_duration_flag, check_run_size
@@ -68,7 +69,8 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     """
     p = subparsers.add_parser("montecarlo", help="Monte Carlo robustness campaign over the Table 1 uncertainty",
                               description="Run N seeded realizations of the Table 1 uncertainty (seeds S..S+N-1) and "
-                              "optionally the 32 box corners; resume an interrupted campaign by rerunning the command. "
+                              f"optionally the {n_corners(PAPER_PARAMETERS)} box corners; resume an interrupted "
+                              "campaign by rerunning the command. "
                               "Exit code 0: every run passed; 1: some runs failed (diverged, invalid, or above a "
                               "threshold); 2: bad input.")
     add_study_flags(p, "the study every run flies (seed or corner set per run)")
@@ -77,7 +79,8 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--allow-large", action="store_true", help="allow a campaign above the run-count ceiling")
     p.add_argument("--allow-long", action="store_true", help="allow runs above 2e7 integration steps each")
     p.add_argument("--seed", type=int, default=1, help="base seed S: realization i uses seed S+i (default 1)")
-    p.add_argument("--corners", action="store_true", help="also run the 32 constant corners of the Table 1 box")
+    p.add_argument("--corners", action="store_true", help=f"also run the 2^n constant corners of the uncertainty box "
+                   f"({n_corners(PAPER_PARAMETERS)} for the paper's Table 1 set)")
     add_choice(p, "--allocator", ALLOCATORS, from_study=True)
     add_run_flags(p)  # --controller, --start, --uncertainty-timescale
     p.add_argument("--workers", type=int, help="worker processes of the local pool or local dask cluster "

@@ -100,9 +100,12 @@ def apply_flags(study, args: argparse.Namespace):
 
 
 def vehicle_from_args(args: argparse.Namespace):
-    """``(VehicleParams, AeroCoefficients)`` of the study named by ``--study`` (default: the paper's) and ``--set``."""
+    """``(VehicleParams, AeroCoefficients, uncertain parameter names)`` of the study named by ``--study``
+    (default: the paper's) with ``--set`` applied; the commands that only trim read no more of a study."""
     if getattr(args, "study", None) is None:
         from hsv_casadi.core.params import parse_assignments  # noqa: PLC0415
-        return parse_assignments(args.set)
+        from hsv_casadi.core.uncertain import PAPER_PARAMETERS  # noqa: PLC0415
+        return (*parse_assignments(args.set), PAPER_PARAMETERS)
     study = study_from_args(argparse.Namespace(study=args.study, set=args.set))
-    return study.options.params, study.options.aero
+    o = study.options
+    return o.params, o.aero, o.uncertainty.parameters
