@@ -240,9 +240,9 @@ def test_a_campaign_counts_the_corners_of_its_parameter_set():
 
 
 def test_the_numpy_reference_steps_like_the_generated_closed_loop_for_every_registry_entry():
-    """The independent NumPy closed loop (hsv_casadi/cli/numpy_reference.py) with all seven multipliers, in a
+    """The independent NumPy closed loop (hsv_casadi/bench/numpy_reference.py) with all seven multipliers, in a
     shuffled order, against closed_loop_function for the same set: every multiplier moves the step."""
-    from hsv_casadi.cli.numpy_reference import NumpyClosedLoop, nominal_flight_setup
+    from hsv_casadi.bench.numpy_reference import NumpyClosedLoop, nominal_flight_setup
     from hsv_casadi.control.closed_loop_function import closed_loop_function
     every = ("eps_mass", "eps_CM_q", "eps_CT", "eps_CL_alpha", "eps_CM_delta_e", "eps_CD_alpha", "eps_CM_alpha")
     ctrl, X0, W, _ = nominal_flight_setup(0.01)
