@@ -1,4 +1,5 @@
 import os
+from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, settings
@@ -16,3 +17,20 @@ NOMINAL_H = 33528.0
 def nominal_trim():
     from trim import trim
     return trim(NOMINAL_V, NOMINAL_H)
+
+
+SLOW_TESTS = Path(__file__).with_name("slow_tests.txt")
+
+
+def slow_test_names() -> set:
+    """``file::function`` of the tests measured slow (tests/slow_tests.txt)."""
+    lines = SLOW_TESTS.read_text().splitlines()
+    return {line.strip() for line in lines if line.strip() and not line.startswith("#")}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark the measured slow tests, so that ``-m "not slow"`` selects the fast subset."""
+    slow = slow_test_names()
+    for item in items:
+        if f"{item.location[0]}::{item.originalname}" in slow:
+            item.add_marker(pytest.mark.slow)

@@ -336,3 +336,19 @@ def test_a_study_with_a_sixth_uncertain_parameter_flies_campaigns_of_64_corners_
     assert "#define HSV_NP 6" in (tmp_path / "c" / "hsv_api.h").read_text()
     manifest = json.loads((tmp_path / "c" / "hsv-export.json").read_text())
     assert manifest["study_sha256"] == study.sha256 and Study.from_text(manifest["study"]) == study
+
+
+def test_the_slow_list_names_only_tests_that_exist():
+    """tests/slow_tests.txt must not name a renamed or deleted test (it would silently join the fast subset)."""
+    import ast
+    from pathlib import Path
+
+    from .conftest import slow_test_names
+    root = Path(__file__).resolve().parents[1]
+    defined: dict = {}
+    for name in sorted(slow_test_names()):
+        path, function = name.split("::")
+        if path not in defined:
+            tree = ast.parse((root / path).read_text())
+            defined[path] = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+        assert function in defined[path], name
