@@ -224,9 +224,23 @@ def _first_order_recursion_numpy(a: float, x: np.ndarray) -> np.ndarray:
     return y
 
 
+#: Largest dt / T at which Van Loan's matrix exponential is used (its step covariance agrees with the
+#: closed form to ~2e-14 there; at dt / T = 10 it is off by 5e-6, at 20 by 100 %: exp(dt / T) overflows
+#: the cancellation).  Beyond it the closed form of :func:`_closed_form_step` is the discretization.
+VAN_LOAN_MAX_STEP_RATIO = 2.0
+
+
 def _second_order_matrices(dt: float, tau: float):
-    """Transition matrix and Cholesky factors of the step and stationary covariances (unit output variance)."""
+    """Transition matrix and Cholesky factors of the step and stationary covariances (unit output variance).
+
+    Exact for every accepted time scale: Van Loan's method up to dt / T = :data:`VAN_LOAN_MAX_STEP_RATIO`
+    (every time scale of the paper's studies, tau >= 0.1 s on the 0.1-s grid, with the bits it always
+    gave), the closed form beyond, where the samples decorrelate within one step.
+    """
     T = tau / 2.0
+    if dt / T > VAN_LOAN_MAX_STEP_RATIO:
+        Ad, Qd = _closed_form_step(dt, T)
+        return Ad, _psd_factor(Qd), _psd_factor(np.array([[2.0, 1.0], [1.0, 1.0]]))
     A = np.array([[-1.0 / T, 0.0], [1.0 / T, -1.0 / T]])
     G = np.array([[1.0], [0.0]])
     P_inf = solve_continuous_lyapunov(A, -G @ G.T)
@@ -239,6 +253,25 @@ def _second_order_matrices(dt: float, tau: float):
     Qd = Ad @ E[:2, 2:]
     Qd = 0.5 * (Qd + Qd.T)
     return Ad, _psd_factor(Qd), _psd_factor(P_inf * scale**2)
+
+
+def _closed_form_step(dt: float, T: float):
+    """(A_d, Q_d) of the two identical lags x1' = (w - x1) / T, x2' = (x1 - x2) / T over one step dt.
+
+    With a = 1 / T: A_d = e^(-a dt) [[1, 0], [a dt, 1]]; the noise intensity g^2 = 4 a gives var(x2) = 1
+    (stationary covariance [[2, 1], [1, 1]]), and Q_d = g^2 [[I0, a I1], [a I1, a^2 I2]] with
+    I_k = integral over [0, dt] of s^k e^(-2 a s) ds.
+    """
+    a, h = 1.0 / T, dt
+    decay = math.exp(-a * h)
+    e2 = decay * decay
+    i0 = -math.expm1(-2.0 * a * h) / (2.0 * a)
+    i1 = (1.0 - e2 * (1.0 + 2.0 * a * h)) / (4.0 * a * a)
+    i2 = (2.0 - e2 * (2.0 + 4.0 * a * h + 4.0 * a * a * h * h)) / (8.0 * a**3)
+    g2 = 4.0 * a
+    Ad = decay * np.array([[1.0, 0.0], [a * h, 1.0]])
+    Qd = g2 * np.array([[i0, a * i1], [a * i1, a * a * i2]])
+    return Ad, Qd
 
 
 def _psd_factor(Q: np.ndarray) -> np.ndarray:

@@ -154,3 +154,48 @@ def test_first_order_recursion_falls_back_to_numpy_without_a_compiler(monkeypatc
     monkeypatch.setattr(u, "_compiled_recursion", missing)
     x = np.random.default_rng(8).standard_normal((200, 3))
     assert np.array_equal(u._first_order_recursion(0.9, x), u._first_order_recursion_numpy(0.9, x))
+
+
+@pytest.mark.parametrize("tau", [1e-6, 1e-3, 0.01, 0.02, 0.05, 0.2, 1.0, 10.0])
+def test_every_accepted_time_scale_gives_the_process_it_names(tau):
+    """Variance and lag-one correlation of the sampled process against the module's closed forms
+    (var = 1, rho(h) = (1 + h / T) exp(-h / T), T = tau / 2) for time scales far below the 0.1-s grid too."""
+    from sims.uncertainty import UncertaintySettings, sample_uncertainty
+    settings = UncertaintySettings(correlation_time=tau, bounds=((0.0, 2.0),) * 5, n_sigma=100.0)  # no clipping
+    _, v = sample_uncertainty(4000.0, 0.1, 11, settings)
+    assert np.isfinite(v).all()
+    z = (v - 1.0) / settings.sigma
+    h_over_T = 0.1 / (tau / 2.0)
+    rho = (1.0 + h_over_T) * math.exp(-h_over_T)
+    n = z.shape[0]
+    np.testing.assert_allclose(z.var(axis=0), 1.0, atol=8 / math.sqrt(n) * (1 + 20 * rho))
+    lag1 = np.mean(z[1:] * z[:-1], axis=0) / np.mean(z * z, axis=0)
+    np.testing.assert_allclose(lag1, rho, atol=0.05 if tau < 1.0 else 0.02)
+
+
+@pytest.mark.parametrize("ratio", [0.05, 0.5, 1.0, 2.0])
+def test_van_loan_and_the_closed_form_agree_where_both_are_exact(ratio):
+    from sims.uncertainty import _closed_form_step
+    dt = 0.1
+    T = dt / ratio
+    E = None
+    from hsv_casadi.core.linalg_memo import expm, solve_continuous_lyapunov
+    A = np.array([[-1.0 / T, 0.0], [1.0 / T, -1.0 / T]])
+    G = np.array([[1.0], [0.0]])
+    P = solve_continuous_lyapunov(A, -G @ G.T)
+    Gs = G / math.sqrt(P[1, 1])
+    E = expm(np.block([[-A, Gs @ Gs.T], [np.zeros((2, 2)), A.T]]) * dt)
+    Ad, Qd = E[2:, 2:].T, E[2:, 2:].T @ E[:2, 2:]
+    Ad2, Qd2 = _closed_form_step(dt, T)
+    np.testing.assert_allclose(Ad2, Ad, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(Qd2, 0.5 * (Qd + Qd.T), rtol=0, atol=1e-12 * np.max(np.abs(Qd2)))
+
+
+def test_a_short_time_scale_is_flown_not_reported_as_divergence(tmp_path, capsys):
+    from hsv_casadi.cli import main
+    code = main(["simulate", "--uncertainty-timescale", "1e-3", "--duration", "2", "--no-plots", "--quiet",
+                 "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    import json
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["runs"][0]["status"] == "ok"
