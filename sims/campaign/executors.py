@@ -103,6 +103,29 @@ def open_executor(executor: str, workers: int, scheduler: Optional[str] = None) 
     scheduler : str, optional
         Address of an existing dask scheduler; None with ``"dask"`` starts a ``LocalCluster``.
     """
+    with safe_import_path_for_children():
+        yield from _open(executor, workers, scheduler)
+
+
+@contextmanager
+def safe_import_path_for_children():
+    """Worker processes started meanwhile do not put the working folder first on their import path.
+
+    A spawned worker runs ``python -c ...``, which puts the working folder at ``sys.path[0]``, so a
+    user's ``multiprocessing.py`` or ``trim.py`` there would run in every worker.  ``PYTHONSAFEPATH``
+    (Python >= 3.11) drops that entry; a value the user set is kept, and the variable is restored after.
+    """
+    before = os.environ.get("PYTHONSAFEPATH")
+    os.environ["PYTHONSAFEPATH"] = before or "1"
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("PYTHONSAFEPATH", None)
+
+
+def _open(executor: str, workers: int, scheduler: Optional[str]) -> Iterator[tuple]:
+    """The body of :func:`open_executor` (the executor and its in-flight window)."""
     if executor == "local":
         pool = (InProcessExecutor() if workers == 1 else
                 ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
