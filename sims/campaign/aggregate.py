@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import re
 from typing import Optional
 
 import numpy as np
@@ -207,6 +208,8 @@ def format_summary(campaign, max_failing: int = 20) -> str:
             label = ""
     d = a["diverged"]
     lines.append(f"  diverged: {d['count']} of {a['runs']} (random {d['random']}, corners {d['corners']})")
+    if campaign.abs_gamma_error_deg.size and not np.isfinite(campaign.abs_gamma_error_deg).any():
+        lines.append("  envelope: no finite sample in any run (every run's error is NaN)")
     if a["invalid"]["count"]:
         lines.append(f"  invalid run records (NaN, missing or non-numeric metrics; not in the percentiles): "
                      f"{a['invalid']['count']}")
@@ -226,4 +229,13 @@ def format_summary(campaign, max_failing: int = 20) -> str:
         lines.append(f"      reproduce: {f['reproduce']}")
     if len(a["failing_runs"]) > max_failing:
         lines.append(f"    ... and {len(a['failing_runs']) - max_failing} more (all are in the aggregate JSON, --json)")
-    return "\n".join(lines)
+    return "\n".join(printable(line) for line in lines)
+
+
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+
+
+def printable(text: str) -> str:
+    """``text`` with control characters (terminal escapes included) shown as ``\\xNN``: strings read from
+    a campaign file (ids, reproduce commands, messages) are data, never instructions to a terminal."""
+    return _CONTROL.sub(lambda m: f"\\x{ord(m.group()):02x}", text)

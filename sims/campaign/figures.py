@@ -54,6 +54,9 @@ def campaign_figures(campaign: Campaign) -> dict:
             ax.plot(te, med, drawstyle="steps-post", color=color, lw=1.2, label=f"{label}: median")
         ax.set_ylabel(ylabel)
         ax.set_title(tag, loc="left", fontsize=10)
+        if not np.isfinite(np.asarray(env, dtype=float)).any():  # say so rather than draw an empty panel
+            ax.text(0.5, 0.5, "no finite sample in any run (every run's error is NaN)", transform=ax.transAxes,
+                    ha="center", va="center", color="C3")
         if ax.get_lines():
             ax.set_yscale("log")  # the errors span orders of magnitude between steps and across runs
             top = float(np.nanmax(np.asarray(env, dtype=float)[campaign.is_ok]))

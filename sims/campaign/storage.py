@@ -19,6 +19,8 @@ from typing import Optional
 
 import numpy as np
 
+from hsv_casadi.core.validation import DURATION_RANGE
+
 from .aggregate import aggregate, run_scalars, validate_record
 from .spec import ENVELOPE_NAMES, ENVELOPE_WINDOW_S, CampaignError, CampaignSpec, check_thresholds
 
@@ -264,6 +266,37 @@ def _read_member(zf: zipfile.ZipFile, name: str, p: Path) -> np.ndarray:
         raise CampaignError(f"{p} is not a campaign file: member {name} is not a plain array") from None
 
 
+def _parse_meta(meta_bytes: np.ndarray, p: Path) -> dict:
+    try:
+        meta = json.loads(bytes(meta_bytes.astype(np.uint8, copy=False)).decode())
+    except (ValueError, TypeError) as err:
+        raise CampaignError(f"{p} is not a campaign file: its metadata is not JSON ({err})") from None
+    if not isinstance(meta, dict) or meta.get("format") != CAMPAIGN_FORMAT:
+        fmt = meta.get("format") if isinstance(meta, dict) else None
+        raise CampaignError(f"{p} is not a campaign file (format {fmt!r}, expected {CAMPAIGN_FORMAT!r})")
+    return meta
+
+
+#: Largest metadata member read: ~2 kB a run for the largest campaign (sims.campaign.MAX_RUNS) and then some.
+_META_MAX = 512 * 1024 * 1024
+#: Largest header of a member ``.npy`` (NumPy writes 128 bytes for these arrays).
+_NPY_HEADER_MAX = 4096
+
+
+def _member_fits(zf: zipfile.ZipFile, name: str, n_records: int, p: Path) -> bool:
+    """Refuse a member larger than its share of the records allows (before it is decompressed)."""
+    try:
+        size = zf.getinfo(f"{name}.npy").file_size
+    except KeyError:
+        return True  # _read_member names the missing member
+    windows = 1 + int(DURATION_RANGE[1] / ENVELOPE_WINDOW_S)
+    limit = _NPY_HEADER_MAX + 8 * windows * (1 if name == "t_s" else max(n_records, 1))
+    if size > limit:
+        raise CampaignError(f"{p} is not a valid campaign file: member {name} declares {size} bytes, more than "
+                            f"{n_records} runs can hold")
+    return True
+
+
 def load_campaign(path) -> Campaign:
     """Reload a ``campaign.npz`` written by :func:`build_campaign_file`, checking that it is one.
 
@@ -293,17 +326,18 @@ def load_campaign(path) -> Campaign:
                             "hsv montecarlo)")
     try:
         with zipfile.ZipFile(p) as zf:
+            info = zf.getinfo("meta_json.npy") if "meta_json.npy" in zf.namelist() else None
+            if info is not None and info.file_size > _META_MAX:
+                raise CampaignError(f"{p} is not a valid campaign file: its metadata declares {info.file_size} bytes "
+                                    f"(at most {_META_MAX})")
             meta_bytes = _read_member(zf, "meta_json", p)
-            arrays = {k: _read_member(zf, k, p) for k in ("t_s",) + ENVELOPE_NAMES}
+            meta = _parse_meta(meta_bytes, p)
+            # Sizes the metadata declares are checked against the archive before anything is allocated.
+            n_records = len(meta["records"]) if isinstance(meta.get("records"), list) else 0
+            arrays = {k: _read_member(zf, k, p) for k in ("t_s",) + ENVELOPE_NAMES
+                      if _member_fits(zf, k, n_records, p)}
     except (zipfile.BadZipFile, zlib.error, EOFError) as err:
         raise CampaignError(f"{p} is not a campaign file: truncated or damaged zip archive ({err})") from None
-    try:
-        meta = json.loads(bytes(meta_bytes.astype(np.uint8, copy=False)).decode())
-    except (ValueError, TypeError) as err:
-        raise CampaignError(f"{p} is not a campaign file: its metadata is not JSON ({err})") from None
-    if not isinstance(meta, dict) or meta.get("format") != CAMPAIGN_FORMAT:
-        fmt = meta.get("format") if isinstance(meta, dict) else None
-        raise CampaignError(f"{p} is not a campaign file (format {fmt!r}, expected {CAMPAIGN_FORMAT!r})")
     try:
         spec = CampaignSpec.from_dict(meta["spec"])
         thresholds = check_thresholds(meta["thresholds"])
@@ -311,6 +345,8 @@ def load_campaign(path) -> Campaign:
     except (KeyError, TypeError, ValueError) as err:
         raise CampaignError(f"{p} is not a valid campaign file: {err}") from None
     n, windows = len(records), spec.n_envelope
+    if spec.n_runs != n:  # before listing the spec's run ids: a declared count is not trusted
+        raise CampaignError(f"{p} is not a valid campaign file: its spec declares {spec.n_runs} runs, it holds {n}")
     if [r["id"] for r in records] != spec.run_ids() or any(arrays[k].shape != (n, windows) for k in ENVELOPE_NAMES):
         raise CampaignError(f"{p} is not a valid campaign file: its records or envelopes do not match its spec")
     return Campaign(spec, thresholds, records, aggregate(records, thresholds), arrays["t_s"],
