@@ -38,3 +38,48 @@ def test_campaign_workers_do_not_import_a_users_module_from_the_working_folder(t
     assert not list(tmp_path.glob("RAN-*")), "a module of the working folder ran in a worker"
     assert (tmp_path / "mc" / "campaign.npz").exists()
     assert "PYTHONSAFEPATH" not in os.environ
+
+
+def _children(pid: int) -> set:
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return set()
+    return {int(x) for x in text.split()}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_campaign_workers_end_soon_after_their_parent_is_killed(tmp_path):
+    import signal
+    import time
+    p = subprocess.Popen([_hsv_script(), "montecarlo", "--runs", "8", "--duration", "400", "--workers", "2",
+                          "--no-plots", "--quiet", "--out", str(tmp_path / "mc")], cwd=tmp_path,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        workers: set = set()
+        while time.monotonic() < deadline and len(workers) < 2:
+            workers = {c for c in _children(p.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes().decode(
+                errors="replace")} if _alive(p.pid) else set()
+            time.sleep(0.2)
+        assert len(workers) >= 2, "the workers did not start"
+        time.sleep(2.0)  # past their initializer
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(timeout=10)
+        killed = time.monotonic()
+        while any(_alive(w) for w in workers) and time.monotonic() - killed < 10:
+            time.sleep(0.1)
+        left = [w for w in workers if _alive(w)]
+        assert not left and time.monotonic() - killed < 5.0, f"workers {left} outlived their parent"
+    finally:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except OSError:
+            pass

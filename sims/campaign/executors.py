@@ -12,11 +12,15 @@ window of runs in flight, so a campaign of 1e5 runs does not hold 1e5 futures.
 """
 from __future__ import annotations
 
+import ctypes
 import logging
 import multiprocessing
 import os
 import re
 import signal
+import sys
+import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Callable, Iterator, Optional
@@ -58,9 +62,34 @@ def check_executor(executor: str, workers: Optional[int], scheduler: Optional[st
         _import_distributed()  # a missing package is reported before any work
 
 
-def _worker_init() -> None:
+#: A worker whose parent died ends within this many seconds (it would otherwise run on, orphaned).
+ORPHAN_EXIT_S = 1.0
+
+
+def _worker_init(parent: Optional[int] = None) -> None:
     # Ctrl-C reaches the whole process group: let the parent alone handle it (it cancels and shuts down).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _exit_with_parent(parent if parent is not None else os.getppid())
+
+
+def _exit_with_parent(parent: int) -> None:
+    """End this worker when ``parent`` is gone: the kernel's parent-death signal on Linux, and a watcher
+    thread everywhere (checked every :data:`ORPHAN_EXIT_S` s; a worker has no state worth keeping)."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # died before the request took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(ORPHAN_EXIT_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="hsv-orphan-watch", daemon=True).start()
 
 
 def _import_distributed():
@@ -129,7 +158,7 @@ def _open(executor: str, workers: int, scheduler: Optional[str]) -> Iterator[tup
     if executor == "local":
         pool = (InProcessExecutor() if workers == 1 else
                 ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                    initializer=_worker_init))
+                                    initializer=_worker_init, initargs=(os.getpid(),)))
         try:
             yield pool, (1 if workers == 1 else 2 * workers)  # 2 per worker: none idles while results are saved
         finally:
