@@ -83,3 +83,13 @@ def test_campaign_workers_end_soon_after_their_parent_is_killed(tmp_path):
             os.killpg(p.pid, signal.SIGKILL)
         except OSError:
             pass
+
+
+def test_an_ascii_console_gets_the_whole_summary(tmp_path):
+    env = {**_env(), "PYTHONIOENCODING": "ascii"}
+    r = subprocess.run([_hsv_script(), "montecarlo", "--runs", "1", "--duration", "0.2", "--workers", "1",
+                        "--no-plots", "--out", str(tmp_path / "mc")], cwd=tmp_path, env=env,
+                       capture_output=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    out = r.stdout.decode("ascii")  # nothing but ASCII reached the console
+    assert "max |\\u03b3\\u2212\\u03b3_r| [deg]" in out and "failing runs: 0 of 1" in out

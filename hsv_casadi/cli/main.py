@@ -523,8 +523,21 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     exits 1; Ctrl-C exits 130; an internal error is one line, its traceback written to a file.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
+    _printable_on_any_console()
     parser = build_parser()
     return run_guarded(lambda: parser.parse_args(argv), debug="--debug" in argv)
+
+
+def _printable_on_any_console() -> None:
+    """A console that cannot encode a character (``PYTHONIOENCODING=ascii``, an old locale) shows it as
+    ``\\uXXXX`` instead of losing the whole output to an encoding error (γ, δ, κ are in the tables)."""
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None and getattr(stream, "errors", None) == "strict":
+            try:
+                reconfigure(errors="backslashreplace")
+            except (ValueError, OSError):  # a closed or detached stream: nothing to print on
+                pass
 
 
 def entry() -> None:
