@@ -147,14 +147,14 @@ class QPAllocatorSettings:
         for name in ("elevator_limit", "nozzle_limit"):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < math.pi / 2):
-                raise ValueError(f"QP allocator setting {name} must be None or in (0, pi/2) rad, got {v!r}")
+                raise InputRangeError(f"QP allocator setting {name} must be None or in (0, pi/2) rad, got {v!r}")
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
-            raise ValueError(f"QP allocator setting max_iter must be an integer >= 1, got {self.max_iter!r}")
+            raise InputRangeError(f"QP allocator setting max_iter must be an integer >= 1, got {self.max_iter!r}")
         for name in ("polish", "scaled_termination", "suppress_solver_output"):
             if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"QP allocator setting {name} must be True or False, got {getattr(self, name)!r}")
+                raise InputRangeError(f"QP allocator setting {name} must be True or False, got {getattr(self, name)!r}")
         if not isinstance(self.guards, AllocationGuards):
-            raise ValueError(f"QP allocator setting guards must be an AllocationGuards, got {self.guards!r}")
+            raise InputRangeError(f"QP allocator setting guards must be an AllocationGuards, got {self.guards!r}")
 
 
 # --------------------------------------------------------------------------------------
@@ -198,7 +198,7 @@ def _constants(params: VehicleParams, settings: QPAllocatorSettings) -> _Constan
     for name in ("elevator_limit", "nozzle_limit"):
         vehicle, override = getattr(params, name), getattr(settings, name)
         if override is not None and override > vehicle:
-            raise ValueError(f"settings.{name} = {override:g} rad exceeds VehicleParams.{name} = {vehicle:g} rad; "
+            raise InputRangeError(f"settings.{name} = {override:g} rad exceeds VehicleParams.{name} = {vehicle:g} rad; "
                              f"valid range (0, {vehicle:g}] rad (an override can only tighten the vehicle limit)")
         limits.append(vehicle if override is None else float(override))
     de_max, phi_max = limits

@@ -112,7 +112,7 @@ def _trim_functions(model: VehicleModel, mode: str):
     elif mode == "fixed_nozzle":
         fourth, fourth_scale = z[3] - share, 1.0
     else:
-        raise ValueError(f"unknown trim mode {mode!r}; valid: {MODES}")
+        raise InputRangeError(f"unknown trim mode {mode!r}; valid: {MODES}")
     # Nondimensional residual for Newton (forces / weight, moment coefficient).
     g = ca.vertcat(xdot[0] / g_local, xdot[3] * V / g_local, xdot[4] * P.pitch_inertia / qSc, fourth)
     relative = ca.vertcat(ca.fabs(xdot[0]) / scales[0], ca.fabs(xdot[3]) / scales[1],

@@ -42,6 +42,7 @@ from allocation.closed_form import closed_form_allocation_function
 from allocation.qp import QPAllocatorSettings, exact_allocation_function
 from hsv_casadi.core.build_memo import exact_text, memoized_build, prime_fingerprint
 from hsv_casadi.core.effectiveness import delivered_moment, dynamic_pressure, thrust
+from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.model import vehicle_model
 from hsv_casadi.core.options import ADAPTATION_INPUTS, ALLOCATORS, NORMS, VELOCITY_REFERENCES, check_choice
 from hsv_casadi.core.params import AeroCoefficients, VehicleParams
@@ -139,7 +140,7 @@ class Controller:
                 value = float(c0[self.layout[f"{name}.{label}"]][0])
                 lo, hi = getattr(ls.design.bounds, label)
                 if not lo <= value <= hi:
-                    raise ValueError(f"initial {name} {label}_hat = {value:.4g} lies outside its projection "
+                    raise InputRangeError(f"initial {name} {label}_hat = {value:.4g} lies outside its projection "
                                      f"bounds [{lo:g}, {hi:g}]; widen EstimateBounds.{label}")
         return c0
 

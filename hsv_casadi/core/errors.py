@@ -18,6 +18,13 @@ class InputRangeError(HsvError, ValueError):
     """An input is NaN, infinite or outside its documented range."""
 
 
+class UnknownNameError(HsvError, KeyError):
+    """A name that is not one of the valid ones (a vehicle parameter, a registry entry); the message lists them."""
+
+    def __str__(self) -> str:  # KeyError quotes its argument; the message is for people
+        return str(self.args[0]) if self.args else ""
+
+
 class OutputLocationError(HsvError, OSError):
     """An output path cannot be written (missing permission, a file where a folder is needed, ...)."""
 

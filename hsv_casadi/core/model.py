@@ -21,6 +21,7 @@ from functools import lru_cache
 import casadi as ca
 
 from .effectiveness import air_density, thrust_coefficient, thrust_coefficient_slope
+from .errors import InputRangeError
 from .params import AeroCoefficients, VehicleParams
 from .uncertain import MODEL_TERMS, PAPER_PARAMETERS, UNCERTAIN_PARAMETERS, check_parameter_set
 
@@ -165,7 +166,7 @@ def vehicle_model(params: VehicleParams = VehicleParams(), aero: AeroCoefficient
 def _vehicle_model(params: VehicleParams, aero: AeroCoefficients, parameters: tuple = PAPER_PARAMETERS) -> VehicleModel:
     unknown = sorted({UNCERTAIN_PARAMETERS[n].term for n in parameters} - set(MODEL_TERMS))
     if unknown:  # a registry entry naming a term this model does not apply
-        raise ValueError(f"the model applies no multiplier to term(s) {', '.join(unknown)}")
+        raise InputRangeError(f"the model applies no multiplier to term(s) {', '.join(unknown)}")
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
     p = ca.SX.sym("p", len(parameters))

@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Optional
 
-from .errors import InputRangeError, UsageError
+from .errors import InputRangeError, UnknownNameError, UsageError
 from .uncertain import PAPER_PARAMETERS, UNCERTAIN_PARAMETERS
 from .validation import Interval, check_field, check_fields
 from .units import DEG
@@ -108,7 +108,7 @@ class VehicleParams:
         """Return a copy with fields changed; unknown names raise ``KeyError`` listing the valid ones."""
         unknown = sorted(set(changes) - set(field_names(type(self))))
         if unknown:
-            raise KeyError(f"unknown vehicle parameter(s) {', '.join(unknown)}; valid names: "
+            raise UnknownNameError(f"unknown vehicle parameter(s) {', '.join(unknown)}; valid names: "
                            f"{', '.join(field_names(type(self)))}")
         return dataclasses.replace(self, **changes)
 

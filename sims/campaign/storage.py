@@ -37,7 +37,7 @@ def _encode(a: np.ndarray) -> dict:
 
 def _decode(d: dict) -> np.ndarray:
     if d.get("dtype") != "<f4":
-        raise ValueError(f"unsupported dtype {d.get('dtype')!r}")
+        raise CampaignError(f"unsupported dtype {d.get('dtype')!r}")
     a = np.frombuffer(base64.b64decode(d["base64"], validate=True), dtype="<f4")
     return a.reshape(d["shape"]).copy()
 
