@@ -22,7 +22,7 @@ from typing import Optional, Sequence
 import casadi as ca
 import numpy as np
 
-from .errors import HsvError, OutputLocationError
+from .errors import HsvError, InputRangeError
 from .model import INPUT_NAMES, NU, NX, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
 from .validation import check_finite_array
 
@@ -146,7 +146,7 @@ class LinearModel:
         elif path.suffix == ".json":
             path.write_text(json.dumps(self.to_dict(), indent=2))
         else:
-            raise OutputLocationError(f"unknown file type {path.suffix!r} for {path}; use .npz, .mat or .json")
+            raise InputRangeError(f"unknown file type {path.suffix!r} for {path}; use .npz, .mat or .json")
         return path
 
 
