@@ -23,6 +23,7 @@ from hsv_casadi.control.controller import ControllerSettings
 from hsv_casadi.core.effectiveness import elevator_effectiveness, nozzle_authority
 from hsv_casadi.core.params import NOMINAL_SPEED, VehicleParams
 from hsv_casadi.core.figures import pyplot, save_figure
+from hsv_casadi.core.output_folder import write_file
 from hsv_casadi.core.units import DEG, to_deg
 from trim import trim
 
@@ -250,8 +251,8 @@ def run_comparison(out_dir, elevator_limit_deg: float = 0.5, seed: int = 1, dura
                                                      "reachable_fraction_closed_form", "reachable_fraction_qp",
                                                      "closed_form_falls_short_where_qp_meets")}
                                  for c in ol["conditions"]]}
-    (out / "comparison.json").write_text(json.dumps(doc, indent=2))
-    (out / "open_loop.json").write_text(json.dumps(ol))
+    write_file(out / "comparison.json", json.dumps(doc, indent=2))
+    write_file(out / "open_loop.json", json.dumps(ol))
     paths = plot_comparison(ol, closed, out)
     paths.update({"comparison": out / "comparison.json", "open_loop": out / "open_loop.json"})
     return {"document": doc, "paths": paths}

@@ -24,6 +24,7 @@ import numpy as np
 
 from hsv_casadi.control.controller import ControllerSettings
 from hsv_casadi.control.references import ReferenceScenario, command_steps, step_sum, time_grid
+from hsv_casadi.core.output_folder import new_file, write_file
 from hsv_casadi.core.options import BACKENDS, STARTS, BackendKind, ControllerKind, StartKind, check_choice, check_controller
 from hsv_casadi.core.registry import controller_entry
 from hsv_casadi.core.errors import InputRangeError
@@ -331,7 +332,8 @@ def save_results(result: ScenarioResult, out_dir, study_text: Optional[str] = No
     result : ScenarioResult
         Output of :func:`simulate_scenario`.
     out_dir : path
-        Output folder (created).
+        Output folder (created): the command passes its staging folder
+        (:func:`hsv_casadi.core.output_folder.open_output`); each file is replaced atomically, never through a link.
     study_text : str, optional
         The complete study file of the run (:meth:`sims.study.Study.to_toml`): written as ``study.toml``,
         its SHA-256 recorded in ``metrics.json`` as ``study_sha256`` (provenance: ``hsv simulate --study
@@ -343,18 +345,19 @@ def save_results(result: ScenarioResult, out_dir, study_text: Optional[str] = No
     document = result.to_json()
     if study_text is not None:
         paths["study"] = out / "study.toml"
-        paths["study"].write_text(study_text, encoding="utf-8")
+        write_file(paths["study"], study_text)
         document = {**document, "study_sha256": hashlib.sha256(study_text.encode()).hexdigest()}
-    paths["metrics"].write_text(json.dumps(document, indent=2))
+    write_file(paths["metrics"], json.dumps(document, indent=2))
     arrays = {}
     for i, run in enumerate(result.runs):
         for k, v in run.history.items():
             arrays[f"run{i}/{k}"] = v
     arrays["labels"] = np.array([s.label for s in result.schedules])
     # Uncompressed: the float histories deflate by a third only, and compressing took longer than the flight.
-    np.savez(paths["histories"], **arrays)
+    with new_file(paths["histories"]) as f:
+        np.savez(f, **arrays)
     table = np.column_stack([result.uncertainty_t, result.uncertainty])
-    paths["uncertainty"].write_text("\n".join(["t_s," + ",".join(UNCERTAINTY_NAMES), *csv_rows(table)]) + "\n")
+    write_file(paths["uncertainty"], "\n".join(["t_s," + ",".join(UNCERTAINTY_NAMES), *csv_rows(table)]) + "\n")
     return paths
 
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from hsv_casadi.core.errors import TrimInfeasibleError
 from hsv_casadi.core.figures import pyplot, save_figure
+from hsv_casadi.core.output_folder import new_file, write_file
 from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 
 from .solver import TrimPoint, trim
@@ -77,8 +78,9 @@ class TrimMap:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         npz = out / "trim_map.npz"
-        np.savez(npz, V=self.V, h=self.h, gamma=self.gamma, kappa=self.kappa, status=self.status,
-                 status_names=np.array(STATUS_NAMES), **self.values)
+        with new_file(npz) as f:
+            np.savez(f, V=self.V, h=self.h, gamma=self.gamma, kappa=self.kappa, status=self.status,
+                     status_names=np.array(STATUS_NAMES), **self.values)
         js = out / "trim_map.json"
         doc = {"V": self.V.tolist(), "h": self.h.tolist(), "gamma": self.gamma, "kappa": self.kappa,
                "status_names": list(STATUS_NAMES), "status": self.status.tolist(),
@@ -87,7 +89,7 @@ class TrimMap:
                "failures": [{"V": float(self.V[j]), "h": float(self.h[i]), "reason": STATUS_NAMES[self.status[i, j]],
                              "message": msg} for (i, j), msg in sorted(self.messages.items())],
                **self.summary()}
-        js.write_text(json.dumps(doc, indent=1))
+        write_file(js, json.dumps(doc, indent=1))
         return {"npz": npz, "json": js}
 
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from hsv_casadi.core.codegen import CodegenOptions, run_compiler
+from hsv_casadi.core.output_folder import write_file
 from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
 from sims.bookkeeping import bookkeeping_step
 from sims.closed_loop import EXOGENOUS_NAMES, closed_loop_function, initial_accumulator, plant_step_function
@@ -283,5 +284,5 @@ def save_report(report: dict, path) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(report, indent=2))
+    write_file(path, json.dumps(report, indent=2))
     return path

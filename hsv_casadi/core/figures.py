@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .output_folder import figure_bytes, write_file
+
 
 def pyplot():
     """``matplotlib.pyplot`` on the Agg backend, imported on first use (it costs ~0.3 s of start-up)."""
@@ -13,9 +15,14 @@ def pyplot():
 
 
 def save_figure(fig, path, dpi: int = 110) -> Path:
-    """Write ``fig`` to ``path`` (PNG by extension), creating the folder, and close it; returns the path."""
+    """Write ``fig`` to ``path`` (PNG by extension), creating the folder, and close it; returns the path.
+
+    The file is replaced atomically and never through a link (:func:`hsv_casadi.core.output_folder.write_file`).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    pyplot().close(fig)
+    try:
+        write_file(path, figure_bytes(fig, path.suffix.lstrip(".").lower() or "png", dpi))
+    finally:
+        pyplot().close(fig)
     return path

@@ -24,6 +24,7 @@ import numpy as np
 
 from .errors import HsvError
 from .model import INPUT_NAMES, NP, NU, NX, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
+from .output_folder import new_file
 from .params import NOMINAL_UNCERTAINTY
 from .validation import check_finite_array
 
@@ -130,7 +131,7 @@ class LinearModel:
                           inputs=list(self.input_names), outputs=list(self.output_names), name=name)
 
     def save(self, path) -> Path:
-        """Save by extension: ``.npz``, ``.mat`` or ``.json``."""
+        """Save by extension: ``.npz``, ``.mat`` or ``.json`` (replaced atomically; a link at ``path`` is refused)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {"A": self.A, "B": self.B, "C": self.C, "D": self.D, "x0": self.x0, "u0": self.u0,
@@ -138,16 +139,17 @@ class LinearModel:
                   "state_names": np.array(self.state_names), "input_names": np.array(self.input_names),
                   "output_names": np.array(self.output_names),
                   "mode_names": np.array([m.name for m in self.modes])}
-        if path.suffix == ".npz":
-            np.savez(path, **arrays)
-        elif path.suffix == ".mat":
-            import scipy.io  # noqa: PLC0415 - .mat export only; scipy.io pulls in scipy.sparse (start-up time)
-
-            scipy.io.savemat(path, arrays)
-        elif path.suffix == ".json":
-            path.write_text(json.dumps(self.to_dict(), indent=2))
-        else:
+        if path.suffix not in (".npz", ".mat", ".json"):
             raise ValueError(f"unknown file type {path.suffix!r} for {path}; use .npz, .mat or .json")
+        with new_file(path) as f:  # atomic, never through a link
+            if path.suffix == ".npz":
+                np.savez(f, **arrays)
+            elif path.suffix == ".mat":
+                import scipy.io  # noqa: PLC0415 - .mat export only; scipy.io pulls in scipy.sparse (start-up time)
+
+                scipy.io.savemat(f, arrays)
+            else:
+                f.write(json.dumps(self.to_dict(), indent=2).encode())
         return path
 
 

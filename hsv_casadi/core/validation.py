@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
 import tempfile
 from numbers import Real
@@ -12,6 +13,7 @@ from typing import Optional
 import numpy as np
 
 from .errors import InputRangeError, OutputLocationError
+from .output_folder import check_output_target
 
 #: Valid flight-condition ranges accepted by trim and linearization.  The
 #: aerodynamic fits of eq. (5) are local to Mach 15 cruise; these ranges only
@@ -239,16 +241,16 @@ def _check_writable_folder(path: Path, flag: str, given) -> None:
 def check_output_dir(path, flag: str = "--out") -> Path:
     """Check, before any work, that ``path`` is or can become a writable folder; nothing is created.
 
+    The commands open their folder with :func:`hsv_casadi.core.output_folder.open_output`, which makes
+    the same checks (:func:`~hsv_casadi.core.output_folder.check_output_target`) and stages the output.
+
     Raises
     ------
     OutputLocationError
-        ``path`` is a file, or the nearest existing folder on its way up cannot be written.
+        ``path`` is empty, a link, a file, or the nearest existing folder on its way up cannot be written.
     """
+    check_output_target(path, flag)
     p = Path(path)
-    if str(path) == "":
-        raise OutputLocationError(f"{flag}: an empty path is not a folder")
-    if p.exists() and not p.is_dir():
-        raise OutputLocationError(f"{flag} {path}: exists and is not a folder")
     _check_writable_folder(p, flag, path)
     return p
 
@@ -262,7 +264,12 @@ def check_output_file(path, flag: str = "--out", suffixes: Optional[tuple[str, .
         ``path`` is a folder, has a suffix not in ``suffixes``, or its folder cannot be written.
     """
     p = Path(path)
-    if str(path) == "" or p.is_dir() or str(path).endswith(("/", "\\")):
+    if str(path).strip() == "":
+        raise OutputLocationError(f"{flag}: an empty path is not a file")
+    if os.path.islink(p):  # a dangling one too: writing would create or change a file elsewhere
+        raise OutputLocationError(f"{flag} {path}: is a symbolic link (to {os.readlink(p)}); hsv never writes through "
+                                  f"a link: remove it or choose another name")
+    if p.is_dir() or str(path).endswith(("/", "\\")):
         raise OutputLocationError(f"{flag} {path!s}: is a folder, not a file")
     if suffixes is not None and p.suffix not in suffixes:
         choices = ", ".join(suffixes[:-1]) + " or " + suffixes[-1] if len(suffixes) > 1 else suffixes[0]

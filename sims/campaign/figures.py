@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hsv_casadi.core.figures import save_figure
+
 from .spec import ENVELOPE_WINDOW_S
 from .storage import Campaign
 
@@ -105,12 +107,9 @@ def plot_campaign(loaded: Campaign, out_dir) -> dict:
     out_dir : path
         Output folder (created).
     """
-    plt = _plt()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
     for name, fig in campaign_figures(loaded).items():
-        paths[f"{name}_png"] = out / f"{name}.png"
-        fig.savefig(paths[f"{name}_png"], dpi=110)
-        plt.close(fig)
+        paths[f"{name}_png"] = save_figure(fig, out / f"{name}.png", dpi=110)  # atomic, never through a link
     return paths

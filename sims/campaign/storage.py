@@ -19,6 +19,8 @@ from typing import Optional
 
 import numpy as np
 
+from hsv_casadi.core.output_folder import OutputTargetError, check_output_target, new_file
+
 from .aggregate import aggregate, run_scalars, validate_record
 from .spec import ENVELOPE_NAMES, ENVELOPE_WINDOW_S, CampaignError, CampaignSpec, check_thresholds
 
@@ -41,7 +43,10 @@ def _decode(d: dict) -> np.ndarray:
 
 
 def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename.
+    """Write ``data`` to ``path`` through a new temporary file in the same folder and a rename.
+
+    The temporary file is created with ``O_EXCL | O_NOFOLLOW`` and a link at ``path`` is refused
+    (:func:`hsv_casadi.core.output_folder.new_file`): nothing is ever written through a link.
 
     Parameters
     ----------
@@ -50,13 +55,10 @@ def atomic_write(path: Path, data: bytes) -> None:
     data : bytes
         Content.
     """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
+    with new_file(path, flag="campaign file") as f:
         f.write(data)
         f.flush()
         os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def check_writable(out_dir, subfolder: str = "runs") -> Path:
@@ -71,11 +73,22 @@ def check_writable(out_dir, subfolder: str = "runs") -> Path:
     subfolder : str
         Folder inside ``out_dir`` that must be writable too (``"runs"``; ``""`` for none).
     """
+    try:
+        check_output_target(out_dir)
+    except OutputTargetError as err:
+        reason = str(err).split(": ", 1)[-1]
+        raise CampaignError(f"output folder {str(out_dir) or repr('')} is not writable: {reason}") from None
     out = Path(out_dir)
-    probe = out / subfolder / f".write-test.{os.getpid()}"
+    for p in (out, out / subfolder) if subfolder else (out,):
+        links = sorted(e.name for e in os.scandir(p) if e.is_symlink()) if p.is_dir() and not p.is_symlink() else []
+        if p.is_symlink() or links:
+            where = p if p.is_symlink() else p / links[0]
+            raise CampaignError(f"--out {out}: {where} is a symbolic link; a campaign folder never writes through a "
+                                "link: remove it or choose another folder")
+    probe = out / subfolder / f".write-test.{os.getpid()}.{os.urandom(4).hex()}"
     try:
         probe.parent.mkdir(parents=True, exist_ok=True)
-        probe.write_bytes(b"")
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600))
         probe.unlink()
     except OSError as err:
         raise CampaignError(f"output folder {out} is not writable: {err.strerror or err}") from None
