@@ -37,6 +37,13 @@ def add_export_folder_flags(p: argparse.ArgumentParser) -> None:
                         "an earlier export; files hsv did not write are never overwritten")
 
 
+def add_force_flag(p: argparse.ArgumentParser) -> None:
+    """``--force`` of a command writing an output folder (rules: :mod:`hsv_casadi.core.output_folder`)."""
+    p.add_argument("--force", action="store_true",
+                   help="also write into a non-empty folder that is not an hsv output, and replace edited files of "
+                        "an earlier output; files hsv did not write are never overwritten")
+
+
 def add_run_flags(p: argparse.ArgumentParser, from_study: bool = True) -> None:
     """Flags of every command that flies the closed loop: the controller, the start and the uncertainty's time scale."""
     add_choice(p, "--controller", controller_names(), from_study)

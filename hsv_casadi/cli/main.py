@@ -16,12 +16,13 @@ from hsv_casadi.core.options import (ADAPTATION_INPUTS, ALLOCATORS, BACKENDS, DE
                                      VELOCITY_REFERENCES)
 from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
 from hsv_casadi.core.registry import controller_entry, controller_names, exportable_controller_names
-from hsv_casadi.core.validation import SUBSTEPS_RANGE, check_flight_condition, check_output_dir, check_output_file
+from hsv_casadi.core.output_folder import open_output
+from hsv_casadi.core.validation import SUBSTEPS_RANGE, check_flight_condition, check_output_file
 
 from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
 from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, check_duration_flag, check_grid_size,
                      check_run_size, check_seed)
-from .flags import add_choice, add_export_folder_flags, add_run_flags, add_vehicle_flags, parse_timescale
+from .flags import add_choice, add_export_folder_flags, add_force_flag, add_run_flags, add_vehicle_flags, parse_timescale
 from .montecarlo import add_montecarlo_parser
 from .study_args import DEFAULT_STUDY, add_study_flags, study_from_args, vehicle_from_args
 
@@ -112,6 +113,19 @@ def cmd_linearize(args) -> int:
     return 0
 
 
+#: The files of each command's output folder, checked against the folder before any work.
+SIMULATE_FILES = ("metrics.json", "histories.npz", "uncertainty.csv", "study.toml")
+SIMULATE_FIGURES = ("references", "tracking_errors", "controls", "states", "uncertainty")
+TRIM_MAP_FILES = ["trim_map.npz", "trim_map.json", "trim_map.png"]
+COMPARE_FILES = ["comparison.json", "open_loop.json", "open_loop.png", "closed_loop.png"]
+
+
+def _manifest(command: str, **extra) -> dict:
+    """What an output folder's manifest records besides its files (not the version: importlib.metadata costs
+    ~30 ms of start-up; metrics.json and study.toml say what was run)."""
+    return {"tool": "hsv-casadi", "command": command, **extra}
+
+
 def cmd_trim_map(args) -> int:
     from trim.trim_map import plot_trim_map, trim_map
     from hsv_casadi.core.progress import text_progress
@@ -119,13 +133,15 @@ def cmd_trim_map(args) -> int:
     check_grid_size(args.nV, args.nh, args.allow_large)
     for lo, hi in ((args.V_min, args.h_min), (args.V_max, args.h_max)):
         check_flight_condition(lo, hi, math.radians(args.gamma_deg))
-    check_output_dir(args.out)
-    V = np.linspace(args.V_min, args.V_max, args.nV)
-    h = np.linspace(args.h_min, args.h_max, args.nh)
-    tmap = trim_map(V, h, math.radians(args.gamma_deg), args.kappa, params=params, aero=aero,
-                    progress=None if args.quiet else text_progress("trim map"))
-    paths = tmap.save(args.out)
-    paths["png"] = plot_trim_map(tmap, args.out)
+    with open_output(args.out, TRIM_MAP_FILES, args.force, "trim-map") as stage:
+        V = np.linspace(args.V_min, args.V_max, args.nV)
+        h = np.linspace(args.h_min, args.h_max, args.nh)
+        tmap = trim_map(V, h, math.radians(args.gamma_deg), args.kappa, params=params, aero=aero,
+                        progress=None if args.quiet else text_progress("trim map"))
+        paths = tmap.save(stage.path)
+        paths["png"] = plot_trim_map(tmap, stage.path)
+        stage.commit(_manifest("trim-map"))
+    paths = {k: stage.final(v) for k, v in paths.items()}
     summary = {**tmap.summary(), "files": {k: str(v) for k, v in paths.items()}}
     if args.json:
         print(json.dumps(summary))
@@ -149,21 +165,25 @@ def cmd_simulate(args) -> int:
     scenario, options = study.scenario, study.options
     settings = options.controller
     check_run_size(scenario.duration, settings.dt, options.substeps, args.allow_long)
-    out = check_output_dir(args.out if args.out is not None else f"results/{scenario.name}")
-    from trim import memoized_trim
-    for schedule in scenario.runs:  # a vehicle that cannot trim is refused here, in one line, before any work
-        memoized_trim(scenario.reference.V0, scenario.altitude, scenario.reference.gamma0, schedule.initial,
-                      params=options.params, aero=options.aero)
-    which = ("nominal" if options.nominal else f"corner {options.uncertainty_corner}"
-             if options.uncertainty_corner is not None else f"seed {options.seed}")
-    print(f"hsv simulate: {scenario.name} ({scenario.description}), {which}, dt = {settings.dt:g} s, controller "
-          f"{options.controller_kind}, allocator {settings.allocator}, backend: {options.backend} "
-          f"({DESCRIPTIONS[options.backend]})", file=sys.stderr)
-    result = simulate_scenario(scenario, options, progress=not args.quiet)
-    paths = save_results(result, out, study_text=study.to_toml())
-    if not args.no_plots:
-        from sims.plots import plot_scenario
-        paths.update(plot_scenario(result, out))
+    names = list(SIMULATE_FILES) + ([] if args.no_plots else [f"{n}.png" for n in SIMULATE_FIGURES])
+    with open_output(args.out if args.out is not None else f"results/{scenario.name}", names, args.force,
+                     "simulate") as stage:
+        from trim import memoized_trim
+        for schedule in scenario.runs:  # a vehicle that cannot trim is refused here, in one line, before any work
+            memoized_trim(scenario.reference.V0, scenario.altitude, scenario.reference.gamma0, schedule.initial,
+                          params=options.params, aero=options.aero)
+        which = ("nominal" if options.nominal else f"corner {options.uncertainty_corner}"
+                 if options.uncertainty_corner is not None else f"seed {options.seed}")
+        print(f"hsv simulate: {scenario.name} ({scenario.description}), {which}, dt = {settings.dt:g} s, controller "
+              f"{options.controller_kind}, allocator {settings.allocator}, backend: {options.backend} "
+              f"({DESCRIPTIONS[options.backend]})", file=sys.stderr)
+        result = simulate_scenario(scenario, options, progress=not args.quiet)
+        paths = save_results(result, stage.path, study_text=study.to_toml())
+        if not args.no_plots:
+            from sims.plots import plot_scenario
+            paths.update(plot_scenario(result, stage.path))
+        stage.commit(_manifest("simulate", scenario=scenario.name))
+    paths = {k: stage.final(v) for k, v in paths.items()}
     diverged = sum(m["status"] != "ok" for m in result.metrics)
     if diverged:
         print(f"hsv simulate: {diverged} of {len(result.metrics)} runs diverged (exit code 1)", file=sys.stderr)
@@ -281,10 +301,12 @@ def cmd_compare_allocation(args) -> int:
     study = study_from_args(_argparse.Namespace(study=args.study, controller=args.controller))
     duration = study.scenario.duration if args.duration is None else args.duration
     check_run_size(duration, study.options.controller.dt, study.options.substeps, args.allow_long)
-    check_output_dir(args.out)
-    res = run_comparison(args.out, args.elevator_limit_deg, args.seed, duration, progress=not args.quiet,
-                         controller=study.options.controller_kind, base_scenario=study.scenario,
-                         base_options=study.options)
+    with open_output(args.out, COMPARE_FILES, args.force, "compare-allocation") as stage:
+        res = run_comparison(stage.path, args.elevator_limit_deg, args.seed, duration, progress=not args.quiet,
+                             controller=study.options.controller_kind, base_scenario=study.scenario,
+                             base_options=study.options)
+        stage.commit(_manifest("compare-allocation"))
+    res["paths"] = {k: stage.final(v) for k, v in res["paths"].items()}
     doc = res["document"]
     if args.json:
         print(json.dumps(doc))
@@ -400,6 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--h-max", type=float, default=60000.0, help="m (default 60000)")
     p.add_argument("--nh", type=int, default=21, help="grid points in h (default 21)")
     p.add_argument("--allow-large", action="store_true", help="allow more than 40,000 grid points")
+    add_force_flag(p)
     p.add_argument("--gamma-deg", type=float, default=0.0, help="flight-path angle, deg (default 0)")
     p.add_argument("--kappa", type=float, default=0.0, help="nozzle share, [0, 1] (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -430,6 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_choice(p, "--adaptation-input", ADAPTATION_INPUTS, from_study=True)
     add_choice(p, "--backend", BACKENDS, from_study=True)
     p.add_argument("--out", metavar="DIR", help="output folder (default results/NAME, NAME the study's scenario name)")
+    add_force_flag(p)
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
@@ -472,6 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare-allocation", help="closed-form kappa split vs constrained QP, open and closed loop")
     p.add_argument("--out", default="results/compare-allocation", metavar="DIR", help="output folder")
+    add_force_flag(p)
     p.add_argument("--elevator-limit-deg", type=float, default=0.5,
                    help="thermally reduced elevator limit, deg (default 0.5)")
     p.add_argument("--seed", type=int, default=1, help="uncertainty seed of both closed-loop runs (default 1)")

@@ -118,9 +118,9 @@ def cmd_montecarlo(args) -> int:
 
     if args.load:
         campaign = mc.load_campaign(args.load)
-        out = Path(args.out) if args.out else campaign.path.parent
-        if not args.no_plots:
-            mc.check_writable(out, subfolder="")
+        out = Path(args.out) if args.out is not None else campaign.path.parent
+        if not args.no_plots or args.out is not None:
+            mc.check_writable(args.out if args.out is not None else out, subfolder="")
         files = {"campaign": campaign.path}
     else:
         th = _thresholds(args)
@@ -130,7 +130,7 @@ def cmd_montecarlo(args) -> int:
         mc.check_executor(args.executor, args.workers, args.scheduler)
         if args.batch is not None and args.batch < 1:
             raise mc.CampaignError(f"--batch must be an integer >= 1, got {args.batch}")
-        out = mc.check_writable(args.out or f"results/montecarlo-{spec.scenario}")
+        out = mc.check_writable(args.out if args.out is not None else f"results/montecarlo-{spec.scenario}")
         if not args.quiet:
             where = ("local pool" if args.executor == "local" else
                      f"dask {args.scheduler}" if args.scheduler else "local dask cluster")
