@@ -364,3 +364,30 @@ def test_the_api_still_writes_into_a_plain_folder_the_same_bytes(tmp_path, capsy
     assert (tmp_path / "api" / "uncertainty.csv").read_bytes() == (tmp_path / "cli" / "uncertainty.csv").read_bytes()
     a, b = np.load(tmp_path / "api" / "histories.npz"), np.load(tmp_path / "cli" / "histories.npz")
     assert a.files == b.files and all(np.array_equal(a[k], b[k]) for k in a.files)
+
+
+def test_without_an_exchange_the_old_folder_is_set_aside_and_a_killed_swap_is_undone(tmp_path, monkeypatch):
+    """Where renameat2 has no exchange: old folder renamed aside, new moved in; an aside folder left by a killed
+    run while the target was missing is moved back (the old output, whole) by the next write."""
+    import hsv_casadi.core.output_folder as of
+    monkeypatch.setattr(of, "_exchange", lambda a, b: False)
+    out = tmp_path / "out"
+    for text in ("old", "new"):
+        stage = of.open_output(out, command="test")
+        (stage.path / "a.txt").write_text(text)
+        stage.commit()
+    assert (out / "a.txt").read_text() == "new" and not stages(tmp_path)
+    aside = tmp_path / of.stage_name(out, pid=_dead_pid(), tag=of.ASIDE_TAG)
+    os.rename(out, aside)  # killed between the two renames
+    assert of.clean_stale_stages(out.resolve()) == [] and (out / "a.txt").read_text() == "new"
+    assert not stages(tmp_path)
+
+
+def test_the_working_folder_is_never_moved_away(previous_run, capsys, monkeypatch):
+    """``--out .`` inside an earlier output: the files are moved in one by one, the folder stays the same."""
+    monkeypatch.chdir(previous_run)
+    inode = previous_run.stat().st_ino
+    assert main([*SIMULATE, "--no-plots", "--out", "."]) == 0
+    assert Path.cwd().stat().st_ino == inode == previous_run.stat().st_ino
+    assert (previous_run / "notes.txt").read_text() == "kept\n" and not (previous_run / "controls.png").exists()
+    assert not stages(previous_run.parent)
