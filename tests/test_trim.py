@@ -155,3 +155,17 @@ def test_trim_map_marks_reasons_and_matches_pointwise_trim():
     assert m.values["alpha"][i, j] == pytest.approx(trim(V[j], h[i], 0.0, 0.3).alpha, rel=1e-9)
     assert np.isnan(m.values["alpha"][m.status != 0]).all()
     assert all("throttle" in msg for msg in m.messages.values())
+
+
+def test_constants_that_fold_the_equations_to_zero_are_an_input_error(capsys):
+    """A sea-level density of 5e-324 kg/m^3 is inside its range, but CasADi folds 0.5 rho to zero: the
+    trim equations no longer depend on the unknowns (found by the CLI fuzz: an internal error before)."""
+    from hsv_casadi.cli import main
+    from hsv_casadi.core.errors import InputRangeError
+    from hsv_casadi.core.params import VehicleParams
+    from trim import trim as trim_at
+    with pytest.raises(InputRangeError, match="do not depend on every unknown"):
+        trim_at(4590.28, 33528.0, params=VehicleParams(sea_level_density=5e-324))
+    assert main(["linearize", "--set", "sea_level_density=5e-324"]) == 2
+    err = capsys.readouterr().err
+    assert "do not depend on every unknown" in err and len(err.splitlines()) == 1

@@ -119,6 +119,12 @@ def _trim_functions(model: VehicleModel, mode: str):
                           ca.fabs(xdot[4]) / scales[2], ca.fabs(fourth) / fourth_scale)
     residual_fn = ca.Function(f"trim_residual_{mode}", [z, par], [g], ["z", "par"], ["g"])
     relative_fn = ca.Function(f"trim_relative_{mode}", [z, par], [relative])
+    if ca.sprank(ca.jacobian(g, z)) < z.numel():
+        # CasADi folds constants: one so small that a product of them underflows to zero (a sea-level density
+        # of 5e-324 kg/m^3) leaves equations that no longer depend on the unknowns: an input, not a vehicle.
+        raise InputRangeError("the trim equations do not depend on every unknown at these constants (a constant so "
+                              "small that a product of constants underflows to zero?); check the vehicle and aero "
+                              "values against their valid ranges (docs/FIDELITY.md)")
     solver = ca.rootfinder(f"trim_{mode}", "newton", residual_fn,
                            {"abstol": 1e-14, "abstolStep": 1e-15, "max_iter": 60, "error_on_fail": False})
     return solver, relative_fn
