@@ -41,3 +41,12 @@ class TrimInfeasibleError(HsvError, RuntimeError):
             raise ValueError(f"unknown trim failure reason {reason!r}")
         super().__init__(message)
         self.reason = reason
+
+
+class UntrustedCacheError(HsvError):
+    """The cache folder, an entry folder or an entry is not the user's own (another owner, writable by
+    group or others, a link of another user): nothing is loaded from it; one line, exit 2.
+
+    An environment error like :class:`OutputLocationError`, but not an ``OSError``: code that treats an
+    unwritable cache as a miss (``except OSError``) must not swallow it.
+    """
