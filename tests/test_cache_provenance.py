@@ -204,7 +204,8 @@ def test_entries_swapped_between_keys_are_rebuilt_and_give_the_clean_results(war
     elif what == "controllers":  # one controller's pickle copied over the other's
         a, b = sorted((cache / "objects").glob("controller-l1-*.pickle"))
         _swap(a, b)
-    else:  # two SciPy results of the same size swapped
+    else:  # two SciPy results of the same size swapped, read as the controllers are built again
+        shutil.rmtree(cache / "objects")
         by_size = {}
         for p in sorted((cache / "linalg").iterdir()):
             by_size.setdefault(p.stat().st_size, []).append(p)

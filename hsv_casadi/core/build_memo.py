@@ -15,10 +15,14 @@ so a hit returns what a fresh build in this process would return, bit for bit, a
 go stale: any other input is another key.  Where that identity is unknown (the linalg memo is off)
 or there is no cache folder, the memo is off and every call builds.
 
-Entries live in ``<cache_dir>/objects/``: a header line with the payload's SHA-256, then the
-pickle.  A damaged entry fails its checksum (or does not unpickle) and is rebuilt; writes go aside
-and are renamed into place.  The folder is the user's own cache, trusted like the compiled
-libraries next to it.
+Entries live in ``<cache_dir>/objects/``: a header line with the format, the payload's SHA-256 and
+the full key the entry answers (JSON: the kind, every part, the fingerprint, the versions and the
+library identity: what the file name hashes), then the pickle.  The folder and the file are checked
+first (:mod:`hsv_casadi.core.cache_folder`: the user's own, writable by nobody else), then the key
+is compared with the request's, then the checksum, and only then is the payload unpickled; an entry
+that answers another key (moved or copied from another file) or is damaged is rebuilt with a
+one-line note on stderr (an older version's entry silently), and rewritten; writes go aside and are
+renamed into place.
 
 Two holes a plain ``repr`` key or a lazily read fingerprint would leave, closed here:
 
@@ -35,6 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
 import os
 import pickle
 import sys
@@ -45,9 +50,9 @@ import casadi as ca
 import numpy as np
 
 from .codegen import package_fingerprint, source_fingerprint
-from . import linalg_memo
+from . import cache_folder, linalg_memo
 
-_FORMAT = b"hsv-build-memo 1"
+_FORMAT = b"hsv-build-memo 2"
 T = TypeVar("T")
 
 
@@ -65,15 +70,16 @@ def memoized_build(kind: str, parts: Sequence[str], roots: Sequence[Path], build
     build : callable() -> object
         Builds the object (called on a miss; its result must pickle to be stored).
     """
-    path = entry_path(kind, parts, roots)
-    if path is None:
+    entry = _entry(kind, parts, roots)
+    if entry is None:
         return build()
-    hit = _read(path)
-    if hit is not None:
+    path, key = entry
+    hit = _read(path, key)
+    if hit is not _MISS:
         return hit
     value = build()
     if source_fingerprint(roots) == package_fingerprint(roots):  # else this process may run other code than its files
-        _write(path, value)
+        _write(path, value, key)
     return value
 
 
@@ -125,40 +131,58 @@ def _exact(v, packages: set) -> Optional[str]:
 
 def entry_path(kind: str, parts: Sequence[str], roots: Sequence[Path]) -> Optional[Path]:
     """The file holding the object for these inputs, or None when the memo is off."""
+    entry = _entry(kind, parts, roots)
+    return None if entry is None else entry[0]
+
+
+def _entry(kind: str, parts: Sequence[str], roots: Sequence[Path]) -> Optional[tuple]:
+    """(file, full key as one line of JSON) of the object for these inputs, or None when the memo is off."""
     folder = linalg_memo.memo_folder("objects")  # None: no library identity or no cache folder
     if folder is None:
         return None
+    key = [kind, *parts, package_fingerprint(roots), ca.__version__, linalg_memo.library_identity(),
+           sys.implementation.cache_tag or "", str(pickle.HIGHEST_PROTOCOL)]
     h = hashlib.sha256()
-    for part in (kind, *parts, package_fingerprint(roots), ca.__version__, linalg_memo.library_identity(),
-                 sys.implementation.cache_tag or "", str(pickle.HIGHEST_PROTOCOL)):
+    for part in key:
         h.update(part.encode())
         h.update(b"\0")
-    return folder / f"{kind}-{h.hexdigest()[:32]}.pickle"
+    return folder / f"{kind}-{h.hexdigest()[:32]}.pickle", json.dumps(key).encode()
 
 
-def _read(path: Path):
-    try:
-        data = path.read_bytes()
-    except OSError:
-        return None
+_MISS = object()
+
+
+def _read(path: Path, key: bytes):
+    """The object stored in ``path`` for ``key``, or ``_MISS``: the key is compared before anything is unpickled."""
+    data = cache_folder.read_entry(path)  # no link; the user's own file in the user's own folder
+    if data is None:
+        return _MISS
     head, _, payload = data.partition(b"\n")
-    if head != _FORMAT + b" " + hashlib.sha256(payload).hexdigest().encode():
-        return None  # damaged, truncated or another format: rebuild
+    if not head.startswith(_FORMAT + b" "):
+        return _MISS  # another format (an older version's entry): rebuilt and rewritten
+    digest, _, stored = head[len(_FORMAT) + 1:].partition(b" ")
+    if stored != key:
+        print(f"hsv: cached object {path} answers another key; rebuilding it", file=sys.stderr)
+        return _MISS
+    if digest != hashlib.sha256(payload).hexdigest().encode():
+        print(f"hsv: cached object {path} does not match its checksum (truncated or corrupted); rebuilding it",
+              file=sys.stderr)
+        return _MISS
     try:
         return pickle.loads(payload)
     except Exception:  # noqa: BLE001 - any failure to unpickle is a miss, and the entry is rewritten
-        return None
+        return _MISS
 
 
-def _write(path: Path, value) -> None:
+def _write(path: Path, value, key: bytes) -> None:
     try:
         payload = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
     except Exception:  # noqa: BLE001 - an object that does not pickle is simply not memoized
         return
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_bytes(_FORMAT + b" " + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+        cache_folder.entry_folder(path.parent.parent, path.parent.name, create=True)
+        tmp.write_bytes(_FORMAT + b" " + hashlib.sha256(payload).hexdigest().encode() + b" " + key + b"\n" + payload)
         os.replace(tmp, path)
     except OSError:  # an unwritable or full cache only costs the next process the build
         try:

@@ -10,15 +10,19 @@ architecture and OS, and the CasADi version.  A changed
 Function therefore gets a new file name: loading a rebuilt ``.so`` from the *same* path in
 one process would silently return the old code (casadi issue 1361).  Compilation happens only
 when that folder has no ``.so`` yet, and says what it compiles on stderr.  Each library has a
-checksum file written at compile time; a cached library whose bytes no longer match it
-(truncated or corrupted: loading such a file can crash the process with SIGBUS) or that fails to
-load is rebuilt once, automatically, with a one-line note on stderr.  Code
+checksum file (``<key>.so.sha256``) and a provenance record (``<key>.so.key``: the library's SHA-256
+and the full text of the key it answers, the C source among it) written at compile time; a cached
+library whose bytes no longer match them (truncated or corrupted: loading such a file can crash
+the process with SIGBUS), whose record names another key (a library moved or copied from another
+folder, a foreign file) or that fails to load is rebuilt once, automatically, with a one-line note
+on stderr; nothing is loaded before these checks.  Code
 generation is not thread-safe (casadi issues 2463, 3518): use processes, not threads, for
 parallel work.
 
 The cache folder is ``$HSV_CACHE_DIR``, else ``$XDG_CACHE_HOME/hsv-casadi``, else
 ``~/.cache/hsv-casadi``: per user, never the working folder, so every command runs from a
-read-only folder and one configuration compiles once per machine.
+read-only folder and one configuration compiles once per machine.  It is opened by
+:mod:`hsv_casadi.core.cache_folder` (created 0700; refused unless it is the user's own).
 
 :func:`generate_c` is the one CasADi code-generator routine: the compiled backend here and
 ``hsv export-c`` (:mod:`hsv_casadi.export`) both call it.
@@ -26,6 +30,7 @@ read-only folder and one configuration compiles once per machine.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import platform
 import shutil
@@ -39,10 +44,9 @@ from typing import Any, Callable, Optional, Sequence
 
 import casadi as ca
 
+from . import cache_folder
+from .cache_folder import CACHE_ENV
 from .errors import HsvError
-
-#: Environment variable that overrides the cache folder.
-CACHE_ENV = "HSV_CACHE_DIR"
 
 
 class CompilationError(HsvError, RuntimeError):
@@ -176,34 +180,59 @@ def _compiled(fn: ca.Function, options: CodegenOptions) -> tuple[ca.Function, st
 _LOAD_ERRORS = (RuntimeError, OSError)
 
 
+def _cache_root(options: CodegenOptions) -> Path:
+    """The opened cache folder (:func:`hsv_casadi.core.cache_folder.open_root`); CompilationError if it cannot be made."""
+    where = options.cache_dir or default_cache_dir()
+    try:
+        return cache_folder.open_root(where)
+    except OSError as err:
+        raise CompilationError(f"cannot create the code cache folder {where}: {err.strerror or err}; "
+                               f"set {CACHE_ENV} to a writable folder") from None
+
+
+def _content_key_text(name: str, source: str, options: CodegenOptions) -> str:
+    """The full key a content-keyed library answers (what :func:`source_hash` hashes, and the name), as one line."""
+    return json.dumps([name, source, options.compiler, _compiler_identity(options.compiler), " ".join(options.flags),
+                       platform.machine(), platform.system(), ca.__version__])
+
+
 def _compiled_source(name: str, source: str, load: Callable[[Path], Any], options: CodegenOptions) -> tuple[Any, str]:
     """(``load(library)``, cache key ``<name>-<content hash>``) of the C ``source``, compiled once per content hash."""
     digest = source_hash(source, options)
     key = f"{name}-{digest}"
     if key in _LOADED:
         return _LOADED[key], key
-    folder = Path(options.cache_dir or default_cache_dir()) / key
+    root = _cache_root(options)
+    folder = root / key
     lib = folder / f"{key}.so"
+    key_text = _content_key_text(name, source, options)
     built = False
-    if not lib.exists():
-        _build(name, source, digest, folder, lib, options)
+    present = cache_folder.entry_folder(root, key) is not None and os.path.lexists(lib)
+    if not present:
+        _build(name, source, digest, root, key, key_text, options)
         built = True
     else:
-        # dlopen of a truncated file can die with SIGBUS instead of failing, so check before loading.
+        # dlopen of a truncated file can die with SIGBUS instead of failing, and a library runs its
+        # constructors when loaded: check its bytes and the key it answers before loading it.
         problem = _library_problem(lib)
         if problem:
             print(f"hsv: cached library {lib} {problem}; rebuilding it", file=sys.stderr)
-            _build(name, source, digest, folder, lib, options, announce=False)
+        else:
+            problem = _provenance_problem(lib, key_text)
+            if problem:
+                print(f"hsv: cached library {lib} failed to load ({problem}); rebuilding it", file=sys.stderr)
+        if problem:
+            _build(name, source, digest, root, key, key_text, options, announce=False)
             built = True
     try:
         loaded = load(lib)
     except _LOAD_ERRORS as err:
         if built:  # a library compiled just now that does not load: rebuilding would not help
             raise CompilationError(f"library {lib} does not load: {_last_line(err)}") from None
-        # Intact bytes that still fail to load (e.g. a foreign file under our name): rebuild once.
+        # Intact bytes of our key that still fail to load (a changed system library): rebuild once.
         # Safe at the same path: the failed load left no handle to reuse (casadi#1361).
         print(f"hsv: cached library {lib} failed to load ({_last_line(err)}); rebuilding it", file=sys.stderr)
-        _build(name, source, digest, folder, lib, options, announce=False)
+        _build(name, source, digest, root, key, key_text, options, announce=False)
         try:
             loaded = load(lib)
         except _LOAD_ERRORS as err2:
@@ -258,6 +287,12 @@ def _tree_digest(root: str) -> str:
 _cached_tree_digest = lru_cache(maxsize=None)(_tree_digest)
 
 
+def _input_key_parts(name: str, parts: Sequence[str], options: CodegenOptions) -> list:
+    """Everything :func:`input_key` hashes, as text: the full key an index entry answers."""
+    return [str(part) for part in (name, *parts, options.compiler, _compiler_identity(options.compiler),
+                                   " ".join(options.flags), platform.machine(), platform.system(), ca.__version__)]
+
+
 def input_key(name: str, parts: Sequence[str], options: CodegenOptions) -> str:
     """Cheap cache key: a hash of what determines the generated code, computed without building it.
 
@@ -274,9 +309,8 @@ def input_key(name: str, parts: Sequence[str], options: CodegenOptions) -> str:
         Compiler and flags.
     """
     h = hashlib.sha256()
-    for part in (name, *parts, options.compiler, _compiler_identity(options.compiler), " ".join(options.flags),
-                 platform.machine(), platform.system(), ca.__version__):
-        h.update(str(part).encode())
+    for part in _input_key_parts(name, parts, options):
+        h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()[:24]
 
@@ -286,9 +320,12 @@ def compiled_by_key(name: str, parts: Sequence[str], build: Callable[[], ca.Func
     """The compiled Function ``build()`` would give, loaded without calling ``build`` when its inputs are known.
 
     ``<cache_dir>/keys/<name>-<input key>`` (see :func:`input_key`) names the content-keyed
-    library :func:`compiled` made from the same inputs; a warm run loads it directly, skipping
-    the symbolic graph and the code generation.  A changed input gives another key, so it
-    builds, generates and compiles (or finds the content-keyed library) as :func:`compiled` does.
+    library :func:`compiled` made from the same inputs, with the library's SHA-256 and the full
+    text of the inputs it answers; a warm run whose inputs equal that text loads the library
+    directly (if its bytes are those recorded), skipping the symbolic graph and the code
+    generation.  A changed input gives another key, so it builds, generates and compiles (or finds
+    the content-keyed library) as :func:`compiled` does; an index entry that records other inputs
+    (moved or copied from another file) is rewritten, with a note.
 
     Parameters
     ----------
@@ -326,31 +363,60 @@ def library_by_key(name: str, parts: Sequence[str], build_source: Callable[[], s
     options : CodegenOptions
         Compiler, flags and cache folder.
     """
-    cache = Path(options.cache_dir or default_cache_dir())
-    index = cache / "keys" / f"{name}-{input_key(name, parts, options)}"
-    try:
-        key = index.read_text().strip()
-    except OSError:
-        key = None
-    if key and key.startswith(f"{name}-") and "/" not in key:
-        if key in _LOADED:
-            return _LOADED[key]
-        lib = cache / key / f"{key}.so"
-        if lib.exists() and _library_problem(lib) is None:
-            try:
-                _LOADED[key] = load(lib)
+    root = _cache_root(options)
+    wanted = _input_key_parts(name, parts, options)
+    index_name = f"{name}-{input_key(name, parts, options)}"
+    keys = cache_folder.entry_folder(root, "keys")
+    record = cache_folder.read_entry(keys / index_name) if keys is not None else None
+    if record is not None:
+        entry = _parse_index(record)
+        if entry is None or entry[0] != wanted or not entry[1].startswith(f"{name}-") or "/" in entry[1]:
+            print(f"hsv: cache index {keys / index_name} is damaged or records another key; rebuilding it",
+                  file=sys.stderr)
+        else:
+            _, key, stamp = entry
+            if key in _LOADED:
                 return _LOADED[key]
-            except _LOAD_ERRORS:
-                pass  # fall through: rebuild through the content-keyed path
+            lib = root / key / f"{key}.so"
+            data = cache_folder.read_entry(lib) if cache_folder.entry_folder(root, key) is not None else None
+            if data is not None and _stamp(data) == stamp:  # the very bytes compiled for this key
+                try:
+                    _LOADED[key] = load(lib)
+                    return _LOADED[key]
+                except _LOAD_ERRORS:
+                    pass  # fall through: rebuild through the content-keyed path
     loaded, key = _compiled_source(name, build_source(), load, options)
     try:
-        index.parent.mkdir(parents=True, exist_ok=True)
-        tmp = index.with_name(f".{index.name}.{os.getpid()}.tmp")
-        tmp.write_text(key + "\n")
-        os.replace(tmp, index)
+        data = cache_folder.read_entry(root / key / f"{key}.so")
+        keys = cache_folder.entry_folder(root, "keys", create=True)
+        if data is not None and keys is not None:
+            index = keys / index_name
+            tmp = index.with_name(f".{index.name}.{os.getpid()}.tmp")
+            tmp.write_text(f"{_INDEX_FORMAT} {key} {_stamp(data).strip()} {json.dumps(wanted)}\n")
+            os.replace(tmp, index)
     except OSError:
         pass  # an unwritable index only costs the next run the code generation
     return loaded
+
+
+#: First words of an index entry ``keys/<name>-<input key>``: the format, then the content key, the
+#: library's SHA-256 and size, then the full input key (JSON) it answers.
+_INDEX_FORMAT = "hsv-library-index 1"
+
+
+def _parse_index(record: bytes) -> Optional[tuple]:
+    """(input key parts, content key, library stamp) of an index entry, or None if it is not one."""
+    try:
+        text = record.decode()
+        fmt1, fmt2, key, sha, size, parts = text.split(" ", 5)
+        if f"{fmt1} {fmt2}" != _INDEX_FORMAT or not text.endswith("\n"):
+            return None
+        wanted = json.loads(parts)
+    except (UnicodeDecodeError, ValueError):
+        return None
+    if not isinstance(wanted, list):
+        return None
+    return wanted, key, f"{sha} {size}\n"
 
 
 def _last_line(err: Exception) -> str:
@@ -366,17 +432,35 @@ def _stamp(data: bytes) -> str:
     return f"{hashlib.sha256(data).hexdigest()} {len(data)}\n"
 
 
+def _key_path(lib: Path) -> Path:
+    return lib.with_name(lib.name + ".key")
+
+
+#: First words of a library's provenance record ``<key>.so.key``: the format, the library's SHA-256 and
+#: size, then the full key it answers (JSON: name, C source, compiler, flags, machine, CasADi).
+_RECORD_FORMAT = "hsv-library 1"
+
+
 def _library_problem(lib: Path) -> Optional[str]:
     """Why the cached ``lib`` must not be loaded (its bytes differ from what was compiled), or None."""
-    try:
-        expected = _stamp_path(lib).read_text()
-    except OSError:
+    expected = cache_folder.read_entry(_stamp_path(lib))
+    if expected is None:
         return "has no checksum (written by an older version or an interrupted build)"
-    try:
-        actual = _stamp(lib.read_bytes())
-    except OSError as err:
-        return f"cannot be read ({err.strerror or err})"
-    return None if actual == expected else "does not match its checksum (truncated or corrupted)"
+    actual = cache_folder.read_entry(lib)
+    if actual is None:
+        return "cannot be read (not a regular file)"
+    return None if _stamp(actual).encode() == expected else "does not match its checksum (truncated or corrupted)"
+
+
+def _provenance_problem(lib: Path, key_text: str) -> Optional[str]:
+    """Why the cached ``lib`` does not answer the key ``key_text`` (its record says otherwise), or None."""
+    record = cache_folder.read_entry(_key_path(lib))
+    data = cache_folder.read_entry(lib)
+    if record is None:
+        return "no record of the key it answers"
+    if data is None or record != f"{_RECORD_FORMAT} {_stamp(data).strip()} {key_text}\n".encode():
+        return "not the library compiled for this key"
+    return None
 
 
 def run_compiler(command: Sequence[str], what: str, cwd: Optional[Path] = None) -> None:
@@ -398,26 +482,38 @@ def run_compiler(command: Sequence[str], what: str, cwd: Optional[Path] = None) 
         raise CompilationError(f"compiling {what} failed:\n{res.stderr.strip()[:2000]}")
 
 
-def _build(name: str, source: str, digest: str, folder: Path, lib: Path, options: CodegenOptions,
+def _build(name: str, source: str, digest: str, root: Path, key: str, key_text: str, options: CodegenOptions,
            announce: bool = True) -> None:
-    """Compile ``source`` into ``lib`` (aside, then renamed into place: safe for concurrent processes)."""
+    """Compile ``source`` into ``root/key/key.so`` (aside, then renamed into place: safe for concurrent processes)."""
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        folder = cache_folder.entry_folder(root, key, create=True)
     except OSError as err:
-        raise CompilationError(f"cannot create the code cache folder {folder}: {err.strerror or err}; "
+        raise CompilationError(f"cannot create the code cache folder {root / key}: {err.strerror or err}; "
                                f"set {CACHE_ENV} to a writable folder") from None
-    src = folder / f"{name}.{os.getpid()}.c"  # per process: another one may be compiling too
-    src.write_text(source)
+    lib = folder / f"{key}.so"
     if shutil.which(options.compiler) is None:  # before announcing a compilation that cannot run
         raise CompilationError(f"C compiler {options.compiler!r} not found; install gcc or set CC")
-    if options.verbose and announce:
-        print(f"hsv: compiling {name} ({len(source) // 1024} kB of C, hash {digest}) "
-              f"with {options.compiler} {' '.join(options.flags)}", file=sys.stderr)
-    tmp = folder / f".{lib.name}.{os.getpid()}.tmp"
-    run_compiler(options.command(src, tmp), str(src))
-    # Checksum first, then the library: a reader never sees a library without its (matching) checksum.
-    stamp_tmp = folder / f".{lib.name}.{os.getpid()}.sha256.tmp"
-    stamp_tmp.write_text(_stamp(tmp.read_bytes()))
-    os.replace(stamp_tmp, _stamp_path(lib))
-    os.replace(tmp, lib)
-    os.replace(src, folder / f"{name}.c")
+    # A private work folder per process (another one may be compiling too), the same file names in each:
+    # the library's bytes do not depend on the process that compiled it (the source name is in the ELF).
+    work = folder / f".build-{os.getpid()}"
+    shutil.rmtree(work, ignore_errors=True)
+    os.mkdir(work, 0o700)
+    try:
+        src = work / f"{name}.c"
+        src.write_text(source)
+        if options.verbose and announce:
+            print(f"hsv: compiling {name} ({len(source) // 1024} kB of C, hash {digest}) "
+                  f"with {options.compiler} {' '.join(options.flags)}", file=sys.stderr)
+        tmp = work / lib.name
+        run_compiler(options.command(Path(src.name), Path(tmp.name)), str(folder / src.name), cwd=work)
+        # Checksum and record first, then the library: a reader never sees a library without its sidecars.
+        stamp = _stamp(tmp.read_bytes())
+        for sidecar, text in ((_stamp_path(lib), stamp),
+                              (_key_path(lib), f"{_RECORD_FORMAT} {stamp.strip()} {key_text}\n")):
+            aside = work / sidecar.name
+            aside.write_text(text)
+            os.replace(aside, sidecar)
+        os.replace(tmp, lib)
+        os.replace(src, folder / f"{name}.c")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)

@@ -15,9 +15,13 @@ they installed, their vendored OpenBLAS among them), the CPU model and feature f
 system SciPy, whose BLAS can be swapped underneath), without ``/proc/cpuinfo`` or without a cache
 folder, the memo is off and every call is SciPy's.
 
-Entries live in ``<cache_dir>/linalg/`` (:func:`hsv_casadi.core.codegen.default_cache_dir`), one
-file each: a header with the result's dtype, order, shape and SHA-256, then its raw bytes.  A
-damaged entry fails its checksum and is recomputed; writes go aside and are renamed into place.
+Entries live in ``<cache_dir>/linalg/`` (:func:`hsv_casadi.core.codegen.default_cache_dir`, opened by
+:mod:`hsv_casadi.core.cache_folder`), one file each: a header line with the result's dtype, order,
+shape, SHA-256 and the length of its key, then the full key (the function's name, the library
+identity and the exact shape and bytes of every input: what the file name hashes), then the result's
+raw bytes.  An entry is used only if its key equals the request's, byte for byte; one that answers
+another key (moved or copied from another file) or is damaged is recomputed with a one-line note on
+stderr, and rewritten; writes go aside and are renamed into place.
 """
 from __future__ import annotations
 
@@ -32,10 +36,11 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from . import cache_folder
 from .codegen import default_cache_dir
 from .errors import HsvError
 
-_FORMAT = b"hsv-linalg-memo 1"
+_FORMAT = b"hsv-linalg-memo 2"
 _ENV_PREFIXES = ("OPENBLAS_", "GOTO", "OMP_", "MKL_", "NPY_", "SCIPY_")
 
 
@@ -56,32 +61,39 @@ def solve_continuous_lyapunov(a: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 
 def _memoized(name: str, inputs: tuple, compute: Callable[[], np.ndarray]) -> np.ndarray:
-    path = entry_path(name, inputs)
-    if path is None:
+    entry = _entry(name, inputs)
+    if entry is None:
         return compute()
-    hit = _read(path)
+    path, key = entry
+    hit = _read(path, key)
     if hit is not None:
         return hit
     result = compute()  # the caller's own arguments, exactly as an unmemoized call would pass them
     # A strided result would come back contiguous, and NumPy may then take another matmul path.
     if isinstance(result, np.ndarray) and result.dtype == np.float64 and (result.flags.c_contiguous
                                                                             or result.flags.f_contiguous):
-        _write(path, result)
+        _write(path, result, key)
     return result
 
 
 def entry_path(name: str, inputs: tuple) -> Optional[Path]:
     """The file holding ``name(*inputs)``, or None when the memo is off for this call."""
+    entry = _entry(name, inputs)
+    return None if entry is None else entry[0]
+
+
+def _entry(name: str, inputs: tuple) -> Optional[tuple]:
+    """(file, full key) of ``name(*inputs)``, or None when the memo is off for this call."""
     if not all(isinstance(x, np.ndarray) and x.dtype == np.float64 for x in inputs):
         return None  # only real double arrays are keyed (all the project passes)
     folder = memo_folder("linalg")
     if folder is None:
         return None
-    h = hashlib.sha256(f"{name}\0{library_identity()}\0".encode())
+    key = bytearray(f"{name}\0{library_identity()}\0".encode())
     for x in inputs:
-        h.update(f"{x.shape}\0".encode())
-        h.update(np.ascontiguousarray(x).tobytes())
-    return folder / f"{name}-{h.hexdigest()[:32]}"
+        key += f"{x.shape}\0".encode()
+        key += np.ascontiguousarray(x).tobytes()
+    return folder / f"{name}-{hashlib.sha256(key).hexdigest()[:32]}", bytes(key)
 
 
 def memo_folder(name: str) -> Optional[Path]:
@@ -89,7 +101,9 @@ def memo_folder(name: str) -> Optional[Path]:
 
     Off without a :func:`library_identity` (then no result can be keyed to what computed it) or
     without a cache folder (no HOME); every call then computes.  Shared by this memo and
-    :mod:`hsv_casadi.core.build_memo`.
+    :mod:`hsv_casadi.core.build_memo`.  The cache folder and an existing sub-folder are checked
+    (:mod:`hsv_casadi.core.cache_folder`) before it is returned; one that is not the user's own raises
+    :class:`~hsv_casadi.core.errors.UntrustedCacheError`.
 
     Parameters
     ----------
@@ -99,9 +113,15 @@ def memo_folder(name: str) -> Optional[Path]:
     if library_identity() is None:
         return None
     try:
-        return default_cache_dir() / name
-    except HsvError:
+        where = default_cache_dir()
+    except HsvError:  # no HOME
         return None
+    try:
+        root = cache_folder.open_root(where)
+        cache_folder.entry_folder(root, name)
+    except OSError:  # cannot be created (a file in the way, no permission): memo off
+        return None
+    return root / name
 
 
 @lru_cache(maxsize=1)
@@ -150,36 +170,44 @@ def _wheel_record(dist: str) -> Optional[bytes]:
     return data if f"\n{dist}.libs/".encode() in data else None
 
 
-def _read(path: Path) -> Optional[np.ndarray]:
-    try:
-        data = path.read_bytes()
-    except OSError:
+def _read(path: Path, key: Optional[bytes] = None) -> Optional[np.ndarray]:
+    """The result stored in ``path`` if it answers ``key`` (any key if None), else None (with a note if it is an
+    entry of this format that answers another key or is damaged)."""
+    data = cache_folder.read_entry(path)
+    if data is None:
         return None
-    head, _, payload = data.partition(b"\n")
+    head, _, rest = data.partition(b"\n")
     fields = head.split(b" ")
-    if len(fields) != 6 or b" ".join(fields[:2]) != _FORMAT:
-        return None
-    dtype, order, shape, digest = (f.decode("ascii", "replace") for f in fields[2:])
-    if dtype != np.dtype(np.float64).str or order not in ("C", "F") or hashlib.sha256(payload).hexdigest() != digest:
-        return None
+    if len(fields) != 7 or b" ".join(fields[:2]) != _FORMAT:
+        return None  # another format (an older version's entry): a plain miss, rewritten
+    dtype, order, shape, digest, key_len = (f.decode("ascii", "replace") for f in fields[2:])
     try:
         dims = tuple(int(d) for d in shape.split(",") if d)
+        n_key = int(key_len)
     except ValueError:
-        return None
-    if 8 * int(np.prod(dims)) != len(payload):
+        dims, n_key = None, -1
+    stored, payload = rest[:n_key], rest[n_key:]
+    problem = None
+    if dims is None or n_key < 0 or dtype != np.dtype(np.float64).str or order not in ("C", "F") \
+            or hashlib.sha256(payload).hexdigest() != digest or 8 * int(np.prod(dims)) != len(payload):
+        problem = "is damaged"
+    elif key is not None and stored != key:
+        problem = "answers another key"
+    if problem:
+        print(f"hsv: cached result {path} {problem}; recomputing it", file=sys.stderr)
         return None
     return np.frombuffer(payload, dtype=np.float64).reshape(dims, order=order).copy(order=order)
 
 
-def _write(path: Path, result: np.ndarray) -> None:
+def _write(path: Path, result: np.ndarray, key: bytes = b"") -> None:
     order = "F" if np.isfortran(result) else "C"  # the layout SciPy returned, restored on a hit
     payload = result.tobytes(order=order)
     head = f"{_FORMAT.decode()} {result.dtype.str} {order} {','.join(map(str, result.shape))} " \
-           f"{hashlib.sha256(payload).hexdigest()}\n"
+           f"{hashlib.sha256(payload).hexdigest()} {len(key)}\n"
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_bytes(head.encode() + payload)
+        cache_folder.entry_folder(path.parent.parent, path.parent.name, create=True)
+        tmp.write_bytes(head.encode() + key + payload)
         os.replace(tmp, path)
     except OSError:
         pass  # an unwritable cache only costs the next run the SciPy import
