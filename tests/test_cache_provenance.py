@@ -159,6 +159,20 @@ def test_a_folder_of_another_user_is_refused_before_anything_is_loaded(tmp_path,
     assert not marker.exists()
 
 
+@pytest.mark.skipif(os.getuid() != 0, reason="a link of another user needs root")
+def test_a_cache_folder_reached_through_another_users_link_is_refused(tmp_path, monkeypatch, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir(mode=0o700)
+    link = tmp_path / "link"
+    link.symlink_to(mine)
+    os.lchown(link, NOBODY, NOBODY)  # whoever owns the link can point it anywhere
+    monkeypatch.setenv("HSV_CACHE_DIR", str(link))
+    monkeypatch.setattr(codegen, "_LOADED", {})
+    code, err = _refused_simulate(capsys, tmp_path, "0.00125")
+    assert code == 2 and f"cache folder {link} is a link owned by uid {NOBODY}" in err, err
+    assert list(mine.iterdir()) == []
+
+
 # ------------------------------------------------------------------ an entry answers its own key, or is rebuilt
 
 

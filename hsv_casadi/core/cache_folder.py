@@ -142,8 +142,9 @@ def _check_links(path: Path) -> None:
         except FileNotFoundError:
             return  # the rest is created by us
         if stat.S_ISLNK(st.st_mode) and st.st_uid not in (uid, 0):
-            raise UntrustedCacheError(f"cache folder {path} goes through the link {p} of uid {st.st_uid}; "
-                                      f"use a folder of your own or set {CACHE_ENV}")
+            where = "is a link" if p == path else f"goes through the link {p}"
+            raise UntrustedCacheError(f"cache folder {path} {where} owned by uid {st.st_uid}, not by you "
+                                      f"(uid {uid}); use a folder of your own or set {CACHE_ENV}")
 
 
 def _make_folders(path: Path) -> None:

@@ -368,6 +368,8 @@ def library_by_key(name: str, parts: Sequence[str], build_source: Callable[[], s
     index_name = f"{name}-{input_key(name, parts, options)}"
     keys = cache_folder.entry_folder(root, "keys")
     record = cache_folder.read_entry(keys / index_name) if keys is not None else None
+    if record is not None and not record.startswith(_INDEX_FORMAT.split()[0].encode()):
+        record = None  # an older version's index (the bare content key): a plain miss, rewritten below
     if record is not None:
         entry = _parse_index(record)
         if entry is None or entry[0] != wanted or not entry[1].startswith(f"{name}-") or "/" in entry[1]:
