@@ -169,3 +169,11 @@ def test_constants_that_fold_the_equations_to_zero_are_an_input_error(capsys):
     assert main(["linearize", "--set", "sea_level_density=5e-324"]) == 2
     err = capsys.readouterr().err
     assert "do not depend on every unknown" in err and len(err.splitlines()) == 1
+
+
+def test_a_denormal_mass_is_one_line_without_casadis_evaluation_warnings(capsys):
+    """A non-finite Jacobian inside the Newton iterations is a failed trim, not warnings on stderr (found by the fuzz)."""
+    from hsv_casadi.cli import main
+    assert main(["linearize", "--set", "mass=5e-324"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "trim did not converge" in err

@@ -126,7 +126,8 @@ def _trim_functions(model: VehicleModel, mode: str):
                               "small that a product of constants underflows to zero?); check the vehicle and aero "
                               "values against their valid ranges (docs/FIDELITY.md)")
     solver = ca.rootfinder(f"trim_{mode}", "newton", residual_fn,
-                           {"abstol": 1e-14, "abstolStep": 1e-15, "max_iter": 60, "error_on_fail": False})
+                           {"abstol": 1e-14, "abstolStep": 1e-15, "max_iter": 60, "error_on_fail": False,
+                            "show_eval_warnings": False})  # a non-finite Jacobian is reported as a failed trim
     return solver, relative_fn
 
 
