@@ -19,6 +19,7 @@ import hashlib
 import importlib.util
 import os
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
@@ -234,6 +235,7 @@ def _comment(path: tuple, key: str) -> Optional[str]:
     return None
 
 
+@lru_cache(maxsize=None)
 def _section_class(path: tuple):
     """The dataclass whose fields the table at ``path`` holds (None for the mixed sections)."""
     classes = {("vehicle",): VehicleParams, ("aero",): AeroCoefficients, ("scenario", "reference"): ReferenceScenario,
