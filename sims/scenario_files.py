@@ -171,6 +171,17 @@ def shipped_study_path(name: str) -> Path:
     return shipped_study_dir() / f"{name}.toml"
 
 
+def shipped_document(name: str) -> tuple:
+    """``(path, parsed document)`` of the shipped study ``name``; :class:`KeyError` if there is none."""
+    path = shipped_study_path(name)
+    return path, parse_study_text(read_study_text(path), str(path))
+
+
+def blank_scenario(name: str) -> Scenario:
+    """The scenario a shipped study file is read onto (its file gives the description and the runs)."""
+    return Scenario(name, "", (KappaSchedule(0.0),))
+
+
 class _ShippedScenarios(Mapping):
     """``{name: Scenario}`` of the shipped study files, each ``[scenario]`` read on first use."""
 
@@ -179,10 +190,9 @@ class _ShippedScenarios(Mapping):
 
     def __getitem__(self, name: str) -> Scenario:
         if name not in self._loaded:
-            path = shipped_study_path(name)
-            document = parse_study_text(read_study_text(path), str(path))
-            self._loaded[name] = scenario_from_table(Scenario(name, "", (KappaSchedule(0.0),)),
-                                                     document.get("scenario", {}), f"{path}: [scenario]")
+            path, document = shipped_document(name)
+            self._loaded[name] = scenario_from_table(blank_scenario(name), document.get("scenario", {}),
+                                                     f"{path}: [scenario]")
         return self._loaded[name]
 
     def __iter__(self):

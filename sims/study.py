@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import importlib.util
 import os
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -30,8 +29,8 @@ from hsv_casadi.core.registry import controller_entry
 from hsv_casadi.core.tables import (StudyFileError, check_keys, construct, convert, dump, field_comment, overlay, suggest,
                                     to_table, value_text)
 
-from .scenario_files import (SCENARIO_FIELDS, KappaSchedule, Scenario, parse_study_text, read_study_text,
-                             scenario_from_table, shipped_study_names, shipped_study_path, study_names_in)
+from .scenario_files import (SCENARIO_FIELDS, KappaSchedule, Scenario, blank_scenario, parse_study_text,
+                             read_study_text, scenario_from_table, shipped_document, shipped_study_names)
 from .scenarios import SimulationOptions, simulate_scenario
 from .uncertainty import UncertaintySettings
 
@@ -97,12 +96,11 @@ class Study:
     def from_scenario(cls, name: str) -> "Study":
         """The shipped study ``name`` (e.g. ``"paper-case2"``, :func:`~sims.scenario_files.shipped_study_names`)."""
         try:
-            path = shipped_study_path(name)
+            path, document = shipped_document(name)
         except KeyError:
             raise StudyFileError(f"no shipped study {name!r}{suggest(name, shipped_study_names())}; shipped: "
                                  f"{', '.join(shipped_study_names())}") from None
-        document = parse_study_text(read_study_text(path), str(path))
-        return Study(Scenario(name, "", (KappaSchedule(0.0),))).overlay(document, str(path))
+        return Study(blank_scenario(name)).overlay(document, str(path))
 
     def overlay(self, document: Mapping, where: str = "study") -> "Study":
         """This study with the sections of ``document`` (a parsed study file) applied onto it."""
@@ -305,10 +303,3 @@ def resolve_study(name_or_path: str) -> Study:
         return Study.load(path)
     raise StudyFileError(f"scenario {name_or_path!r} is neither a shipped study{suggest(name_or_path, shipped_study_names())}"
                          f" nor a study file; shipped: {', '.join(shipped_study_names())}, or give the path of a .toml file")
-
-
-def shipped_names_without_import() -> tuple[str, ...]:
-    """The shipped study names for the command line, found without importing ``sims`` (start-up time)."""
-    spec = importlib.util.find_spec("sims")
-    folder = Path(next(iter(spec.submodule_search_locations))) / "studies"
-    return study_names_in(folder)

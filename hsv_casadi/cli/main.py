@@ -25,7 +25,7 @@ from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, ch
                      check_run_size, check_seed)
 from .flags import add_choice, add_export_folder_flags, add_force_flag, add_run_flags, add_vehicle_flags
 from .montecarlo import add_montecarlo_parser
-from .study_args import DEFAULT_STUDY, add_study_flags, study_from_args, vehicle_from_args
+from .study_args import DEFAULT_STUDY, add_study_flags, add_vehicle_study_flag, study_from_args, vehicle_from_args
 
 NOMINAL_V, NOMINAL_H = NOMINAL_SPEED, NOMINAL_ALTITUDE  # m/s, m: the paper's trim (core/params.py)
 LINEARIZATION_SUFFIXES = (".npz", ".mat", ".json")  # what LinearModel.save writes
@@ -42,8 +42,7 @@ def _add_trim_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--uncertainty", type=float, nargs="+", metavar="EPS",
                    help=f"the {len(PAPER_PARAMETERS)} Table 1 multipliers in the order of eq. (42), "
                         f"{', '.join(PAPER_PARAMETERS)} (default: all 1)")
-    p.add_argument("--study", metavar="FILE", help="take the vehicle and aero constants of this study file "
-                   "(--set overrides them)")
+    add_vehicle_study_flag(p)
     add_vehicle_flags(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
@@ -296,15 +295,13 @@ def cmd_bench(args) -> int:
 
 
 def cmd_compare_allocation(args) -> int:
-    import argparse as _argparse
-
     from sims.compare_allocation import run_comparison
     if not 0 < args.elevator_limit_deg <= 20:
         raise UsageError(f"--elevator-limit-deg must be in (0, 20] deg, got {args.elevator_limit_deg:g}")
     check_duration_flag(args.duration)
     check_seed(args.seed)
     # The study supplies references, vehicle and controller settings; the comparison sets the rest.
-    study = study_from_args(_argparse.Namespace(study=args.study, controller=args.controller))
+    study = study_from_args(argparse.Namespace(study=args.study, controller=args.controller))
     duration = study.scenario.duration if args.duration is None else args.duration
     check_run_size(duration, study.options.controller.dt, study.options.substeps, args.allow_long)
     with open_output(args.out, COMPARE_FILES, args.force, "compare-allocation") as stage:
@@ -433,8 +430,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kappa", type=float, default=0.0, help="nozzle share, [0, 1] (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
-    p.add_argument("--study", metavar="FILE", help="take the vehicle and aero constants of this study file "
-                   "(--set overrides them)")
+    add_vehicle_study_flag(p)
     add_vehicle_flags(p)
     p.set_defaults(func=cmd_trim_map)
 

@@ -48,6 +48,12 @@ def add_study_flags(p: argparse.ArgumentParser, what: str = "the study to run") 
                    "or a study file")
 
 
+def add_vehicle_study_flag(p: argparse.ArgumentParser) -> None:
+    """``--study FILE`` of the commands that only trim: the study's vehicle and aero (:func:`vehicle_from_args`)."""
+    p.add_argument("--study", metavar="FILE", help="take the vehicle and aero constants of this study file "
+                   "(--set overrides them)")
+
+
 def study_from_args(args: argparse.Namespace):
     """The :class:`sims.study.Study` of ``--study``/``--scenario`` with the given flags applied.
 

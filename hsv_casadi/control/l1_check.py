@@ -96,7 +96,7 @@ def l1_condition(L_chi: Optional[float] = None, *, e1: float = E1_THETA, e2: flo
     return L1Condition(g, 1.0 / g, holds)
 
 
-def pitch_loop_check(L_chi: Optional[float] = None, settings=None, **_vehicle) -> dict:
+def pitch_loop_check(L_chi: Optional[float] = None, settings=None) -> dict:
     """``hsv l1-check`` for the paper's ``l1`` controller: condition (18) of its pitch loop.
 
     Parameters

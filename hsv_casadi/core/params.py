@@ -19,14 +19,13 @@ References
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 from dataclasses import dataclass, field, fields
 from typing import Optional
 
 from .errors import InputRangeError, UnknownNameError, UsageError
 from .uncertain import PAPER_PARAMETERS, UNCERTAIN_PARAMETERS
-from .validation import Interval, check_field, check_fields
+from .validation import Interval, check_field, check_fields, did_you_mean
 from .units import DEG
 
 # Exact conversion factors (NIST SP 811).
@@ -199,8 +198,7 @@ def split_assignments(pairs) -> tuple[dict, dict]:
         if not sep:
             raise UsageError(f"--set expects NAME=VALUE, got {pair!r}")
         if name not in vehicle_names and name not in aero_names:
-            near = difflib.get_close_matches(name, vehicle_names + aero_names, n=1, cutoff=0.6)
-            hint = f" (did you mean {near[0]}?)" if near else ""
+            hint = did_you_mean(name, vehicle_names + aero_names)
             raise UsageError(f"--set: unknown vehicle parameter {name!r} (nor aero coefficient){hint}; valid names: "
                              f"{', '.join(vehicle_names)}; {', '.join(aero_names)}")
         try:

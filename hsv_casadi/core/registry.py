@@ -15,12 +15,12 @@ library).  A check is called as ``check(**grid) -> dict`` and returns a summary 
 """
 from __future__ import annotations
 
-import difflib
 import importlib
 from dataclasses import dataclass
 from typing import Callable, Optional
 
 from .errors import InputRangeError
+from .validation import nearest_name
 
 
 @dataclass(frozen=True)
@@ -109,8 +109,8 @@ def controller_entry(name: str, parameter: str = "controller") -> ControllerEntr
 
 def unknown_name_message(parameter: str, value, valid: tuple) -> str:
     """``"<parameter> 'x' is not valid (did you mean 'y'?); valid: a, b"`` (the hint when one is close)."""
-    near = difflib.get_close_matches(str(value), [str(v) for v in valid], n=1, cutoff=0.6)
-    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    near = nearest_name(value, valid)
+    hint = f" (did you mean {near!r}?)" if near else ""
     return f"{parameter} {value!r} is not valid{hint}; valid: {', '.join(map(str, valid))}"
 
 

@@ -13,22 +13,19 @@ it back to the same values: floats are written with ``repr``, which round-trips 
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 import math
 from typing import Any, Callable, Mapping, Optional
 
 from .errors import HsvError, InputRangeError
+from .validation import did_you_mean
 
 
 class StudyFileError(HsvError, ValueError):
     """A study file or table that cannot be read as asked (unknown key, wrong type, value out of range)."""
 
 
-def suggest(name: str, valid) -> str:
-    """``" (did you mean 'x'?)"`` when a valid name is close to ``name``, else ``""``."""
-    near = difflib.get_close_matches(str(name), list(valid), n=1, cutoff=0.6)
-    return f" (did you mean {near[0]}?)" if near else ""
+suggest = did_you_mean  # the hint of every unknown key and name (core/validation.py)
 
 
 def check_keys(table: Mapping, valid, where: str) -> None:

@@ -12,10 +12,11 @@ Import-cheap (standard library only): the command line reads it to word its help
 """
 from __future__ import annotations
 
-import difflib
+
 from dataclasses import dataclass
 
 from .errors import InputRangeError
+from .validation import nearest_name
 
 
 @dataclass(frozen=True)
@@ -96,13 +97,7 @@ def check_parameter_set(names) -> tuple[str, ...]:
 def nearest_parameter(text: str) -> str:
     """The registry name nearest to ``text``: the same name in another case, else the first one ``text`` begins,
     else difflib's closest."""
-    names = list(UNCERTAIN_PARAMETERS)
-    low = text.lower()
-    for candidates in ([n for n in names if n.lower() == low], [n for n in names if low and n.lower().startswith(low)]):
-        if candidates:
-            return candidates[0]
-    near = difflib.get_close_matches(text, names, n=1, cutoff=0.0)
-    return near[0] if near else ""
+    return nearest_name(text, UNCERTAIN_PARAMETERS, cutoff=0.0) or ""
 
 
 def parameter_bounds(names) -> tuple[tuple[float, float], ...]:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import os
 from dataclasses import dataclass
@@ -276,3 +277,22 @@ def check_output_file(path, flag: str = "--out", suffixes: Optional[tuple[str, .
         raise OutputLocationError(f"{flag}: unknown file type {p.suffix!r} for {path}; use {choices}")
     _check_writable_folder(p.parent, flag, path)
     return p
+
+
+def nearest_name(text, valid, cutoff: float = 0.6) -> Optional[str]:
+    """The valid name nearest to ``text`` (the one rule of every "did you mean"): the same name in another
+    case, else the first one ``text`` begins, else difflib's closest above ``cutoff``; None if none is."""
+    names = [str(v) for v in valid]
+    low = str(text).lower()
+    for candidates in ([n for n in names if n.lower() == low], [n for n in names if low and n.lower().startswith(low)]):
+        if candidates:
+            return candidates[0]
+    near = difflib.get_close_matches(str(text), names, n=1, cutoff=cutoff)
+    return near[0] if near else None
+
+
+def did_you_mean(text, valid) -> str:
+    """``" (did you mean x?)"`` when a valid name is near ``text`` (:func:`nearest_name`), else ``""``."""
+    near = nearest_name(text, valid)
+    return f" (did you mean {near}?)" if near else ""
+

@@ -100,7 +100,10 @@ class CampaignSpec:
         else:
             if self.scenario not in SCENARIOS:
                 raise CampaignError(f"unknown scenario {self.scenario!r}; valid names: {', '.join(SCENARIOS)}")
-            for k, v in _OVERRIDE_DEFAULTS.items():  # the shipped study's own values, named in the record
+            base = _shipped_options(self.scenario)
+            shipped = {"allocator": base.controller.allocator, "controller_kind": base.controller_kind,
+                       "backend": base.backend, "start": base.start}
+            for k, v in shipped.items():  # the shipped study's own values, named in the record
                 if getattr(self, k) is None:
                     object.__setattr__(self, k, v)
         for name in ("runs", "seed"):
@@ -242,8 +245,7 @@ class CampaignSpec:
         return d
 
 
-#: Override fields of the shipped-study form and the values they take when not given (the shipped studies').
-_OVERRIDE_DEFAULTS = {"allocator": "closed-form", "controller_kind": "l1", "backend": "compiled", "start": "nominal-trim"}
+#: Override fields of the shipped-study form (not given: the shipped study's own value).
 _OVERRIDES = ("allocator", "controller_kind", "duration", "backend", "start", "uncertainty_timescale")
 #: The study file a campaign folder holds (written by ``hsv montecarlo``; its runs' reproduce commands name it).
 STUDY_FILE = "study.toml"
