@@ -259,7 +259,7 @@ def test_a_toy_controller_and_a_toy_scenario_run_through_the_cli_a_campaign_and_
     assert code == 0, err
     toy_h, l1_h = _arrays(tmp_path / "toy"), _arrays(tmp_path / "l1")
     assert np.max(np.abs(toy_h["run0/delta_e"] - l1_h["run0/delta_e"])) > 1e-8  # the toy's own loops flew (same: 0)
-    assert "[controller.kind_settings]" in (tmp_path / "toy" / "study.toml").read_text()
+    assert "[controller.kind_settings]\npitch_gain_factor = 0.25\n" in (tmp_path / "toy" / "study.toml").read_text()
     code, out, err = _run(["montecarlo", "--study", str(study), "--runs", "2", "--workers", "1", "--no-plots",
                            "--quiet", "--out", str(tmp_path / "mc")], capsys)
     assert code == 0, err
