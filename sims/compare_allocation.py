@@ -22,7 +22,7 @@ from allocation.qp import QPAllocatorSettings, exact_allocation
 from hsv_casadi.core.effectiveness import elevator_effectiveness, nozzle_authority
 from hsv_casadi.core.params import NOMINAL_SPEED, VehicleParams
 from hsv_casadi.core.figures import pyplot, save_figure
-from hsv_casadi.core.output_folder import write_file
+from hsv_casadi.core.output_folder import make_folder, write_file
 from hsv_casadi.core.units import DEG, to_deg
 from trim import trim
 
@@ -156,7 +156,7 @@ def plot_comparison(open_loop: dict, closed: dict, out_dir) -> dict:
     plt = pyplot()
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     paths = {}
     conds = open_loop["conditions"]
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), constrained_layout=True)
@@ -229,7 +229,7 @@ def run_comparison(out_dir, elevator_limit_deg: float = 0.5, seed: int = 1, dura
         The study to start from (see :func:`closed_loop_comparison`; the open-loop sweep uses its vehicle).
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     limit = elevator_limit_deg * DEG
     ol = open_loop_sweep(limit, params=VehicleParams() if base_options is None else base_options.params)
     closed = closed_loop_comparison(limit, seed, duration, progress, controller, base_scenario, base_options)

@@ -24,7 +24,6 @@ import allocation
 import hsv_casadi
 from hsv_casadi.control.controller import Controller
 from hsv_casadi.core.codegen import generate_c, library_by_key, package_fingerprint
-from hsv_casadi.core.errors import HsvError
 from hsv_casadi.control.closed_loop_function import exogenous_names
 from hsv_casadi.core.model import NX
 from hsv_casadi.core.uncertain import PAPER_PARAMETERS, check_parameter_set
@@ -38,8 +37,8 @@ PRELUDE = TEMPLATE.with_name("flight_prelude.c")
 _POINTER = ctypes.c_void_p
 
 
-class DriverError(HsvError, RuntimeError):
-    """A generated step function reported an error inside the compiled flight."""
+class DriverError(RuntimeError):
+    """A generated step function reported an error inside the compiled flight (a bug: exit 3, not an input error)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -29,6 +29,7 @@ from hsv_casadi.control.references import ReferenceScenario, step_sum
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.params import NOMINAL_ALTITUDE
 from hsv_casadi.core.tables import StudyFileError, check_keys, construct, convert, overlay
+from hsv_casadi.core.output_folder import check_path_text
 from hsv_casadi.core.validation import ALTITUDE_RANGE, DURATION_RANGE, check_scalar
 
 _SCENARIO_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
@@ -121,7 +122,7 @@ def scenario_from_table(base: Scenario, body: Mapping, where: str) -> Scenario:
 
 def read_study_text(path: Path) -> str:
     """The text of a study file; one-line :class:`StudyFileError` for a missing, huge or non-UTF-8 file."""
-    path = Path(path)
+    path = Path(check_path_text(path, "study file"))
     try:
         if not path.is_file():
             raise StudyFileError(f"study file {str(path)!r} " + ("is not a regular file" if path.exists()

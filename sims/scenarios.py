@@ -24,13 +24,13 @@ import numpy as np
 
 from hsv_casadi.control.controller import ControllerSettings
 from hsv_casadi.control.references import command_steps, time_grid
-from hsv_casadi.core.output_folder import new_file, write_file
+from hsv_casadi.core.output_folder import make_folder, new_file, write_file
 from hsv_casadi.core.options import BACKENDS, STARTS, BackendKind, ControllerKind, StartKind, check_choice, check_controller
 from hsv_casadi.core.registry import controller_entry
 from hsv_casadi.core.errors import InputRangeError
 from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.progress import text_progress
-from hsv_casadi.core.validation import SUBSTEPS_RANGE
+from hsv_casadi.core.validation import SUBSTEPS_RANGE, check_log_interval, check_sampling
 from trim import memoized_trim, trim
 
 from .closed_loop import RunResult, run_closed_loop
@@ -73,6 +73,7 @@ class SimulationOptions:
             raise InputRangeError(f"substeps must be an integer in [{lo}, {hi}], got {self.substeps!r}")
         if not (isinstance(self.chunk, int) and self.chunk >= 1):
             raise InputRangeError(f"chunk must be an integer >= 1, got {self.chunk!r}")
+        check_log_interval(self.controller.dt, self.log_interval)  # a history at the interval it states
         n_corners = 2 ** len(self.uncertainty.parameters)  # the corners of the run's parameter set
         if self.uncertainty_corner is not None and not (isinstance(self.uncertainty_corner, int)
                                                         and 0 <= self.uncertainty_corner < n_corners):
@@ -195,10 +196,10 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         Show a progress bar on stderr.
     """
     dt = options.controller.dt
-    n_steps = int(round(scenario.duration / dt))
-    if n_steps < 1:
+    if scenario.duration < dt * (1 - 1e-9):
         raise InputRangeError(f"duration = {scenario.duration:g} s is shorter than one controller period "
                               f"({dt:g} s); valid range [{dt:g}, 1e5] s")
+    n_steps, log_every = check_sampling(scenario.duration, dt, options.log_interval)
     t_u, p_u = uncertainty_realization(scenario.duration, options)
     ref = scenario.reference
     runs, metrics = [], []
@@ -216,7 +217,7 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
 
         label = f"{scenario.name} run {i + 1}/{len(scenario.runs)} ({schedule.label})"
         result = run_closed_loop(ctrl, X0, exogenous, n_steps, chunk=options.chunk,
-                                 log_every=max(1, int(round(options.log_interval / dt))),
+                                 log_every=log_every,
                                  substeps=options.substeps, backend=options.backend, on_divergence="stop",
                                  progress=text_progress(label) if progress else None,
                                  parameters=options.uncertainty.parameters)
@@ -343,7 +344,7 @@ def save_results(result: ScenarioResult, out_dir, study_text: Optional[str] = No
         OUT/study.toml`` flies the same run again).
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     paths = {"metrics": out / "metrics.json", "histories": out / "histories.npz", "uncertainty": out / "uncertainty.csv"}
     document = result.to_json()
     if study_text is not None:

@@ -24,6 +24,7 @@ from typing import Any, Mapping, Optional
 
 from hsv_casadi.control.controller import ControllerSettings
 from hsv_casadi.control.references import ReferenceScenario
+from hsv_casadi.core.output_folder import OutputExistsError, write_file
 from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.registry import controller_entry
 from hsv_casadi.core.tables import (StudyFileError, check_keys, construct, convert, dump, field_comment, overlay, suggest,
@@ -160,10 +161,19 @@ class Study:
         return dump(self.document(), _comment if comments else None, header)
 
     def save(self, path) -> Path:
-        """Write :meth:`to_toml` to ``path`` (a new file; an existing one is refused)."""
+        """Write :meth:`to_toml` to ``path`` (a new file: an existing one, or a link, is refused).
+
+        Raises
+        ------
+        hsv_casadi.core.output_folder.OutputExistsError
+            ``path`` exists (a ``FileExistsError``).
+        hsv_casadi.core.errors.OutputLocationError
+            ``path`` cannot be written (naming it and the reason).
+        """
         path = Path(path)
-        with open(path, "x", encoding="utf-8") as f:
-            f.write(self.to_toml())
+        if os.path.lexists(path):
+            raise OutputExistsError(f"--out {path}: exists; a study file is written new, never over another")
+        write_file(path, self.to_toml())
         return path
 
     @property

@@ -77,7 +77,7 @@ shutil.copyfile(store, out)
 
 @pytest.fixture(scope="module")
 def warm(tmp_path_factory):
-    """A cache warmed by two clean runs (dt = 0.001 s and 0.0015 s), their outputs, and the memo compiler."""
+    """A cache warmed by two clean runs (dt = 0.001 s and 0.00125 s), their outputs, and the memo compiler."""
     base = tmp_path_factory.mktemp("provenance")
     store = base / "cc-store"
     store.mkdir()
@@ -86,7 +86,7 @@ def warm(tmp_path_factory):
     cc.chmod(0o755)
     cache = base / "cache"
     outs = {}
-    for dt in ("0.001", "0.0015"):
+    for dt in ("0.001", "0.00125"):
         outs[dt] = base / f"clean-{dt}"
         res = _run(cache, outs[dt], "--dt", dt, CC=str(cc))
         assert res.returncode == 0, res.stderr
@@ -132,7 +132,7 @@ def test_a_cache_folder_writable_by_others_is_refused(tmp_path, monkeypatch, cap
     cache.chmod(0o777)
     monkeypatch.setenv("HSV_CACHE_DIR", str(cache))
     monkeypatch.setattr(codegen, "_LOADED", {})
-    code, err = _refused_simulate(capsys, tmp_path, "0.00123")
+    code, err = _refused_simulate(capsys, tmp_path, "0.0004")
     lines = err.strip().splitlines()
     assert code == 2 and len([line for line in lines if ": error: " in line]) == 1, err
     assert f"cache folder {cache} is writable by group and others" in lines[-1] and "chmod 700" in lines[-1], err
@@ -154,7 +154,7 @@ def test_a_folder_of_another_user_is_refused_before_anything_is_loaded(tmp_path,
     os.chown(owned, NOBODY, NOBODY)
     monkeypatch.setenv("HSV_CACHE_DIR", str(cache))
     monkeypatch.setattr(codegen, "_LOADED", {})
-    code, err = _refused_simulate(capsys, tmp_path, "0.00124")
+    code, err = _refused_simulate(capsys, tmp_path, "0.0005")
     assert code == 2 and f"{owned} is owned by uid {NOBODY}" in err and len(err.strip().splitlines()) <= 2, err
     assert not marker.exists()
 
@@ -168,7 +168,7 @@ def test_a_cache_folder_reached_through_another_users_link_is_refused(tmp_path, 
     os.lchown(link, NOBODY, NOBODY)  # whoever owns the link can point it anywhere
     monkeypatch.setenv("HSV_CACHE_DIR", str(link))
     monkeypatch.setattr(codegen, "_LOADED", {})
-    code, err = _refused_simulate(capsys, tmp_path, "0.00125")
+    code, err = _refused_simulate(capsys, tmp_path, "0.000625")
     assert code == 2 and f"cache folder {link} is a link owned by uid {NOBODY}" in err, err
     assert list(mine.iterdir()) == []
 
@@ -213,7 +213,7 @@ def test_entries_swapped_between_keys_are_rebuilt_and_give_the_clean_results(war
         a, b = _libraries(cache)
         for sa, sb in zip(sorted(a.parent.glob(a.name + "*")), sorted(b.parent.glob(b.name + "*"))):
             _swap(sa, sb)
-    elif what == "index":  # the dt = 0.001 key pointed at the dt = 0.0015 library and back
+    elif what == "index":  # the dt = 0.001 key pointed at the dt = 0.00125 library and back
         _swap(*sorted((cache / "keys").glob("hsv_closed_loop_chunk-*")))
     elif what == "controllers":  # one controller's pickle copied over the other's
         a, b = sorted((cache / "objects").glob("controller-l1-*.pickle"))
@@ -226,7 +226,7 @@ def test_entries_swapped_between_keys_are_rebuilt_and_give_the_clean_results(war
         pair = next(v for v in by_size.values() if len(v) >= 2)
         _swap(pair[0], pair[1])
     notes = []
-    for dt in ("0.001", "0.0015"):
+    for dt in ("0.001", "0.00125"):
         out = tmp_path / f"out-{dt}"
         res = _run(cache, out, "--dt", dt, CC=warm["cc"])
         assert res.returncode == 0, res.stderr

@@ -3,6 +3,7 @@ failed runs (diverged, invalid record, over a threshold) are counted, listed and
 import io
 import json
 import math
+import shlex
 import zipfile
 
 import numpy as np
@@ -260,8 +261,8 @@ def test_ctrl_c_in_process_stops_at_once_keeps_finished_runs_and_exits_130(tmp_p
     monkeypatch.setattr(mc.run, "simulate_scenario", interrupted_on_seed_4)
     assert main(["montecarlo", *TINY, "--workers", "1", "--out", str(tmp_path)]) == 130
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"hsv montecarlo: interrupted with 1 of 2 runs saved in {tmp_path / 'runs'}; "
-                   "rerun the same command to resume"]
+    command = shlex.join(["hsv", "montecarlo", *TINY, "--workers", "1", "--out", str(tmp_path)])
+    assert err == [f"hsv montecarlo: interrupted; 1 of 2 runs saved in {tmp_path / 'runs'}; resume with: {command}"]
     assert sorted(p.name for p in (tmp_path / "runs").glob("*.json")) == ["seed-00003.json"]
 
 

@@ -144,13 +144,32 @@ def test_multi_line_errors_are_one_line_with_the_rest_in_a_file(capsys, monkeypa
     assert "x.c:2: error: again" in report.read_text()
 
 
-def test_os_errors_on_outputs_are_one_line(capsys, monkeypatch):
-    def disk_full(args):
-        raise OSError(28, "No space left on device")
-    monkeypatch.setattr(cli_main, "cmd_trim", disk_full)
-    code, _, err = run(capsys, "trim")
+def test_a_full_disk_while_writing_is_one_line_naming_the_file(capsys, monkeypatch, tmp_path):
+    """Disk full at the I/O edge (the writer): exit 2 naming the output; the same errno raised anywhere
+    else is not the user's doing (tests/test_error_classes.py)."""
+    import os
+
+    real_fdopen = os.fdopen
+
+    class FullDisk:
+        def __init__(self, f):
+            self.f = f
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.f.close()
+
+        def write(self, data):
+            raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fdopen", lambda fd, *a, **k: FullDisk(real_fdopen(fd, *a, **k)))
+    target = tmp_path / "mine.toml"
+    code, _, err = run(capsys, "study", "init", "--from", "paper-case2", "--out", str(target))
     assert code == 2
-    assert_one_error_line(err, "No space left on device")
+    assert_one_error_line(err, f"--out {target}: cannot be written: No space left on device")
+    assert list(tmp_path.iterdir()) == []  # neither the file nor its temporary
 
 
 def test_numeric_warnings_never_reach_the_user(capsys, monkeypatch):

@@ -58,7 +58,11 @@ GRID = st.sampled_from(["-1", "0", "1", "2", "3", "100000", "x"])
 RUNS = st.sampled_from(["-1", "0", "1", "2", "x"])
 TEXT = st.sampled_from(["", "x", "a b", "-", "--", "é", "tcp://", "notanaddress", "1"])
 PATHS = st.sampled_from(["out", "a_file", "a_file/sub", "missing/deep/x", "ro_dir", "ro_dir/x.json", "dir_exists",
-                         "x.npz", "x.mat", "x.json", "x.txt", "/proc/x", "/proc/x.json", "", "dir_exists/"])
+                         "x.npz", "x.mat", "x.json", "x.txt", "/proc/x", "/proc/x.json", "", "dir_exists/",
+                         # spellings: blanks, dots, the root, a NUL, a name too long, links of every kind
+                         " ", ".", "..", "./", "/", "//", "~", "dir_exists/../a_file", "a\x00b", "n" * 300,
+                         "x" * 300 + "/y", "out\n", "link_loop", "link_loop/x", "dangling", "dangling/x",
+                         "link_to_dir", "link_to_dir/x", "link_to_file", "link_to_file.json"])
 SET_NAMES = st.sampled_from(field_names(VehicleParams) + field_names(AeroCoefficients) + ["wingspan", "", "mass ", "MASS"])
 #: Study files each example's folder holds (written by the test), shipped names and non-files.
 STUDY_FILES = {"good.toml": '[scenario]\nduration = 1.0\n[vehicle]\nnozzle_arm = 20.0\n',
@@ -67,6 +71,10 @@ STUDY_FILES = {"good.toml": '[scenario]\nduration = 1.0\n[vehicle]\nnozzle_arm =
                "section.toml": "[spec]\nruns = 1\n", "binary.toml": "\udcff"}
 STUDIES = st.sampled_from(sorted(STUDY_FILES) + ["paper-case1", "paper-case2", "paper-case9", "missing.toml",
                                                  "a_file", "dir_exists", "", "-"])
+#: The per-user cache as the environment gives it: unset (the sandbox's), empty, relative, a file, a
+#: folder open to everyone (refused), a folder it cannot create, a path with a link loop.
+CACHE_DIRS = st.sampled_from([None, None, "", "rel-cache", "a_file", "a_file/c", "open_dir", "/proc/c",
+                              "link_loop/c", "dir_exists"])
 SET_PAIRS = st.one_of(st.builds(lambda n, v: f"{n}={v}", SET_NAMES, NUMBERS), st.sampled_from(["mass", "=", "=1"]))
 
 
@@ -121,7 +129,7 @@ def command_lines(draw):
         argv += draw(_value_strategy(command, action))
     if draw(st.integers(0, 9)) == 0:
         argv.append(draw(st.sampled_from(["--nonsense", "extra", "-x", "--V=1"])))
-    return argv
+    return argv, draw(CACHE_DIRS)
 
 
 def _tracked_mtimes() -> dict:
@@ -147,18 +155,29 @@ def sandbox(tmp_path_factory):
 
 
 @settings(max_examples=250, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(argv=command_lines())
-def test_random_command_lines_fail_cleanly(sandbox, argv):
+@given(example=command_lines())
+def test_random_command_lines_fail_cleanly(sandbox, example):
+    argv, cache_dir = example
     base, repo_before = sandbox
     work = Path(tempfile.mkdtemp(prefix="ex-", dir=base))
     (work / "a_file").write_text("mine")
     (work / "dir_exists").mkdir()
     (work / "ro_dir").mkdir(mode=0o555)
+    (work / "open_dir").mkdir()
+    os.chmod(work / "open_dir", 0o777)
+    os.symlink("link_loop", work / "link_loop")
+    os.symlink("nowhere", work / "dangling")
+    os.symlink("dir_exists", work / "link_to_dir")
+    os.symlink("a_file", work / "link_to_file")
+    os.symlink("a_file", work / "link_to_file.json")
     for name, text in STUDY_FILES.items():
         (work / name).write_bytes(text.encode("utf-8", "surrogateescape"))
     os.chdir(work)
     before = sorted(p.name for p in base.iterdir())
     out, err = io.StringIO(), io.StringIO()
+    cache_before = os.environ["HSV_CACHE_DIR"]
+    if cache_dir is not None:
+        os.environ["HSV_CACHE_DIR"] = cache_dir
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             try:
@@ -166,9 +185,11 @@ def test_random_command_lines_fail_cleanly(sandbox, argv):
             except ReachedWork:
                 code = "reached work"
     finally:
+        os.environ["HSV_CACHE_DIR"] = cache_before
         os.chdir(base)
     text = err.getvalue()
-    event(f"{next(a for a in argv if a != '--debug')}: exit {code}")  # --hypothesis-show-statistics
+    event(f"{next(a for a in argv if a != '--debug')}: exit {code}")
+    argv = [*argv, f"(HSV_CACHE_DIR={cache_dir!r})"]  # in the failure messages  # --hypothesis-show-statistics
     code = 0 if code == "reached work" else code
     assert code in (0, 1, 2), f"{argv}: exit {code}\n{text}"
     assert "Traceback" not in text and "internal error" not in text and "Warning" not in text, f"{argv}\n{text}"
@@ -177,6 +198,9 @@ def test_random_command_lines_fail_cleanly(sandbox, argv):
     if code == 2:  # bad input: that one line and nothing else
         assert len(errors) == 1 and len(text.splitlines()) == 1, f"{argv}\n{text}"
     assert (work / "a_file").read_text() == "mine", argv
+    assert os.readlink(work / "link_to_dir") == "dir_exists", argv
+    if not any(a.startswith("dir_exists") for a in argv):  # written only when named itself, never through the link
+        assert not list((work / "dir_exists").iterdir()), argv
     assert sorted(p.name for p in base.iterdir()) == before, f"{argv} wrote next to its folder"
     assert not list((base / "tmp").iterdir()), f"{argv} left an error report in the temp folder"
     assert _tracked_mtimes() == repo_before, f"{argv} changed a file of the repository"

@@ -4,6 +4,13 @@ Exit codes: 0 success; 1 the command ran and its check failed (the command retur
 or environment (one line ``hsv <command>: error: ...`` on stderr); 3 an internal error (one line, the
 traceback written to a file, or shown with ``--debug``); 130 interrupted (Ctrl-C); 141 stdout closed
 early (``hsv linearize | head -1``), silently.
+
+Errors are classified where they are raised, not here by their Python type: exit 2 is given only to
+the project's own error types (:class:`~hsv_casadi.core.errors.HsvError`), which the validators and
+the I/O edge (the output writer, the readers of study and campaign files, the cache folder) raise
+with a message naming the value or path.  Any other exception -- a ``ValueError`` or ``OSError`` from
+deep inside a library, a lost worker pool, ``MemoryError`` -- is a failure the user did not cause,
+or one no check anticipated: exit 3 with the traceback kept.
 """
 from __future__ import annotations
 
@@ -26,7 +33,7 @@ EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE
 
 #: Failures the user can fix (input, environment, files): one line, exit 2.  ValueError and KeyError
 #: stay here because library validators raise them with a message meant for the user.
-EXPECTED = (HsvError, ValueError, KeyError, OSError, MemoryError)
+EXPECTED = (HsvError,)
 
 
 class CommandLineError(Exception):
@@ -49,7 +56,7 @@ def _one_line(err: BaseException) -> tuple[str, str]:
     msg = err.args[0] if isinstance(err, KeyError) and err.args else err
     text = str(msg) or type(err).__name__
     if isinstance(err, MemoryError):
-        text = "out of memory" + (f" ({text})" if text != "MemoryError" else "") + "; reduce the run size"
+        text = "out of memory" + (f" ({text})" if text != "MemoryError" else "")
     lines = [line for line in text.splitlines() if line.strip()] or [text]
     return lines[0], text
 

@@ -18,7 +18,7 @@ from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
 from hsv_casadi.core.registry import controller_entry, controller_names, exportable_controller_names
 from hsv_casadi.core.output_folder import open_output
 from hsv_casadi.core.uncertain import PAPER_PARAMETERS, n_corners
-from hsv_casadi.core.validation import SUBSTEPS_RANGE, check_flight_condition, check_output_file
+from hsv_casadi.core.validation import SUBSTEPS_RANGE, check_flight_condition, check_output_file, check_sampling
 
 from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
 from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, check_duration_flag, check_grid_size,
@@ -170,10 +170,14 @@ def cmd_simulate(args) -> int:
     scenario, options = study.scenario, study.options
     settings = options.controller
     check_run_size(scenario.duration, settings.dt, options.substeps, args.allow_long)
+    check_sampling(scenario.duration, settings.dt, options.log_interval)
     names = list(SIMULATE_FILES) + ([] if args.no_plots else [f"{n}.png" for n in SIMULATE_FIGURES])
     with open_output(args.out if args.out is not None else f"results/{scenario.name}", names, args.force,
                      "simulate") as stage:
         from trim import memoized_trim
+        if options.backend == "compiled":
+            from hsv_casadi.core.codegen import check_cache_folder
+            check_cache_folder()
         for schedule in scenario.runs:  # a vehicle that cannot trim is refused here, in one line, before any work
             memoized_trim(scenario.reference.V0, scenario.altitude, scenario.reference.gamma0, schedule.initial,
                           params=options.params, aero=options.aero)
@@ -304,6 +308,7 @@ def cmd_compare_allocation(args) -> int:
     study = study_from_args(argparse.Namespace(study=args.study, controller=args.controller))
     duration = study.scenario.duration if args.duration is None else args.duration
     check_run_size(duration, study.options.controller.dt, study.options.substeps, args.allow_long)
+    check_sampling(duration, study.options.controller.dt, study.options.log_interval)
     with open_output(args.out, COMPARE_FILES, args.force, "compare-allocation") as stage:
         res = run_comparison(stage.path, args.elevator_limit_deg, args.seed, duration, progress=not args.quiet,
                              controller=study.options.controller_kind, base_scenario=study.scenario,
@@ -546,7 +551,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     _printable_on_any_console()
     parser = build_parser()
-    return run_guarded(lambda: parser.parse_args(argv), debug="--debug" in argv)
+
+    def parse():
+        args = parser.parse_args(argv)
+        args.command_line = ["hsv", *argv]  # as typed: what a resume hint repeats
+        return args
+
+    return run_guarded(parse, debug="--debug" in argv)
 
 
 def _printable_on_any_console() -> None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shlex
 import sys
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.options import ALLOCATORS, BACKENDS, EXECUTORS
 from hsv_casadi.core.params import VehicleParams, parse_assignments, split_assignments
 from hsv_casadi.core.uncertain import PAPER_PARAMETERS, n_corners
+from hsv_casadi.core.validation import check_sampling
 
 from .flags import add_choice, add_run_flags, add_vehicle_flags, parse_timescale
 from .guards import check_duration_flag, check_run_size
@@ -129,11 +131,16 @@ def cmd_montecarlo(args) -> int:
         th = _thresholds(args)
         spec = _campaign_spec(args, mc)
         mc.check_run_count(spec, args.allow_large)
-        check_run_size(spec.effective_duration, spec.options("seed", spec.seed).controller.dt, 1, args.allow_long)
+        run_options = spec.options("seed", spec.seed)
+        check_run_size(spec.effective_duration, run_options.controller.dt, 1, args.allow_long)
+        check_sampling(spec.effective_duration, run_options.controller.dt, run_options.log_interval)
         mc.check_executor(args.executor, args.workers, args.scheduler)
         if args.batch is not None and args.batch < 1:
             raise mc.CampaignError(f"--batch must be an integer >= 1, got {args.batch}")
         out = mc.check_writable(args.out if args.out is not None else f"results/montecarlo-{spec.scenario}")
+        if spec.backend == "compiled":
+            from hsv_casadi.core.codegen import check_cache_folder
+            check_cache_folder()
         if not args.quiet:
             where = ("local pool" if args.executor == "local" else
                      f"dask {args.scheduler}" if args.scheduler else "local dask cluster")
@@ -144,13 +151,14 @@ def cmd_montecarlo(args) -> int:
                                       allow_large=args.allow_large, batch=args.batch)
         except NotImplementedError as err:
             raise mc.CampaignError(str(err)) from None
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, mc.WorkerLostError) as err:
             done = sum(1 for rid in spec.run_ids() if mc.run_path(out, rid).exists())
             if sys.stderr.isatty():
                 print(file=sys.stderr)  # end the progress bar's line
-            print(f"hsv montecarlo: interrupted with {done} of {spec.n_runs} runs saved in {out / 'runs'}; "
-                  "rerun the same command to resume", file=sys.stderr)
-            return 130
+            what = "interrupted" if isinstance(err, KeyboardInterrupt) else f"error: {err}"
+            print(f"hsv montecarlo: {what}; {done} of {spec.n_runs} runs saved in {out / 'runs'}; resume with: "
+                  f"{_resume_command(args)}", file=sys.stderr)
+            return 130 if isinstance(err, KeyboardInterrupt) else 2
         campaign = outcome.campaign
         files = {"campaign": outcome.path, "timing": outcome.timing_path}
     if not args.no_plots:
@@ -162,3 +170,10 @@ def cmd_montecarlo(args) -> int:
         for p in files.values():
             print(f"wrote {p}" if not args.load or p != campaign.path else f"loaded {p}")
     return 1 if campaign.n_failed else 0
+
+
+def _resume_command(args) -> str:
+    """The command as typed (every run already saved is reused when it runs again), printable on any console."""
+    from sims.campaign.aggregate import printable
+    words = getattr(args, "command_line", None) or ["hsv", "montecarlo", "..."]
+    return printable(shlex.join(words))

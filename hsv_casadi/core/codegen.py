@@ -190,6 +190,12 @@ def _cache_root(options: CodegenOptions) -> Path:
                                f"set {CACHE_ENV} to a writable folder") from None
 
 
+def check_cache_folder(options: CodegenOptions = CodegenOptions()) -> Path:
+    """The cache folder, opened and checked now (its owner and mode, that it can be made): a command calls
+    this before it starts, so an unusable cache is its one error line, not a failure midway."""
+    return _cache_root(options)
+
+
 def _content_key_text(name: str, source: str, options: CodegenOptions) -> str:
     """The full key a content-keyed library answers (what :func:`source_hash` hashes, and the name), as one line."""
     return json.dumps([name, source, options.compiler, _compiler_identity(options.compiler), " ".join(options.flags),

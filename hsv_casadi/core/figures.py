@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .output_folder import figure_bytes, write_file
+from .output_folder import figure_bytes, make_folder, write_file
 
 
 def pyplot():
@@ -20,8 +20,8 @@ def save_figure(fig, path, dpi: int = 110) -> Path:
     The file is replaced atomically and never through a link (:func:`hsv_casadi.core.output_folder.write_file`).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     try:
+        make_folder(path.parent)
         write_file(path, figure_bytes(fig, path.suffix.lstrip(".").lower() or "png", dpi))
     finally:
         pyplot().close(fig)

@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Iterator, Optional, Union
 
-from .errors import OutputLocationError
+from .errors import InputRangeError, OutputLocationError
 
 #: Name of the manifest file every output folder of the tool holds.
 MANIFEST = "hsv-export.json"
@@ -67,8 +67,52 @@ class OutputTargetError(OutputLocationError, ValueError):
     """The output cannot be written without destroying something or following a link; nothing was written."""
 
 
+class OutputExistsError(OutputTargetError, FileExistsError):
+    """A new file was asked for and one is there already (it is never replaced)."""
+
+
 #: The name the export commands have always used.
 ExportTargetError = OutputTargetError
+
+
+def check_path_text(path, flag: str) -> str:
+    """``str(path)``; :class:`InputRangeError` for a NUL byte, which no file name can hold (the OS call would
+    raise ValueError deep inside the work)."""
+    text = os.fsdecode(path) if isinstance(path, bytes) else str(path)
+    if "\x00" in text:
+        shown = text.replace("\x00", "\\x00")
+        raise InputRangeError(f"{flag} {shown}: contains a NUL byte, which no file name can hold")
+    return text
+
+
+# -- the I/O edge: an OS error while writing names what could not be written ----------------------
+#: errno values that say "the place is full or read-only" whoever raised them: an environment error.
+_FULL_OR_READ_ONLY = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG})
+
+
+def write_error(err: OSError, what, flag: str = "--out") -> OutputLocationError:
+    """The one-line project error for ``err`` raised while writing ``what`` (a path as the user named it)."""
+    reason = err.strerror or str(err) or type(err).__name__
+    where = f" ({err.filename})" if err.filename and str(err.filename) != str(what) else ""
+    return OutputLocationError(f"{flag} {what}: cannot be written: {reason}{where}; nothing was written there")
+
+
+def _about(err: BaseException, *folders: Path) -> bool:
+    """``err`` is an OS error of writing inside one of ``folders`` (or a full / read-only filesystem)."""
+    if not isinstance(err, OSError) or isinstance(err, OutputLocationError):
+        return False
+    if err.errno in _FULL_OR_READ_ONLY:
+        return True
+    for name in (err.filename, err.filename2):
+        if name is None:
+            continue
+        try:
+            p = Path(os.fsdecode(name)).absolute()
+        except (TypeError, ValueError):
+            continue
+        if any(p == f or f in p.parents for f in folders):
+            return True
+    return False
 
 
 # -- single files ------------------------------------------------------------------------------
@@ -95,16 +139,33 @@ def new_file(path, mode: str = "wb", flag: str = "--out") -> Iterator[IO]:
     path = Path(path)
     _refuse_link(path, flag)
     tmp = path.with_name(f".{path.name}.hsv-tmp-{os.getpid()}-{os.urandom(4).hex()}")
-    fd = os.open(tmp, _NEW_FILE_FLAGS, 0o666)
+    try:
+        fd = os.open(tmp, _NEW_FILE_FLAGS, 0o666)
+    except OSError as err:
+        raise write_error(err, path, flag) from None
     try:
         with os.fdopen(fd, mode) as f:
             yield f
         _refuse_link(path, flag)  # planted while the data were written
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if _about(err, path.parent.absolute()) or (isinstance(err, OSError) and err.filename is None
+                                                   and not isinstance(err, OutputLocationError)):
+            # The block writes this file: an OS error there without a path of its own is about it.
+            raise write_error(err, path, flag) from None
         raise
+
+
+def make_folder(path, flag: str = "--out") -> Path:
+    """``mkdir -p path``, an OS error named as the output's (:func:`write_error`); return the path."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise write_error(err, path, flag) from None
+    return path
 
 
 def write_file(path, data: Union[bytes, str], flag: str = "--out") -> Path:
@@ -122,6 +183,7 @@ def check_output_target(target, flag: str = "--out") -> Path:
     OutputTargetError
         An empty path, the root, a link as the target or a broken link on its way, a file in its place.
     """
+    check_path_text(target, flag)
     if str(target).strip() == "":
         raise OutputTargetError(f"{flag}: an empty path is not a folder")
     given = Path(os.path.expanduser(str(target)))
@@ -370,9 +432,11 @@ class StagedOutput:
     def __enter__(self) -> "StagedOutput":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, exc, tb) -> None:
         if not self.committed:
             self.discard()
+        if _about(exc, self.path.absolute(), self.resolved):
+            raise write_error(exc, self.target, self.flag) from None
 
     def final(self, path) -> Path:
         """Where ``path`` (inside the stage) is once committed, as the caller named the target."""
@@ -390,6 +454,14 @@ class StagedOutput:
         manifest : dict, optional
             Tool version and parameters to record; ``format``, ``command`` and ``files`` are filled in here.
         """
+        try:
+            return self._commit(manifest)
+        except OutputLocationError:
+            raise
+        except OSError as err:  # the move into the target: the I/O edge of every folder output
+            raise write_error(err, self.target, self.flag) from None
+
+    def _commit(self, manifest: Optional[dict]) -> OutputReport:
         try:
             names = sorted(os.listdir(self.path))
             if MANIFEST in names:
@@ -499,14 +571,19 @@ def open_output(target, names: Optional[list[str]] = None, force: bool = False, 
     OutputTargetError
         The target can never be an output folder, or writing it would destroy something.
     """
-    resolved = check_output_target(target, flag)
-    target = Path(target)
-    _plan(target, resolved, list(names or []), force, command, flag)
-    anchor = resolved.parent
-    while not os.path.lexists(anchor):
-        anchor = anchor.parent
-    clean_stale_stages(resolved, anchor)
-    staging = anchor / stage_name(resolved)
+    try:
+        resolved = check_output_target(target, flag)
+        target = Path(target)
+        _plan(target, resolved, list(names or []), force, command, flag)
+        anchor = resolved.parent
+        while not os.path.lexists(anchor):
+            anchor = anchor.parent
+        clean_stale_stages(resolved, anchor)
+        staging = anchor / stage_name(resolved)
+    except OutputLocationError:
+        raise
+    except OSError as err:  # a name too long, a folder that cannot be listed, ...: the path is the input
+        raise OutputTargetError(f"{flag} {target}: {err.strerror or err}; nothing was written") from None
     try:
         os.mkdir(staging, 0o700)  # private while it is written: nobody else can plant a link in it
     except OSError as err:

@@ -14,7 +14,7 @@ from typing import Optional
 import numpy as np
 
 from .errors import InputRangeError, OutputLocationError
-from .output_folder import check_output_target
+from .output_folder import check_output_target, check_path_text
 
 #: Valid flight-condition ranges accepted by trim and linearization.  The
 #: aerodynamic fits of eq. (5) are local to Mach 15 cruise; these ranges only
@@ -207,6 +207,48 @@ def check_dt(dt) -> float:
     return v
 
 
+def _whole(ratio: float) -> Optional[int]:
+    """``round(ratio)`` if ``ratio`` is a whole number to 1e-9 relative (float division of decimals), else None."""
+    n = round(ratio)
+    return n if n >= 1 and abs(ratio - n) <= 1e-9 * max(1.0, abs(ratio)) else None
+
+
+def check_sampling(duration: float, dt: float, log_interval: float) -> tuple[int, int]:
+    """``(steps, log_every)`` of a run: its controller periods and the periods between logged samples.
+
+    The run is exactly ``duration`` long and the history exactly ``log_interval`` apart (or every period
+    when ``dt >= log_interval``): a ``dt`` that divides neither would silently shorten the run or stretch
+    the log, so it is refused (:class:`InputRangeError` naming dt, the duration and the log interval).
+    """
+    log_every = check_log_interval(dt, log_interval)
+    steps = _whole(duration / dt)
+    if steps is None:
+        raise InputRangeError(f"dt = {dt:g} s does not divide the duration {duration:g} s into whole controller "
+                              f"periods ({duration / dt:.6g}); valid: a dt with duration / dt a whole number")
+    return steps, log_every
+
+
+#: Seconds between logged samples (``SimulationOptions.log_interval``).
+LOG_INTERVAL_RANGE = (1e-6, 100.0)
+
+
+def check_log_interval(dt: float, log_interval: float) -> int:
+    """Controller periods between logged samples (see :func:`check_sampling`); :class:`InputRangeError` if
+    ``log_interval`` is outside :data:`LOG_INTERVAL_RANGE` s or ``dt`` does not divide it."""
+    lo, hi = LOG_INTERVAL_RANGE
+    if not (isinstance(log_interval, (int, float)) and lo <= log_interval <= hi):
+        raise InputRangeError(f"log_interval = {log_interval!r} s is outside the valid range [{lo:g}, {hi:g}] s")
+    if dt >= log_interval * (1 - 1e-9):
+        return 1
+    log_every = _whole(log_interval / dt)
+    if log_every is None:
+        raise InputRangeError(f"dt = {dt:g} s does not divide the log interval {log_interval:g} s "
+                              f"({log_interval / dt:.6g} periods); valid: a dt with log_interval / dt a whole "
+                              f"number (e.g. {log_interval / math.ceil(log_interval / dt):.6g} s), or dt >= "
+                              f"{log_interval:g} s (every period logged)")
+    return log_every
+
+
 def check_array(name: str, value, lo: float, hi: float, unit: str = "") -> np.ndarray:
     """Float array of ``value``; raise :class:`InputRangeError` naming ``name``, the first bad entry and ``[lo, hi]``."""
     try:
@@ -264,7 +306,15 @@ def check_output_file(path, flag: str = "--out", suffixes: Optional[tuple[str, .
     OutputLocationError
         ``path`` is a folder, has a suffix not in ``suffixes``, or its folder cannot be written.
     """
-    p = Path(path)
+    try:
+        return _check_output_file(Path(check_path_text(path, flag)), path, flag, suffixes)
+    except OutputLocationError:
+        raise
+    except OSError as err:  # a name too long, a folder that cannot be looked into: the path is the input
+        raise OutputLocationError(f"{flag} {path}: {err.strerror or err}") from None
+
+
+def _check_output_file(p: Path, path, flag: str, suffixes: Optional[tuple[str, ...]]) -> Path:
     if str(path).strip() == "":
         raise OutputLocationError(f"{flag}: an empty path is not a file")
     if os.path.islink(p):  # a dangling one too: writing would create or change a file elsewhere

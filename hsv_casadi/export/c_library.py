@@ -156,14 +156,10 @@ def export_c(out_dir, settings: ControllerSettings = ControllerSettings(), param
     """
     check_choice("controller", controller, exportable_controller_names())  # the baseline is designed at a trim
     parameters = check_parameter_set(parameters)
-    stage = prepare_export(out_dir, list(EXPORT_FILES), force, command="export-c")
-    try:
+    with prepare_export(out_dir, list(EXPORT_FILES), force, command="export-c") as stage:
         manifest = _write_export(stage.path, settings, params, aero, controller, kind_settings,
                                  SCENARIOS[EXAMPLE_SCENARIO] if scenario is None else scenario, parameters)
-    except BaseException:
-        stage.discard()
-        raise
-    return stage.commit({**manifest, **study_provenance(study_text)})
+        return stage.commit({**manifest, **study_provenance(study_text)})
 
 
 def study_provenance(study_text: Optional[str]) -> dict:

@@ -534,18 +534,14 @@ def export_fmus(out_dir, scenario: Scenario, options: SimulationOptions = Simula
     if abs(periods - round(periods)) > 1e-9 * max(1.0, periods) or round(periods) < 1:
         raise UsageError(f"--duration = {scenario.duration:g} s must be a whole number (>= 1) of controller periods "
                          f"of {dt:g} s: doStep advances whole periods")
-    stage = prepare_export(out_dir, names, force, command="export-fmu")
-    try:
+    with prepare_export(out_dir, names, force, command="export-fmu") as stage:
         _write_fmus(stage.path, scenario, options, runs)
-    except BaseException:
-        stage.discard()
-        raise
-    return stage.commit({"tool": "hsv-casadi", "version": importlib.metadata.version("hsv-casadi"),
-                         "command": "export-fmu", "scenario": scenario.name, "duration_s": scenario.duration,
-                         "controller": options.controller_kind, "nominal": options.nominal, "seed": options.seed,
-                         **({} if options.uncertainty.parameters == PAPER_PARAMETERS
-                            else {"uncertain_parameters": list(options.uncertainty.parameters)}),
-                         "vehicle_params": dataclasses.asdict(options.params), **study_provenance(study_text)})
+        return stage.commit({"tool": "hsv-casadi", "version": importlib.metadata.version("hsv-casadi"),
+                             "command": "export-fmu", "scenario": scenario.name, "duration_s": scenario.duration,
+                             "controller": options.controller_kind, "nominal": options.nominal, "seed": options.seed,
+                             **({} if options.uncertainty.parameters == PAPER_PARAMETERS
+                                else {"uncertain_parameters": list(options.uncertainty.parameters)}),
+                             "vehicle_params": dataclasses.asdict(options.params), **study_provenance(study_text)})
 
 
 def _write_fmus(out: Path, scenario: Scenario, options: SimulationOptions, runs) -> None:

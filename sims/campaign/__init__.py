@@ -25,11 +25,11 @@ from .figures import campaign_figures, plot_campaign
 from .orchestrate import CampaignOutcome, default_batch, run_campaign, study_campaign
 from .run import error_envelopes, run_batch, run_one, warm_up
 from .spec import (MAX_RUNS, N_CORNERS, SCALARS, CampaignError, CampaignSpec, check_run_count, check_thresholds,
-                   corner_id, parse_run_id, seed_id)
+                   WorkerLostError, corner_id, parse_run_id, seed_id)
 from .storage import Campaign, build_campaign_file, check_writable, load_campaign, load_run, run_path, save_run
 
 __all__ = ["MAX_RUNS", "N_CORNERS", "SCALARS", "Campaign", "CampaignError", "CampaignOutcome", "CampaignSpec",
            "aggregate", "build_campaign_file", "campaign_figures", "default_batch", "check_executor", "check_run_count",
            "check_thresholds", "check_writable", "corner_id", "error_envelopes", "format_summary", "load_campaign", "load_run",
            "parse_run_id", "percentiles", "plot_campaign", "run_batch", "run_campaign", "study_campaign", "run_one", "run_path", "run_scalars",
-           "save_run", "seed_id", "validate_record", "warm_up"]
+           "save_run", "seed_id", "validate_record", "warm_up", "WorkerLostError"]

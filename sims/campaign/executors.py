@@ -27,7 +27,7 @@ from typing import Callable, Iterator, Optional
 
 from hsv_casadi.core.options import EXECUTORS
 
-from .spec import CampaignError
+from .spec import CampaignError, WorkerLostError
 
 #: Seconds allowed for connecting to a dask scheduler given by address (a wrong address fails this fast).
 CONNECT_TIMEOUT_S = 5.0
@@ -199,7 +199,16 @@ def _result(fut, rid: str):
         raise
     except Exception as err:
         label = ", ".join(rid) if isinstance(rid, (list, tuple)) else rid
+        if _worker_lost(err):
+            raise WorkerLostError(f"a worker process ended while it ran {label} (killed, or out of memory); the "
+                                  "finished runs are saved") from None
         raise CampaignError(f"run {label} failed: {type(err).__name__}: {err}") from err
+
+
+def _worker_lost(err: BaseException) -> bool:
+    """``err`` says the worker process itself died: a broken local pool, or dask's KilledWorker."""
+    from concurrent.futures import BrokenExecutor  # noqa: PLC0415
+    return isinstance(err, BrokenExecutor) or type(err).__name__ == "KilledWorker"
 
 
 def executor_results(pool: Executor, fn: Callable, spec, ids: list, window: int = 1) -> Iterator[dict]:

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from hsv_casadi.core.figures import save_figure
+from hsv_casadi.core.output_folder import make_folder
 
 from .spec import ENVELOPE_WINDOW_S
 from .storage import Campaign
@@ -111,7 +112,7 @@ def plot_campaign(loaded: Campaign, out_dir) -> dict:
         Output folder (created).
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     paths = {}
     for name, fig in campaign_figures(loaded).items():
         paths[f"{name}_png"] = save_figure(fig, out / f"{name}.png", dpi=110)  # atomic, never through a link

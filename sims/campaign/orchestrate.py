@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from hsv_casadi.core.progress import text_progress
+from hsv_casadi.core.output_folder import write_file
 
 from .executors import check_executor, default_workers, executor_results, open_executor
 from .figures import plot_campaign
@@ -179,8 +180,4 @@ def write_study_file(out: Path, spec: CampaignSpec) -> Path:
             raise CampaignError(f"{path} holds another study (or is not a plain file); use another --out for this "
                                 "campaign")
         return path
-    tmp = path.with_name(f".{STUDY_FILE}.{os.getpid()}.tmp")
-    with open(tmp, "x", encoding="utf-8") as f:
-        f.write(text)
-    os.replace(tmp, path)
-    return path
+    return write_file(path, text, flag="campaign file")

@@ -41,6 +41,13 @@ class CampaignError(HsvError, ValueError):
     """A campaign cannot run or load as asked (bad spec, foreign run files, missing dask, bad file)."""
 
 
+class WorkerLostError(CampaignError):
+    """A worker process ended while it held runs (killed, out of memory): an environment failure.
+
+    The runs finished before it are saved; running the same campaign again resumes from them.
+    """
+
+
 @dataclass(frozen=True)
 class CampaignSpec:
     """What a campaign simulates.

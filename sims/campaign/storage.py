@@ -19,7 +19,7 @@ from typing import Optional
 
 import numpy as np
 
-from hsv_casadi.core.output_folder import OutputTargetError, check_output_target, new_file
+from hsv_casadi.core.output_folder import OutputTargetError, check_output_target, check_path_text, make_folder, new_file
 from hsv_casadi.core.validation import DURATION_RANGE
 
 from .aggregate import aggregate, run_scalars, validate_record
@@ -125,7 +125,7 @@ def save_run(out_dir, spec: CampaignSpec, result: dict) -> Path:
     doc = {"format": RUN_FORMAT, "campaign": spec.simulation_key(), "record": record,
            "envelopes": {k: _encode(result["envelopes"][k]) for k in ENVELOPE_NAMES}, "timing": result.get("timing", {})}
     path = run_path(out_dir, record["id"])
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent, flag="campaign folder")
     atomic_write(path, json.dumps(doc, sort_keys=True).encode())
     return path
 
@@ -323,7 +323,7 @@ def load_campaign(path) -> Campaign:
     path : path
         The file (or its campaign folder).
     """
-    p = Path(path)
+    p = Path(check_path_text(path, "campaign file"))
     if p.is_dir():
         p = p / "campaign.npz"
     try:
