@@ -29,6 +29,7 @@ from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.registry import controller_entry
 from hsv_casadi.core.tables import (StudyFileError, check_keys, construct, convert, dump, field_comment, overlay, suggest,
                                     to_table, value_text)
+from hsv_casadi.core.validation import SamplingError, check_sampling
 
 from .scenario_files import (SCENARIO_FIELDS, KappaSchedule, Scenario, blank_scenario, parse_study_text,
                              read_study_text, scenario_from_table, shipped_document, shipped_study_names)
@@ -75,6 +76,8 @@ class Study:
         cls = controller_entry(self.options.controller_kind).settings_class()
         if self.options.kind_settings is None and cls is not None:
             object.__setattr__(self, "options", dataclasses.replace(self.options, kind_settings=cls()))
+        # A run exactly its duration, logged exactly at its interval (also what `hsv study check` promises).
+        check_sampling(self.scenario.duration, self.options.controller.dt, self.options.log_interval)
 
     # -- reading -------------------------------------------------------------------------------
     @classmethod
@@ -127,7 +130,10 @@ class Study:
             check_keys(body, SIMULATION_FIELDS, f"{where}: [simulation]")
             changes.update({k: convert(getattr(o, k), v, f"{where}: [simulation] {k}") for k, v in body.items()})
         options = construct(lambda: dataclasses.replace(o, **changes), where) if changes else o
-        return Study(scenario, options)
+        try:
+            return Study(scenario, options)
+        except SamplingError as err:  # the file's place, the type kept (the CLI names its flags)
+            raise SamplingError(f"{where}: {err}") from None
 
     def replace(self, **sections: Mapping) -> "Study":
         """A copy with sections changed as a file would change them, e.g.
@@ -173,7 +179,7 @@ class Study:
         path = Path(path)
         if os.path.lexists(path):
             raise OutputExistsError(f"--out {path}: exists; a study file is written new, never over another")
-        write_file(path, self.to_toml())
+        write_file(path, self.to_toml(), replace=False)
         return path
 
     @property

@@ -35,6 +35,11 @@ def _workers(pid: int) -> set:
             if "spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes().decode(errors="replace")}
 
 
+def _messages(err: str) -> list:
+    """stderr without the compile notes a cold cache prints (progress, not a message about the outcome)."""
+    return [line for line in err.splitlines() if not line.startswith("hsv: compiling ")]
+
+
 def _resume(err_line: str) -> list:
     assert "resume with: " in err_line, err_line
     return shlex.split(err_line.split("resume with: ", 1)[1])
@@ -54,13 +59,14 @@ def test_ctrl_c_stops_the_workers_quietly_with_the_resume_command(tmp_path):
     try:
         _wait_for_saved_runs(p, out)
         workers = _workers(p.pid)
+        assert workers, "no worker process found under /proc"
         os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole foreground group
         _, err = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
     assert p.returncode == 130, err
-    lines = err.splitlines()
+    lines = _messages(err)
     assert len(lines) == 1 and "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert lines[0].startswith("hsv montecarlo: interrupted; ") and " runs saved in " in lines[0], err
     time.sleep(0.5)
@@ -75,15 +81,17 @@ def test_a_killed_worker_gives_one_line_with_the_resume_command(tmp_path):
     p = _start(out, tmp_path)
     try:
         _wait_for_saved_runs(p, out)
-        victim = min(_workers(p.pid))
+        workers = _workers(p.pid)
+        assert workers, "no worker process found under /proc"
+        victim = min(workers)
         os.kill(victim, signal.SIGKILL)  # what the out-of-memory killer does
         _, err = p.communicate(timeout=120)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
     assert p.returncode == 2, err
-    lines = err.splitlines()
+    lines = _messages(err)
     assert len(lines) == 1 and "Traceback" not in err, err
-    assert lines[0].startswith("hsv montecarlo: error: a worker process ended while it ran "), err
+    assert lines[0].startswith("hsv montecarlo: error: a worker process ended "), err  # during or between runs
     timing = _finish(_resume(lines[0]), tmp_path)
     assert timing["skipped"] >= 1 and timing["skipped"] + timing["computed"] == 24

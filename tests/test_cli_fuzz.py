@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
 from hsv_casadi.cli import build_parser, main
@@ -156,6 +156,11 @@ def sandbox(tmp_path_factory):
 
 @settings(max_examples=250, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(example=command_lines())
+# Cases a second reading found (each once exit 3): always run, whatever the draw.
+@example(example=(["montecarlo", "--runs", "1", "--out", "n" * 300], None))
+@example(example=(["montecarlo", "--load", "n" * 300], None))
+@example(example=(["simulate", "--no-plots", "--out", "out"], "dir_exists"))
+@example(example=(["simulate", "--no-plots", "--out", "a\x00b"], None))
 def test_random_command_lines_fail_cleanly(sandbox, example):
     argv, cache_dir = example
     base, repo_before = sandbox
@@ -199,7 +204,8 @@ def test_random_command_lines_fail_cleanly(sandbox, example):
         assert len(errors) == 1 and len(text.splitlines()) == 1, f"{argv}\n{text}"
     assert (work / "a_file").read_text() == "mine", argv
     assert os.readlink(work / "link_to_dir") == "dir_exists", argv
-    if not any(a.startswith("dir_exists") for a in argv):  # written only when named itself, never through the link
+    named = [*argv, cache_dir or ""]
+    if not any(a.startswith("dir_exists") for a in named):  # written only when named itself, never through the link
         assert not list((work / "dir_exists").iterdir()), argv
     assert sorted(p.name for p in base.iterdir()) == before, f"{argv} wrote next to its folder"
     assert not list((base / "tmp").iterdir()), f"{argv} left an error report in the temp folder"

@@ -70,7 +70,7 @@ def test_a_project_error_is_one_line_and_exit_2(capsys, monkeypatch, exc):
     assert code == 2 and err == f"hsv trim: error: {exc}\n"
 
 
-def test_a_broken_pipe_or_a_bug_in_the_simulator_is_not_an_input_error():
+def test_a_failing_generated_step_is_a_bug_not_an_input_error():
     assert not issubclass(DriverError, HsvError)  # a generated step failing is the project's bug
 
 
@@ -84,6 +84,21 @@ def test_a_lost_worker_is_named_as_such_and_other_run_failures_keep_their_cause(
     with pytest.raises(CampaignError, match="run seed-3 failed: ZeroDivisionError") as info:
         _result(bug, "seed-3")
     assert not isinstance(info.value, WorkerLostError)
+
+
+def test_a_worker_lost_between_two_results_is_named_as_such_too():
+    from sims.campaign.executors import executor_results
+
+    class Broken(__import__("sims.campaign.executors", fromlist=["x"]).InProcessExecutor):
+        def submit(self, fn, /, *args, **kwargs):
+            if args[1] == "seed-2":
+                raise BrokenProcessPool("A child process terminated abruptly, the process pool is not usable anymore")
+            return super().submit(fn, *args, **kwargs)
+
+    results = executor_results(Broken(), lambda spec, rid: rid, None, ["seed-1", "seed-2"], window=1)
+    assert next(results) == "seed-1"
+    with pytest.raises(WorkerLostError, match="before seed-2 could start"):
+        next(results)
 
 
 @pytest.mark.parametrize("call", [
@@ -132,6 +147,34 @@ def test_sampling_that_would_stretch_the_log_or_cut_the_run_is_refused(duration,
         check_sampling(duration, dt, log_interval)
     with pytest.raises(InputRangeError, match="log_interval = -1"):
         check_log_interval(0.001, -1.0)
+
+
+@pytest.mark.parametrize("duration, dt", [(5.0, 0.0015), (800.0, 0.003), (1.0, 0.0007), (0.25, 0.0015)])
+def test_the_dt_a_refusal_suggests_is_accepted(duration, dt):
+    with pytest.raises(InputRangeError) as info:
+        check_sampling(duration, dt, 0.05)
+    suggested = float(str(info.value).split("(e.g. ")[1].split(" s)")[0])
+    assert suggested <= dt and check_sampling(duration, suggested, 0.05)[0] == round(duration / suggested)
+
+
+def test_a_study_is_refused_when_its_dt_does_not_divide_its_duration():
+    from sims.study import Study
+    with pytest.raises(InputRangeError, match="does not divide the duration 0.2005 s"):
+        Study.from_text("[scenario]\nduration = 0.2005\n", "odd.toml")
+
+
+def test_the_cache_disk_full_is_named_as_the_cache_not_the_output(monkeypatch, tmp_path):
+    from hsv_casadi.core import codegen
+    real_mkdir = codegen.os.mkdir
+
+    def full(path, *a, **k):
+        if ".build-" in str(path):
+            raise OSError(28, "No space left on device", str(path))
+        return real_mkdir(path, *a, **k)
+    monkeypatch.setattr(codegen.os, "mkdir", full)
+    fn = __import__("casadi").Function("hsv_test_full_cache", [x := __import__("casadi").SX.sym("x")], [2 * x])
+    with pytest.raises(codegen.CompilationError, match=f"cannot write the code cache folder .*No space left"):
+        codegen.compiled(fn, codegen.CodegenOptions(cache_dir=str(tmp_path / "cache")))
 
 
 def test_simulate_refuses_a_dt_that_does_not_divide_the_log_step_before_any_work(capsys, tmp_path, monkeypatch):

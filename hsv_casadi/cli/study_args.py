@@ -13,6 +13,7 @@ from pathlib import Path
 
 from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.params import split_assignments
+from hsv_casadi.core.validation import SamplingError
 
 #: The study every command runs when none is named (sims.study.DEFAULT_STUDY; a test keeps them equal).
 DEFAULT_STUDY = "paper-case2"
@@ -93,7 +94,13 @@ def apply_flags(study, args: argparse.Namespace):
     if aero:
         document["aero"] = aero
     if document:
-        study = study.overlay(document, "command line")
+        try:
+            study = study.overlay(document, "command line")
+        except SamplingError as err:  # name the flags that made the run's sampling inexact
+            given = [f"--{n} {getattr(args, n):g}" for n in ("duration", "dt") if getattr(args, n, None) is not None]
+            if not given:
+                raise
+            raise UsageError(f"{' with '.join(given)}: {str(err).removeprefix('command line: ')}") from None
     # The choice of realization: the flag given wins over the file's whole choice.
     options = study.options
     if getattr(args, "nominal", False):

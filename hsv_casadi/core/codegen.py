@@ -191,9 +191,17 @@ def _cache_root(options: CodegenOptions) -> Path:
 
 
 def check_cache_folder(options: CodegenOptions = CodegenOptions()) -> Path:
-    """The cache folder, opened and checked now (its owner and mode, that it can be made): a command calls
-    this before it starts, so an unusable cache is its one error line, not a failure midway."""
-    return _cache_root(options)
+    """The cache folder, opened and checked now (its owner and mode, that it can be made and written): a
+    command calls this before it starts, so an unusable cache is its one error line, not a failure midway."""
+    root = _cache_root(options)
+    probe = root / f".write-test-{os.getpid()}-{os.urandom(4).hex()}"
+    try:
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600))
+        os.unlink(probe)
+    except OSError as err:
+        raise CompilationError(f"cannot write the code cache folder {root}: {err.strerror or err}; "
+                               f"set {CACHE_ENV} to a writable folder") from None
+    return root
 
 
 def _content_key_text(name: str, source: str, options: CodegenOptions) -> str:
@@ -485,7 +493,10 @@ def run_compiler(command: Sequence[str], what: str, cwd: Optional[Path] = None) 
     """
     if shutil.which(command[0]) is None:
         raise CompilationError(f"C compiler {command[0]!r} not found; install gcc or set CC")
-    res = subprocess.run(list(command), cwd=cwd, capture_output=True, text=True)
+    try:
+        res = subprocess.run(list(command), cwd=cwd, capture_output=True, text=True)
+    except OSError as err:  # found but not runnable (a bad binary, no permission)
+        raise CompilationError(f"cannot run the C compiler {command[0]!r}: {err.strerror or err}") from None
     if res.returncode != 0:
         raise CompilationError(f"compiling {what} failed:\n{res.stderr.strip()[:2000]}")
 
@@ -505,23 +516,31 @@ def _build(name: str, source: str, digest: str, root: Path, key: str, key_text: 
     # the library's bytes do not depend on the process that compiled it (the source name is in the ELF).
     work = folder / f".build-{os.getpid()}"
     shutil.rmtree(work, ignore_errors=True)
-    os.mkdir(work, 0o700)
     try:
-        src = work / f"{name}.c"
-        src.write_text(source)
-        if options.verbose and announce:
-            print(f"hsv: compiling {name} ({len(source) // 1024} kB of C, hash {digest}) "
-                  f"with {options.compiler} {' '.join(options.flags)}", file=sys.stderr)
-        tmp = work / lib.name
-        run_compiler(options.command(Path(src.name), Path(tmp.name)), str(folder / src.name), cwd=work)
-        # Checksum and record first, then the library: a reader never sees a library without its sidecars.
-        stamp = _stamp(tmp.read_bytes())
-        for sidecar, text in ((_stamp_path(lib), stamp),
-                              (_key_path(lib), f"{_RECORD_FORMAT} {stamp.strip()} {key_text}\n")):
-            aside = work / sidecar.name
-            aside.write_text(text)
-            os.replace(aside, sidecar)
-        os.replace(tmp, lib)
-        os.replace(src, folder / f"{name}.c")
+        _build_in(work, folder, lib, name, source, digest, key_text, options, announce)
+    except OSError as err:  # the cache's disk (full, read-only): an environment error naming that folder
+        raise CompilationError(f"cannot write the code cache folder {root}: {err.strerror or err}; free space there "
+                               f"or set {CACHE_ENV} to another folder") from None
     finally:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _build_in(work: Path, folder: Path, lib: Path, name: str, source: str, digest: str, key_text: str,
+              options: CodegenOptions, announce: bool) -> None:
+    os.mkdir(work, 0o700)
+    src = work / f"{name}.c"
+    src.write_text(source)
+    if options.verbose and announce:
+        print(f"hsv: compiling {name} ({len(source) // 1024} kB of C, hash {digest}) "
+              f"with {options.compiler} {' '.join(options.flags)}", file=sys.stderr)
+    tmp = work / lib.name
+    run_compiler(options.command(Path(src.name), Path(tmp.name)), str(folder / src.name), cwd=work)
+    # Checksum and record first, then the library: a reader never sees a library without its sidecars.
+    stamp = _stamp(tmp.read_bytes())
+    for sidecar, text in ((_stamp_path(lib), stamp),
+                          (_key_path(lib), f"{_RECORD_FORMAT} {stamp.strip()} {key_text}\n")):
+        aside = work / sidecar.name
+        aside.write_text(text)
+        os.replace(aside, sidecar)
+    os.replace(tmp, lib)
+    os.replace(src, folder / f"{name}.c")

@@ -86,28 +86,24 @@ def check_path_text(path, flag: str) -> str:
 
 
 # -- the I/O edge: an OS error while writing names what could not be written ----------------------
-#: errno values that say "the place is full or read-only" whoever raised them: an environment error.
-_FULL_OR_READ_ONLY = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG})
-
-
-def write_error(err: OSError, what, flag: str = "--out") -> OutputLocationError:
-    """The one-line project error for ``err`` raised while writing ``what`` (a path as the user named it)."""
+def write_error(err: OSError, what, flag: str = "--out", own: tuple = ()) -> OutputLocationError:
+    """The one-line project error for ``err`` raised while writing ``what`` (a path as the user named it);
+    a file name of ``err`` other than ``what`` and the writer's ``own`` temporaries is named too."""
     reason = err.strerror or str(err) or type(err).__name__
-    where = f" ({err.filename})" if err.filename and str(err.filename) != str(what) else ""
+    hidden = {str(what), *map(str, own)}
+    where = f" ({err.filename})" if err.filename and str(err.filename) not in hidden else ""
     return OutputLocationError(f"{flag} {what}: cannot be written: {reason}{where}; nothing was written there")
 
 
 def _about(err: BaseException, *folders: Path) -> bool:
-    """``err`` is an OS error of writing inside one of ``folders`` (or a full / read-only filesystem)."""
+    """``err`` is an OS error on a path inside one of ``folders`` (absolute, ``..`` folded)."""
     if not isinstance(err, OSError) or isinstance(err, OutputLocationError):
         return False
-    if err.errno in _FULL_OR_READ_ONLY:
-        return True
     for name in (err.filename, err.filename2):
         if name is None:
             continue
         try:
-            p = Path(os.fsdecode(name)).absolute()
+            p = Path(os.path.normpath(os.path.abspath(os.fsdecode(name))))
         except (TypeError, ValueError):
             continue
         if any(p == f or f in p.parents for f in folders):
@@ -125,16 +121,20 @@ def _refuse_link(path: Path, flag: str = "--out") -> None:
 
 
 @contextlib.contextmanager
-def new_file(path, mode: str = "wb", flag: str = "--out") -> Iterator[IO]:
+def new_file(path, mode: str = "wb", flag: str = "--out", replace: bool = True) -> Iterator[IO]:
     """Open a file that replaces ``path`` when the block ends without an error (atomic, never through a link).
 
     The data go to a new temporary file beside ``path`` (``O_CREAT | O_EXCL | O_NOFOLLOW``), renamed onto
-    ``path`` at the end; on an error it is removed and ``path`` is untouched.
+    ``path`` at the end (``replace=False``: hard-linked to ``path``, which fails if anything is there);
+    on an error it is removed and ``path`` is untouched.
 
     Raises
     ------
     OutputTargetError
-        ``path`` is a symbolic link or not a regular file.
+        ``path`` is a symbolic link or not a regular file (:class:`OutputExistsError`: exists, with
+        ``replace=False``).
+    OutputLocationError
+        An OS error while writing (a full disk, a read-only filesystem, no permission), naming ``path``.
     """
     path = Path(path)
     _refuse_link(path, flag)
@@ -142,19 +142,31 @@ def new_file(path, mode: str = "wb", flag: str = "--out") -> Iterator[IO]:
     try:
         fd = os.open(tmp, _NEW_FILE_FLAGS, 0o666)
     except OSError as err:
-        raise write_error(err, path, flag) from None
+        raise write_error(err, path, flag, (tmp,)) from None
     try:
         with os.fdopen(fd, mode) as f:
             yield f
         _refuse_link(path, flag)  # planted while the data were written
-        os.replace(tmp, path)
+        if replace:
+            os.replace(tmp, path)
+        else:
+            try:
+                os.link(tmp, path, follow_symlinks=False)  # fails if anything is there: never replaces
+            except FileExistsError:
+                raise OutputExistsError(f"{flag} {path}: exists; it is never replaced") from None
+            except OSError:  # no hard links on this filesystem: the check and the rename, a moment apart
+                if os.path.lexists(path):
+                    raise OutputExistsError(f"{flag} {path}: exists; it is never replaced") from None
+                os.rename(tmp, path)
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
     except BaseException as err:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         if _about(err, path.parent.absolute()) or (isinstance(err, OSError) and err.filename is None
                                                    and not isinstance(err, OutputLocationError)):
             # The block writes this file: an OS error there without a path of its own is about it.
-            raise write_error(err, path, flag) from None
+            raise write_error(err, path, flag, (tmp,)) from None
         raise
 
 
@@ -168,9 +180,9 @@ def make_folder(path, flag: str = "--out") -> Path:
     return path
 
 
-def write_file(path, data: Union[bytes, str], flag: str = "--out") -> Path:
+def write_file(path, data: Union[bytes, str], flag: str = "--out", replace: bool = True) -> Path:
     """Write ``data`` (``str`` as UTF-8) to ``path`` through :func:`new_file`; return the path."""
-    with new_file(path, "wb", flag) as f:
+    with new_file(path, "wb", flag, replace) as f:
         f.write(data.encode("utf-8") if isinstance(data, str) else data)
     return Path(path)
 

@@ -18,7 +18,7 @@ import math
 from typing import Any, Callable, Mapping, Optional
 
 from .errors import HsvError, InputRangeError
-from .validation import did_you_mean
+from .validation import SamplingError, did_you_mean
 
 
 class StudyFileError(HsvError, ValueError):
@@ -95,6 +95,9 @@ def construct(make: Callable, where: str):
     """``make()``, with the dataclass's own validation errors given the file's place."""
     try:
         return make()
+    except SamplingError as err:  # kept apart: the command line names the flags that set dt and duration
+        text = str(err)
+        raise SamplingError(text if text.startswith(where) else f"{where}: {text}") from None
     except (InputRangeError, StudyFileError) as err:
         text = str(err)
         raise StudyFileError(text if text.startswith(where) else f"{where}: {text}") from None

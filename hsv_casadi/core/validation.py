@@ -207,10 +207,26 @@ def check_dt(dt) -> float:
     return v
 
 
+class SamplingError(InputRangeError):
+    """A controller period that does not divide a run's duration or its log interval."""
+
+
 def _whole(ratio: float) -> Optional[int]:
     """``round(ratio)`` if ``ratio`` is a whole number to 1e-9 relative (float division of decimals), else None."""
     n = round(ratio)
     return n if n >= 1 and abs(ratio - n) <= 1e-9 * max(1.0, abs(ratio)) else None
+
+
+#: Periods a message may suggest (s): round values, largest first.
+_ROUND_DTS = (0.01, 0.005, 0.004, 0.0025, 0.002, 0.00125, 0.001, 0.0008, 0.000625, 0.0005, 0.0004, 0.00025, 0.0002,
+              0.000125, 0.0001)
+
+
+def _example_dt(dt: float, spans: tuple) -> str:
+    """`` (e.g. X s)`` with the round period nearest below ``dt`` that divides every span, or ''."""
+    fits = [c for c in _ROUND_DTS if all(_whole(s / c) is not None for s in spans)]
+    below = [c for c in fits if c <= dt] or fits[-1:]
+    return f" (e.g. {below[0]:g} s)" if below else ""
 
 
 def check_sampling(duration: float, dt: float, log_interval: float) -> tuple[int, int]:
@@ -223,8 +239,9 @@ def check_sampling(duration: float, dt: float, log_interval: float) -> tuple[int
     log_every = check_log_interval(dt, log_interval)
     steps = _whole(duration / dt)
     if steps is None:
-        raise InputRangeError(f"dt = {dt:g} s does not divide the duration {duration:g} s into whole controller "
-                              f"periods ({duration / dt:.6g}); valid: a dt with duration / dt a whole number")
+        raise SamplingError(f"dt = {dt:g} s does not divide the duration {duration:g} s into whole controller "
+                              f"periods ({duration / dt:.6g}); valid: a dt with duration / dt a whole number"
+                              f"{_example_dt(dt, (duration, log_interval))}, or another duration")
     return steps, log_every
 
 
@@ -242,10 +259,10 @@ def check_log_interval(dt: float, log_interval: float) -> int:
         return 1
     log_every = _whole(log_interval / dt)
     if log_every is None:
-        raise InputRangeError(f"dt = {dt:g} s does not divide the log interval {log_interval:g} s "
+        raise SamplingError(f"dt = {dt:g} s does not divide the log interval {log_interval:g} s "
                               f"({log_interval / dt:.6g} periods); valid: a dt with log_interval / dt a whole "
-                              f"number (e.g. {log_interval / math.ceil(log_interval / dt):.6g} s), or dt >= "
-                              f"{log_interval:g} s (every period logged)")
+                              f"number{_example_dt(dt, (log_interval,))}, or dt >= {log_interval:g} s (every period "
+                              "logged)")
     return log_every
 
 

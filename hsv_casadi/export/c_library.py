@@ -38,7 +38,7 @@ from hsv_casadi.core.options import check_choice
 from hsv_casadi.core.registry import controller_entry, exportable_controller_names
 from hsv_casadi.core.codegen import generate_c
 from hsv_casadi.core.model import INPUT_NAMES, STATE_NAMES, vehicle_model
-from hsv_casadi.core.output_folder import ExportReport, prepare_export
+from hsv_casadi.core.output_folder import ExportReport, prepare_export, write_file
 from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.plant_step import plant_step_function
 from hsv_casadi.core.uncertain import PAPER_PARAMETERS, check_parameter_set
@@ -193,8 +193,8 @@ def _write_export(out, settings: ControllerSettings, params: VehicleParams, aero
     preamble = template_text("generated_preamble.in")
     for name, functions in groups.items():
         code = generate_c(name, functions, with_header=True)
-        (out / f"{name}.c").write_text(preamble + code.source)
-        (out / f"{name}.h").write_text(code.header)
+        write_file(out / f"{name}.c", preamble + code.source)
+        write_file(out / f"{name}.h", code.header)
 
     limits = limit_values(settings, params)
     common = {"nc": str(ctrl.n_state), "naux": str(len(AUX_NAMES)), "states": ", ".join(STATE_NAMES),
@@ -217,7 +217,7 @@ def _write_export(out, settings: ControllerSettings, params: VehicleParams, aero
              "main.c": render("main.c", example), "Makefile": render("Makefile", {}),
              "CMakeLists.txt": render("CMakeLists.txt", {}), "README.md": render("README.md", readme)}
     for name, text in texts.items():
-        (out / name).write_text(text)
+        write_file(out / name, text)
     # The parameter set is recorded when it is not the paper's (whose manifests stay as they were).
     extra = {} if parameters == PAPER_PARAMETERS else {"uncertain_parameters": list(parameters)}
     return {"tool": "hsv-casadi", "version": tool_version(), "command": "export-c", "controller_kind": controller,

@@ -43,7 +43,7 @@ from hsv_casadi.control.references import command_steps
 from hsv_casadi.core.codegen import CompilationError, generate_c, run_compiler
 from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.model import NX, STATE_NAMES, vehicle_model
-from hsv_casadi.core.output_folder import ExportReport, prepare_export
+from hsv_casadi.core.output_folder import ExportReport, new_file, prepare_export, write_file
 from hsv_casadi.core.plant_step import plant_step_function
 from hsv_casadi.core.registry import controller_entry, controller_names
 from hsv_casadi.core.uncertain import PAPER_PARAMETERS, UNCERTAIN_PARAMETERS
@@ -419,14 +419,12 @@ def build_fmu(model: FmuModel, path: Path, stop_time: float, dt: float, compiler
         entries = {"modelDescription.xml": model_description(model, guid, stop_time, dt).encode(),
                    f"binaries/{folder}/{model.identifier}.so": lib.read_bytes(),
                    **{f"sources/{n}": t.encode() for n, t in sorted(sources.items())}}
-    tmp_path = path.with_name(f".{path.name}.{os.getpid()}")
-    with zipfile.ZipFile(tmp_path, "w", zipfile.ZIP_DEFLATED) as z:
+    with new_file(path) as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
         for name, data in entries.items():
             info = zipfile.ZipInfo(name, ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = (0o755 if name.endswith(".so") else 0o644) << 16
             z.writestr(info, data)
-    os.replace(tmp_path, path)
     return path
 
 
@@ -489,7 +487,7 @@ def write_command_file(path: Path, scenario: Scenario, options: SimulationOption
     """
     names, rows = command_table(scenario, options, run)
     lines = [",".join(names)] + [",".join(_fmt(x) for x in r) for r in rows]
-    path.write_text("\n".join(lines) + "\n")
+    write_file(path, "\n".join(lines) + "\n")
     return path
 
 
@@ -573,7 +571,7 @@ def _start_values_name(scenario: Scenario, run: int) -> str:
 
 
 def _write_start_values(path: Path, pairs) -> Path:
-    path.write_text(" ".join(f"{n} {_fmt(v)}" for n, v in pairs) + "\n")
+    write_file(path, " ".join(f"{n} {_fmt(v)}" for n, v in pairs) + "\n")
     return path
 
 

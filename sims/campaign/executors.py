@@ -21,7 +21,7 @@ import signal
 import sys
 import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Executor, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Callable, Iterator, Optional
 
@@ -207,7 +207,6 @@ def _result(fut, rid: str):
 
 def _worker_lost(err: BaseException) -> bool:
     """``err`` says the worker process itself died: a broken local pool, or dask's KilledWorker."""
-    from concurrent.futures import BrokenExecutor  # noqa: PLC0415
     return isinstance(err, BrokenExecutor) or type(err).__name__ == "KilledWorker"
 
 
@@ -236,7 +235,12 @@ def executor_results(pool: Executor, fn: Callable, spec, ids: list, window: int 
 
     def fill() -> None:
         for rid in todo:
-            running[pool.submit(fn, spec, rid)] = rid
+            try:
+                running[pool.submit(fn, spec, rid)] = rid
+            except BrokenExecutor:  # a worker died between two results
+                label = ", ".join(rid) if isinstance(rid, (list, tuple)) else rid
+                raise WorkerLostError(f"a worker process ended before {label} could start (killed, or out of "
+                                      "memory); the finished runs are saved") from None
             if len(running) >= window:
                 return
 

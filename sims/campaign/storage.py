@@ -81,7 +81,10 @@ def check_writable(out_dir, subfolder: str = "runs") -> Path:
         raise CampaignError(f"output folder {str(out_dir) or repr('')} is not writable: {reason}") from None
     out = Path(out_dir)
     for p in (out, out / subfolder) if subfolder else (out,):
-        links = sorted(e.name for e in os.scandir(p) if e.is_symlink()) if p.is_dir() and not p.is_symlink() else []
+        try:
+            links = sorted(e.name for e in os.scandir(p) if e.is_symlink()) if p.is_dir() and not p.is_symlink() else []
+        except OSError as err:  # a name too long, a folder the user cannot list
+            raise CampaignError(f"output folder {out} cannot be used: {err.strerror or err}") from None
         if p.is_symlink() or links:
             where = p if p.is_symlink() else p / links[0]
             raise CampaignError(f"--out {out}: {where} is a symbolic link; a campaign folder never writes through a "
@@ -324,9 +327,9 @@ def load_campaign(path) -> Campaign:
         The file (or its campaign folder).
     """
     p = Path(check_path_text(path, "campaign file"))
-    if p.is_dir():
-        p = p / "campaign.npz"
     try:
+        if p.is_dir():
+            p = p / "campaign.npz"
         with open(p, "rb") as f:
             head = f.read(4)
     except OSError as err:
