@@ -2,13 +2,14 @@
 import math
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from tests.ctools import require
 
 from sims.compare_allocation import open_loop_sweep
 
@@ -62,8 +63,8 @@ def test_02_allocation_matches_the_comparison_study(tmp_path):
     np.testing.assert_allclose(table["closed_form_Nm"], study["closed_form_moment_Nm"], rtol=1e-12, atol=1e-6)
 
 
-@pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None, reason="needs gcc and make")
 def test_03_export_c_and_fmu(tmp_path):
+    require("gcc", "make")  # .ci/run installs them: missing tools fail, never skip
     out_text, out = run_example("03_export_c_and_fmu.py", tmp_path, "--duration", "3")
     assert "C example: 16000 rows" in out_text
     assert number(r"compared (\d+) samples", out_text) == 60  # 3 s at the 50 ms log interval

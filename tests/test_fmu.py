@@ -1,7 +1,6 @@
 """hsv export-fmu: three FMI 2.0 co-simulation FMUs that FMPy validates and that fly like hsv simulate."""
 import dataclasses
 import math
-import shutil
 import subprocess
 import zipfile
 
@@ -17,12 +16,20 @@ from sims.closed_loop import plant_step_function
 from sims.scenarios import controller_for
 from trim import trim
 
-fmpy = pytest.importorskip("fmpy")
+# fmpy is in the test extra: without it this module fails to import (an error, never a skip).
+import fmpy  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.simulation import Input  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
-pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+from tests.ctools import require  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _c_tools():
+    """Every FMU test builds or loads C code: a missing gcc fails it loudly (``.ci/run`` installs gcc)."""
+    require("gcc")
+
 
 DURATION = 120.0  # s: past the first V and gamma steps (100 s); 800 s is checked by hand (docs/FIDELITY.md)
 NAMES = ("hsv_plant", "hsv_controller", "hsv_closed_loop")
@@ -247,8 +254,8 @@ int main(int argc, char **argv) {
 """
 
 
-@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
 def test_instantiate_reset_free_leak_nothing(exports, tmp_path):
+    require("valgrind")  # .ci/run installs it: a missing valgrind fails, never skips
     (tmp_path / "driver.c").write_text(_DRIVER)
     subprocess.run(["gcc", "-std=c99", "-O0", "-g", "-I", str(TEMPLATES / "fmi2"), str(tmp_path / "driver.c"), "-o",
                     str(tmp_path / "driver"), "-ldl"], check=True)

@@ -1,6 +1,5 @@
 """The l1-scheduled design (hsv_casadi/control/scheduled.py) and the options of issue 10."""
 import dataclasses
-import shutil
 import subprocess
 import math
 
@@ -17,7 +16,7 @@ from sims.scenarios import SCENARIOS, SimulationOptions, simulate_scenario
 from sims.uncertainty import UncertaintySettings, sample_uncertainty
 from trim import trim
 
-from tests.ctools import largest_relative_difference
+from tests.ctools import largest_relative_difference, require
 
 
 @pytest.fixture(scope="module")
@@ -125,8 +124,8 @@ def test_bad_start_is_rejected():
         parse_timescale("inf")
 
 
-@pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None, reason="needs gcc and make")
 def test_exported_l1_scheduled_builds_warning_free_and_matches_python(tmp_path):
+    require("gcc", "make")  # .ci/run installs them: missing tools fail, never skip
     from hsv_casadi.core.model import STATE_NAMES
     assert main(["export-c", "--controller", "l1-scheduled", "--out", str(tmp_path)]) == 0
     res = subprocess.run(["make", "-C", str(tmp_path), "CC=gcc", "CFLAGS=-std=c99 -Wall -Wextra -Werror -O2"],
