@@ -115,6 +115,43 @@ def test_an_edited_export_file_needs_force(previous_export, capsys):
     assert sha256_file(previous_export / "hsv_api.h") == read_manifest(previous_export)["files"]["hsv_api.h"]
 
 
+def test_a_file_edited_during_an_export_without_force_is_not_overwritten(previous_export, capsys, monkeypatch):
+    """The race: the folder is checked before the work, but the user edits an exported file while the export is
+    generated.  The commit re-checks without --force and refuses (one line, exit 2); the edit survives, and no
+    staging folder is left.  With --force the same race replaces the file."""
+    from hsv_casadi.core.output_folder import StagedOutput
+
+    original = StagedOutput.commit
+
+    def edit_then_commit(self, manifest=None):
+        (previous_export / "hsv_api.h").write_text("/* edited during the export */\n")
+        return original(self, manifest)
+
+    monkeypatch.setattr(StagedOutput, "commit", edit_then_commit)
+    assert main(["export-c", "--out", str(previous_export)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "edited" in err[0] and "hsv_api.h" in err[0] and "--force" in err[0], err
+    assert (previous_export / "hsv_api.h").read_text() == "/* edited during the export */\n"
+    assert not [p for p in previous_export.parent.iterdir() if "hsv-export-" in p.name]
+    assert main(["export-c", "--out", str(previous_export), "--force"]) == 0
+    assert sha256_file(previous_export / "hsv_api.h") == read_manifest(previous_export)["files"]["hsv_api.h"]
+
+
+def test_staged_commit_rechecks_an_edit_made_after_the_folder_was_checked(tmp_path):
+    """The same race on the library API: prepare_export (no force) passes, an owned file is edited, commit refuses."""
+    target = tmp_path / "out"
+    stage = prepare_export(target)
+    (stage.path / "a.txt").write_text("a")
+    stage.commit({"tool": "test"})
+    stage = prepare_export(target)  # unedited earlier output: accepted
+    (stage.path / "a.txt").write_text("new a")
+    (target / "a.txt").write_text("my edit")
+    with pytest.raises(ExportTargetError, match="edited"):
+        stage.commit({"tool": "test"})
+    assert (target / "a.txt").read_text() == "my edit"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # the stage is gone
+
+
 def test_force_adds_the_export_and_keeps_the_users_files(tmp_path, capsys):
     d = tmp_path / "d"
     d.mkdir()
