@@ -287,6 +287,43 @@ def test_kappa_step_function_matches_vectorized_and_clips():
     np.testing.assert_array_equal(kappa_filter_steady_state(0.3), [0.3, 0.3, 0.0])
 
 
+@pytest.mark.parametrize("changed", [{"omega_first": 0.5}, {"omega_second": 0.35}, {"damping": 0.6}])
+def test_every_kappa_filter_setting_reaches_the_realization_the_step_function_and_the_history(changed):
+    """A non-default KappaFilterSettings field changes F_p everywhere it is used: the realization's frequency
+    response, the step function and filter_kappa all follow eq. (36) written with the new constants (a setting
+    that one of them ignores gives the default filter there and fails)."""
+    from scipy.linalg import expm
+
+    s = KappaFilterSettings(**changed)
+    w1, w2, eps = s.omega_first, s.omega_second, s.damping
+    A, B, C, D = kappa_filter_state_space(s)
+    for w in (0.05, 0.3, 2.0):
+        s_ = 1j * w
+        G = (C @ np.linalg.solve(s_ * np.eye(3) - A, B) + D)[0, 0]
+        assert abs(G - w1 / (s_ + w1) * w2**2 / (s_**2 + 2 * eps * w2 * s_ + w2**2)) < 1e-13
+    # Step of 0.5 from rest at 0: sampled at k dt the ZOH output is the continuous step response exactly.
+    dt, n = 0.05, 600
+    # Controllable canonical form of 0.5 w1 w2^2 / ((s + w1)(s^2 + 2 eps w2 s + w2^2)) (not the project's cascade
+    # form), stepped exactly: z_{k+1} = e^{A_c dt} z_k + A_c^-1 (e^{A_c dt} - I) B_c for the held unit input.
+    den = np.polymul([1, w1], [1, 2 * eps * w2, w2**2])
+    A_c = np.vstack([np.eye(3)[1:], -den[:0:-1]])
+    B_c, C_c = np.array([0.0, 0.0, 1.0]), np.array([0.5 * w1 * w2**2, 0.0, 0.0])
+    Ad_c = expm(A_c * dt)
+    Bd_c = np.linalg.solve(A_c, (Ad_c - np.eye(3)) @ B_c)
+    z, y_exact = np.zeros(3), np.empty(n)
+    for k in range(n):
+        y_exact[k] = C_c @ z
+        z = Ad_c @ z + Bd_c
+    cmd = np.full(n, 0.5)
+    history = filter_kappa(np.r_[0.0, cmd], dt, 0.0, s)[1:]  # the first sample is the rest state
+    np.testing.assert_allclose(history, y_exact, rtol=0, atol=1e-9)
+    f = kappa_filter_step_function(dt, s)
+    _, y = f.mapaccum("F", n + 1, 1)(kappa_filter_steady_state(0.0), np.r_[0.0, cmd].reshape(1, -1))
+    np.testing.assert_allclose(np.asarray(y).ravel()[1:], y_exact, rtol=0, atol=1e-9)
+    default = filter_kappa(np.r_[0.0, cmd], dt, 0.0)[1:]
+    assert np.max(np.abs(default - y_exact)) > 1e-3  # the changed setting matters at this resolution
+
+
 def test_kappa_filter_input_errors():
     with pytest.raises(InputRangeError, match=r"kappa_cmd.*\[0, 1\]"):
         filter_kappa([0.0, 1.5], 0.01)
