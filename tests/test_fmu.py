@@ -339,3 +339,94 @@ def test_public_functions_of_the_fmu_module_document_their_arguments():
             doc = inspect.getdoc(fn) or ""
             assert doc, name
             assert all(a in doc for a in inspect.signature(fn).parameters), name
+
+
+# ------------------------------------------------------------------------------- start time, reset, parameters
+
+def _slave(path):
+    """A co-simulation instance of the FMU at ``path`` through FMPy's low-level API, and its value references."""
+    from fmpy.fmi2 import FMU2Slave
+
+    md = fmpy.read_model_description(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="test")
+    return fmu, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def _fly(fmu, vr, start, n, dt=1e-3, inputs=lambda k: {}, outputs=("V", "gamma", "alpha", "q", "beta_c", "delta_e")):
+    """setupExperiment at ``start``, initialize, then ``n`` steps of ``dt`` with ``inputs(k)`` set before step k."""
+    fmu.setupExperiment(startTime=start)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    rows = []
+    for k in range(n):
+        for name, value in inputs(k).items():
+            fmu.setReal([vr[name]], [value])
+        fmu.doStep(currentCommunicationPoint=start + k * dt, communicationStepSize=dt)
+        rows.append(fmu.getReal([vr[o] for o in outputs]))
+    return np.array(rows)
+
+
+def _speed_step(k):
+    return {"V_cmd": 4590.28 + (50.0 if k >= 200 else 0.0), "gamma_cmd": 0.0, "kappa_cmd": 0.2}
+
+
+def test_closed_loop_started_at_another_time_flies_the_same_run(exports):
+    """A start time of 30 s (setupExperiment and FMPy's simulate_fmu) gives the run that starts at 0: the FMU
+    counts its controller periods from the start time, not from t = 0."""
+    path = exports() / "hsv_closed_loop.fmu"
+    fmu, vr = _slave(path)
+    fmu.instantiate()
+    try:
+        at0 = _fly(fmu, vr, 0.0, 600, inputs=_speed_step)
+        fmu.reset()
+        at30 = _fly(fmu, vr, 30.0, 600, inputs=_speed_step)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+    np.testing.assert_array_equal(at30, at0)
+    assert np.ptp(at0[:, 4]) > 2e-6  # the step moved the throttle (measured 6.2e-6 in 0.4 s through F_V)
+    late = _simulate(path, start_time=30.0, stop_time=30.5, output_interval=1e-3)
+    early = _simulate(path, start_time=0.0, stop_time=0.5, output_interval=1e-3)
+    assert late["time"][0] == pytest.approx(30.0) and late["time"].size == early["time"].size
+    for name in ("V", "gamma", "alpha", "q", "delta_e"):
+        np.testing.assert_array_equal(late[name], early[name], err_msg=name)
+
+
+def test_reset_then_rerun_equals_the_first_run(exports):
+    """fmi2Reset brings every state back to its start value: the second run equals the first bit for bit, also
+    after a run that left the trim far behind (a 500 m/s command)."""
+    fmu, vr = _slave(exports() / "hsv_closed_loop.fmu")
+    fmu.instantiate()
+    try:
+        first = _fly(fmu, vr, 0.0, 400, inputs=_speed_step)
+        fmu.reset()
+        _fly(fmu, vr, 0.0, 300, inputs=lambda k: {"V_cmd": 5090.28, "gamma_cmd": 0.01, "kappa_cmd": 0.9})
+        fmu.reset()
+        again = _fly(fmu, vr, 0.0, 400, inputs=_speed_step)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+    np.testing.assert_array_equal(again, first)
+
+
+@pytest.mark.parametrize("j", range(5))
+def test_a_multiplier_parameter_reaches_the_plant_model(exports, j):
+    """Setting Table 1 multiplier j (its FMU parameter, in eq. (42) order) to 1.2 through FMPy's start values gives
+    the RK4 plant step with p[j] = 1.2 and the others 1 (a parameter that does not reach the model, or lands on
+    another multiplier, fails)."""
+    path = exports() / "hsv_plant.fmu"
+    names = ("eps_CL_alpha", "eps_CD_alpha", "eps_CM_alpha", "eps_CM_q", "eps_CM_delta_e")
+    point = trim(4590.28, 33528.0, 0.0, 0.2)
+    res = _simulate(path, stop_time=0.3, output_interval=1e-3, start_values={names[j]: 1.2})
+    p = np.ones(5)
+    p[j] = 1.2
+    step = plant_step_function(SimulationOptions().params, SimulationOptions().aero, 1e-3, 1)
+    x = np.array(point.x, float)
+    nominal = x.copy()
+    for k in range(300):
+        x = np.asarray(step(x, point.u, p)).ravel()
+        nominal = np.asarray(step(nominal, point.u, np.ones(5))).ravel()
+    for i, name in enumerate(("V", "h", "alpha", "gamma", "q")):
+        assert res[name][-1] == pytest.approx(x[i], rel=1e-10, abs=1e-13), name
+    assert max(abs(res[n][-1] - nominal[i]) for i, n in enumerate(("V", "alpha", "gamma", "q"))) > 1e-8
