@@ -353,9 +353,13 @@ def _slave(path):
     return fmu, {v.name: v.valueReference for v in md.modelVariables}
 
 
-def _fly(fmu, vr, start, n, dt=1e-3, inputs=lambda k: {}, outputs=("V", "gamma", "alpha", "q", "beta_c", "delta_e")):
-    """setupExperiment at ``start``, initialize, then ``n`` steps of ``dt`` with ``inputs(k)`` set before step k."""
+def _fly(fmu, vr, start, n, dt=1e-3, inputs=lambda k: {}, outputs=("V", "gamma", "alpha", "q", "beta_c", "delta_e"),
+         params=None):
+    """setupExperiment at ``start``, ``params`` set, initialize, then ``n`` steps of ``dt`` with ``inputs(k)`` set
+    before step k."""
     fmu.setupExperiment(startTime=start)
+    for name, value in (params or {}).items():
+        fmu.setReal([vr[name]], [value])
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
     rows = []
@@ -394,20 +398,22 @@ def test_closed_loop_started_at_another_time_flies_the_same_run(exports):
 
 
 def test_reset_then_rerun_equals_the_first_run(exports):
-    """fmi2Reset brings every state back to its start value: the second run equals the first bit for bit, also
-    after a run that left the trim far behind (a 500 m/s command)."""
+    """fmi2Reset brings every variable back to its start value: the run after it equals the first bit for bit, also
+    after a run from another initial alpha (a fixed parameter) that left the trim far behind (a 500 m/s command)."""
     fmu, vr = _slave(exports() / "hsv_closed_loop.fmu")
     fmu.instantiate()
     try:
         first = _fly(fmu, vr, 0.0, 400, inputs=_speed_step)
         fmu.reset()
-        _fly(fmu, vr, 0.0, 300, inputs=lambda k: {"V_cmd": 5090.28, "gamma_cmd": 0.01, "kappa_cmd": 0.9})
+        other = _fly(fmu, vr, 0.0, 400, params={"alpha_0": 0.0323},
+                     inputs=lambda k: {"V_cmd": 5090.28, "gamma_cmd": 0.01, "kappa_cmd": 0.9} if k < 300 else {})
         fmu.reset()
-        again = _fly(fmu, vr, 0.0, 400, inputs=_speed_step)
+        again = _fly(fmu, vr, 0.0, 400, inputs=lambda k: _speed_step(k) if k < 300 else {})
     finally:
         fmu.terminate()
         fmu.freeInstance()
     np.testing.assert_array_equal(again, first)
+    assert other[0, 2] == pytest.approx(0.0323, abs=1e-6) and np.max(np.abs(other - first)) > 1e-4  # it did differ
 
 
 @pytest.mark.parametrize("j", range(5))
