@@ -357,3 +357,43 @@ def fly_case(scenario, options, run: int = 0, keep_every: int = 1000, duration: 
     """The reference's flight of one run (see :func:`reference_setup`); top-level so that a process pool can call it."""
     ctrl, X0, W = reference_setup(scenario, options, run, duration)
     return ScalarClosedLoop(ctrl, options.substeps).fly(X0, W, keep_every)
+
+
+def fly_in_subprocesses(jobs: dict, folder, parallel: int = 2) -> dict:
+    """``{name: fly_case(*args)}`` for ``jobs = {name: args}``, ``parallel`` fresh Python processes at a time.
+
+    Plain subprocesses (``python -m tests.scalar_reference IN OUT``, pickles in ``folder``) rather than a process
+    pool: nothing of the parent (threads, pytest's capture) is inherited.
+    """
+    import pickle
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    folder = Path(folder)
+    pending, running, done = list(jobs.items()), [], {}
+    for i, (name, args) in enumerate(pending):
+        (folder / f"in{i}.pkl").write_bytes(pickle.dumps(args))
+    queue = [(i, name) for i, (name, _) in enumerate(pending)]
+    while queue or running:
+        while queue and len(running) < parallel:
+            i, name = queue.pop(0)
+            proc = subprocess.Popen([sys.executable, "-m", "tests.scalar_reference", str(folder / f"in{i}.pkl"),
+                                     str(folder / f"out{i}.pkl")], cwd=root, stderr=subprocess.PIPE)
+            running.append((i, name, proc))
+        i, name, proc = running.pop(0)
+        err = proc.communicate()[1]
+        if proc.returncode != 0:
+            raise RuntimeError(f"reference flight {name!r} failed:\n{err.decode(errors='replace')[-3000:]}")
+        done[name] = pickle.loads((folder / f"out{i}.pkl").read_bytes())
+    return done
+
+
+if __name__ == "__main__":
+    import pickle
+    import sys
+
+    args = pickle.loads(open(sys.argv[1], "rb").read())
+    with open(sys.argv[2], "wb") as f:
+        pickle.dump(fly_case(*args), f)

@@ -10,10 +10,7 @@ climb, and 5000 m/s at 45 km) the same reference checks short closed-loop runs w
 Costs (2-core machine, measured 2026-12-22): the reference ~66 us per step (53 s CPU for 800 s), the
 compiled simulator 0.8 s for the same run.
 """
-import concurrent.futures
 import dataclasses
-import math
-import multiprocessing
 
 import numpy as np
 import pytest
@@ -23,7 +20,7 @@ from hsv_casadi.control.references import reference_trajectory
 from hsv_casadi.core.model import NX, STATE_NAMES
 from hsv_casadi.core.units import DEG
 from sims.scenarios import SCENARIOS, SimulationOptions, simulate_scenario
-from tests.scalar_reference import ScalarClosedLoop, fly_case, reference_setup, rest_state
+from tests.scalar_reference import ScalarClosedLoop, fly_in_subprocesses, reference_setup, rest_state
 from tests.test_numpy_reference import STEP_ATOL, STEP_RTOL, off_trim_points
 from tests.test_wiring import CORNER, GOLDEN
 from trim import trim
@@ -141,12 +138,11 @@ CASES = {"nominal": SimulationOptions(nominal=True), "seed 5": GOLDEN["seed 5"][
 
 
 @pytest.fixture(scope="module")
-def reference_flights():
+def reference_flights(tmp_path_factory):
     """The reference's 800-s flights of the three cases, two at a time in fresh processes (~2 min wall)."""
     scenario = SCENARIOS["paper-case2"]
-    with concurrent.futures.ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {case: pool.submit(fly_case, scenario, options) for case, options in CASES.items()}
-        return {case: f.result() for case, f in futures.items()}
+    return fly_in_subprocesses({case: (scenario, options) for case, options in CASES.items()},
+                               tmp_path_factory.mktemp("reference-flights"))
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
