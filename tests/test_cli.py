@@ -60,7 +60,7 @@ def test_linearize_json_and_files(capsys, tmp_path):
     for k in ("A", "B", "C", "D", "state_names", "input_names", "output_names", "eigenvalues", "modes"):
         assert k in d
     assert np.array(d["A"]).shape == (7, 7) and all(len(e) == 2 for e in d["eigenvalues"])
-    assert max(e[0] for e in d["eigenvalues"]) == pytest.approx(0.71, abs=0.01)
+    assert max(e[0] for e in d["eigenvalues"]) == pytest.approx(0.7148813, rel=1e-6)  # measured 0.71488129277 (was abs 0.01)
     assert (tmp_path / "l.npz").exists() and (tmp_path / "l.mat").exists()
 
 

@@ -84,7 +84,7 @@ def test_pitch_loop_margins_nominal(nominal_trim):
     assert m.closed_loop_stable and m.open_loop_unstable_poles == 1  # the short-period divergence
     # Open loop unstable: the gain margin is a gain-reduction margin (< 1), no upper limit.
     assert m.gain_margin == pytest.approx(0.3183, rel=1e-3) and m.phase_crossover == pytest.approx(0.5470, rel=1e-3)
-    assert np.rad2deg(m.phase_margin) == pytest.approx(60.04, abs=0.01)
+    assert np.rad2deg(m.phase_margin) == pytest.approx(60.03907, abs=1e-4)  # measured 60.039066 deg (was abs 0.01)
     assert m.gain_crossover == pytest.approx(2.1826, rel=1e-3)
     assert m.delay_margin == pytest.approx(0.4801, rel=1e-3)
     # |L| = 1 and arg L = -180 deg + PM at the gain crossover, from the frequency response itself.
@@ -97,7 +97,7 @@ def test_pitch_loop_margins_at_49km_with_the_nominal_gains(nominal_trim, high_tr
     m = pitch_loop_margins(high_trim, nominal_trim)
     assert m.closed_loop_stable and m.open_loop_unstable_poles == 2  # the phugoid pair (Re ~ +3e-5 1/s)
     assert m.gain_margin == pytest.approx(0.06187, rel=1e-3) and m.phase_crossover == pytest.approx(0.5080, rel=1e-3)
-    assert np.rad2deg(m.phase_margin) == pytest.approx(62.09, abs=0.01)
+    assert np.rad2deg(m.phase_margin) == pytest.approx(62.09183, abs=1e-4)  # measured 62.091828 deg (was abs 0.01)
     assert m.gain_crossover == pytest.approx(2.4458, rel=1e-3)
     # Wrong-signed feedback (a planted wiring bug) must destabilize the loop.
     flipped = np.linalg.eigvals(m.loop.A + m.loop.B @ m.loop.C)

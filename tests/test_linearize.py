@@ -46,7 +46,8 @@ def test_nominal_modes(nominal_trim):
     assert names == ["engine", "height", "phugoid", "short_period", "short_period"]
     sp = lin.mode("short_period")
     unstable = max(sp, key=lambda m: m.eigenvalue.real)
-    assert unstable.eigenvalue.real == pytest.approx(0.71, abs=0.01) and unstable.eigenvalue.imag == 0
+    # Measured 0.7148812927736572 1/s (2026-12-22); rel 1e-6 is far above the trim solver's residual (was abs 0.01).
+    assert unstable.eigenvalue.real == pytest.approx(0.7148813, rel=1e-6) and unstable.eigenvalue.imag == 0
     assert unstable.time_to_double == pytest.approx(np.log(2) / unstable.eigenvalue.real)
     assert min(m.eigenvalue.real for m in sp) < 0  # the real pair straddles the imaginary axis
     eng = lin.mode("engine")[0]

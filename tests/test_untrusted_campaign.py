@@ -80,6 +80,6 @@ def test_an_envelope_without_a_finite_sample_says_so(tiny, tmp_path, capsys):
     nan = np.full(np.load(io.BytesIO(members["abs_gamma_error_deg.npy"])).shape, np.nan)
     path = _write(tmp_path / "campaign.npz", members, abs_gamma_error_deg=nan, abs_V_error_mps=nan)
     out = tmp_path / "figs"
-    assert main(["montecarlo", "--load", str(path), "--out", str(out)]) in (0, 1)
+    assert main(["montecarlo", "--load", str(path), "--out", str(out)]) == 0  # the tiny campaign passes (was: in (0, 1))
     assert "envelope: no finite sample in any run" in capsys.readouterr().out
     assert (out / "envelope.png").exists()
