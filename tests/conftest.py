@@ -15,8 +15,16 @@ NOMINAL_H = 33528.0
 
 @pytest.fixture(scope="session")
 def nominal_trim():
+    """Level cruise at the paper's nominal point, kappa = 0 (``trim``'s defaults)."""
     from trim import trim
     return trim(NOMINAL_V, NOMINAL_H)
+
+
+@pytest.fixture(scope="session")
+def case2_trim():
+    """The start trim of ``paper-case2``: level cruise at the nominal point, kappa = 0.2."""
+    from trim import trim
+    return trim(NOMINAL_V, NOMINAL_H, 0.0, 0.2)
 
 
 SLOW_TESTS = Path(__file__).with_name("slow_tests.txt")

@@ -6,12 +6,11 @@ import pytest
 
 from hsv_casadi.control.baseline import BaselineSettings, baseline_gains, build_baseline
 from sims import SCENARIOS, SimulationOptions, simulate_scenario
-from trim import trim
 
 
 @pytest.fixture(scope="module")
-def point():
-    return trim(4590.28, 33528.0, 0.0, 0.2)
+def point(case2_trim):
+    return case2_trim
 
 
 def test_gains_place_the_design_poles(point):

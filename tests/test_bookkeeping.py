@@ -8,7 +8,6 @@ import pytest
 from hsv_casadi.control.controller import build_controller
 from sims import SCENARIOS, SimulationOptions, run_closed_loop, simulate_scenario
 from sims.closed_loop import EXOGENOUS_NAMES
-from trim import trim
 
 
 @pytest.mark.parametrize("backend", ["compiled", "vm"])
@@ -36,8 +35,8 @@ def test_in_code_statistics_match_the_full_rate_history(backend):
     assert run.stats.max_moment_err <= np.abs(moment_err).max() + 1e-9 * demanded
 
 
-def test_divergence_stops_the_statistics_at_the_first_bad_step():
-    point = trim(4590.28, 33528.0)
+def test_divergence_stops_the_statistics_at_the_first_bad_step(nominal_trim):
+    point = nominal_trim
     ctrl = build_controller()
     X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.0, point.V, 0.0)]
 
@@ -57,11 +56,11 @@ def test_divergence_stops_the_statistics_at_the_first_bad_step():
 
 
 @pytest.mark.parametrize("poison, dies", [(None, False), (math.nan, True), (math.inf, True), (1e308, True)])
-def test_a_step_dies_on_nan_inf_or_an_exploding_controller_state(poison, dies):
+def test_a_step_dies_on_nan_inf_or_an_exploding_controller_state(nominal_trim, poison, dies):
     """The divergence monitor of one step: a NaN, an infinity or finite values beyond ~1e306 (their sum
     overflows) in the controller state kill the run; an ordinary state does not."""
     from sims.bookkeeping import STAT_NAMES, bookkeeping_step
-    point = trim(4590.28, 33528.0)
+    point = nominal_trim
     ctrl = build_controller()
     X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
     step = bookkeeping_step(ctrl, len(EXOGENOUS_NAMES), 1, full=False)

@@ -18,7 +18,6 @@ from sims.bookkeeping import STAT_NAMES
 from sims.driver import flight_library
 from sims.exogenous import EXOGENOUS_NAMES, RunInputs
 from sims.scenarios import KappaSchedule, Scenario, run_inputs, uncertainty_realization
-from trim import trim
 
 DT = 0.001
 STEPS = 800_000  # the whole paper-case2 flight
@@ -95,9 +94,9 @@ def test_many_steps_and_non_finite_samples():
     assert np.isinf(got[3, 400]) and np.isnan(got[3, 401]) == np.isnan(expected[3, 401])
 
 
-def test_tables_and_explicit_inputs_fly_the_same_run():
+def test_tables_and_explicit_inputs_fly_the_same_run(nominal_trim):
     """The driver's table mode and its W mode (inputs from Python, as any callable gives them) are one flight."""
-    point = trim(4590.28, 33528.0)
+    point = nominal_trim
     ctrl = build_controller()
     scenario = dataclasses.replace(SCENARIOS["paper-case2"], duration=6.0)
     inputs = _inputs(scenario, scenario.runs[0], SimulationOptions(seed=11))
@@ -110,11 +109,11 @@ def test_tables_and_explicit_inputs_fly_the_same_run():
     assert np.array_equal(a.history["p2"], inputs.evaluate(0, 6000)[5, ::7])  # logged w is the step's w
 
 
-def test_one_library_serves_every_chunk_and_log_interval():
+def test_one_library_serves_every_chunk_and_log_interval(nominal_trim):
     """The generated code does not depend on the chunk length or the log interval (one compile per controller)."""
     ctrl = build_controller()
     assert flight_library(ctrl, 1) is flight_library(ctrl, 1)
-    point = trim(4590.28, 33528.0)
+    point = nominal_trim
     X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
     inputs = _inputs(dataclasses.replace(SCENARIOS["paper-case2"], duration=1.0), KappaSchedule(0.2),
                      SimulationOptions(nominal=True))
@@ -124,9 +123,9 @@ def test_one_library_serves_every_chunk_and_log_interval():
     assert np.array_equal(runs[0].history["V"][::5], runs[2].history["V"])
 
 
-def test_the_driver_stops_after_the_interval_in_which_the_run_died(library):
+def test_the_driver_stops_after_the_interval_in_which_the_run_died(nominal_trim, library):
     """A NaN multiplier from step 1234 kills the run there: the call ends with that interval, not the chunk."""
-    point = trim(4590.28, 33528.0)
+    point = nominal_trim
     ctrl = build_controller()
     X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.0, point.V, 0.0)]
     W = np.tile(np.r_[point.V + 50.0, 0.0, 0.0, np.ones(5)], (5000, 1))
@@ -165,8 +164,8 @@ def test_the_flight_source_compiles_strictly():
     assert res.returncode == 0, res.stderr[:2000]
 
 
-def test_a_callable_of_the_wrong_shape_is_refused_before_the_loop_reads_it():
-    point = trim(4590.28, 33528.0)
+def test_a_callable_of_the_wrong_shape_is_refused_before_the_loop_reads_it(nominal_trim):
+    point = nominal_trim
     ctrl = build_controller()
     X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
     for backend in ("compiled", "vm"):

@@ -14,7 +14,6 @@ from hsv_casadi.export.fmu import TEMPLATES, export_fmus
 from sims import SCENARIOS, SimulationOptions, simulate_scenario
 from sims.closed_loop import plant_step_function
 from sims.scenarios import controller_for
-from trim import trim
 
 # fmpy is in the test extra: without it this module fails to import (an error, never a skip).
 import fmpy  # noqa: E402
@@ -148,9 +147,9 @@ def test_closed_loop_with_the_baseline_controller(exports):
         np.testing.assert_allclose(res[name][idx], hist[name], rtol=1e-9, atol=1e-12, err_msg=name)
 
 
-def test_plant_alone_holds_trim_and_steps_like_plant_step_function(exports):
+def test_plant_alone_holds_trim_and_steps_like_plant_step_function(case2_trim, exports):
     path = exports() / "hsv_plant.fmu"
-    point = trim(4590.28, 33528.0, 0.0, 0.2)
+    point = case2_trim
     held = _simulate(path, stop_time=1.0)  # no input file: the inputs keep their start values, the trim input
     for i, name in enumerate(STATE_NAMES[:5]):
         np.testing.assert_allclose(held[name], point.x[i], rtol=1e-9, atol=1e-9, err_msg=name)
@@ -177,9 +176,9 @@ def test_plant_alone_holds_trim_and_steps_like_plant_step_function(exports):
     assert abs(res["q"][-1] - point.x[4]) > 1e-4  # the doublet moved the vehicle
 
 
-def test_controller_alone_responds_to_a_command_like_its_step_function(exports):
+def test_controller_alone_responds_to_a_command_like_its_step_function(case2_trim, exports):
     path = exports() / "hsv_controller.fmu"
-    point = trim(4590.28, 33528.0, 0.0, 0.2)
+    point = case2_trim
     names = ("V", "h", "alpha", "gamma", "q", "V_cmd", "gamma_cmd", "kappa_cmd")
     base = (*point.x[:5], 4590.28, 0.0, 0.2)
     stepped = (*point.x[:5], 4690.28, 0.0, 0.2)
@@ -417,13 +416,13 @@ def test_reset_then_rerun_equals_the_first_run(exports):
 
 
 @pytest.mark.parametrize("j", range(5))
-def test_a_multiplier_parameter_reaches_the_plant_model(exports, j):
+def test_a_multiplier_parameter_reaches_the_plant_model(case2_trim, exports, j):
     """Setting Table 1 multiplier j (its FMU parameter, in eq. (42) order) to 1.2 through FMPy's start values gives
     the RK4 plant step with p[j] = 1.2 and the others 1 (a parameter that does not reach the model, or lands on
     another multiplier, fails)."""
     path = exports() / "hsv_plant.fmu"
     names = ("eps_CL_alpha", "eps_CD_alpha", "eps_CM_alpha", "eps_CM_q", "eps_CM_delta_e")
-    point = trim(4590.28, 33528.0, 0.0, 0.2)
+    point = case2_trim
     res = _simulate(path, stop_time=0.3, output_interval=1e-3, start_values={names[j]: 1.2})
     p = np.ones(5)
     p[j] = 1.2

@@ -5,14 +5,13 @@ import pytest
 from hsv_casadi.bench.python_reference import python_step
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from sims.closed_loop import closed_loop_function
-from trim import trim
 
 
 @pytest.mark.parametrize("on_numpy", [False, True])
-def test_python_step_reproduces_the_closed_loop_step(on_numpy):
+def test_python_step_reproduces_the_closed_loop_step(nominal_trim, on_numpy):
     for allocator in ("closed-form", "qp"):
         ctrl = build_controller(ControllerSettings(allocator=allocator))
-        point = trim(4590.28, 33528.0)
+        point = nominal_trim
         X = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.2, point.V, 0.0)]
         f = closed_loop_function(ctrl)
         step = python_step(f, numpy=on_numpy)

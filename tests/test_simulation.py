@@ -10,7 +10,6 @@ from hsv_casadi.cli import main
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from sims import SCENARIOS, SimulationDiverged, SimulationOptions, run_closed_loop, scenario_figures, simulate_scenario
 from sims.closed_loop import EXOGENOUS_NAMES
-from trim import trim
 
 
 @pytest.fixture(scope="module")
@@ -107,8 +106,8 @@ def test_figures_have_units_one_line_per_run_and_a_legend():
             "κ = 0", "κ = 0.3", "κ = 0.6", "κ = 1"]
 
 
-def test_nan_stops_the_simulation_and_says_where():
-    point = trim(4590.28, 33528.0)
+def test_nan_stops_the_simulation_and_says_where(nominal_trim):
+    point = nominal_trim
     ctrl = build_controller()
     X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.0, point.V, 0.0)]
 

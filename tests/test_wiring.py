@@ -204,12 +204,11 @@ def test_substeps_reach_the_plant_integrator():
 
 
 @pytest.mark.parametrize("dV", [-3000.0, 3000.0])
-def test_the_plant_gets_the_throttle_clipped_to_its_range(dV):
+def test_the_plant_gets_the_throttle_clipped_to_its_range(nominal_trim, dV):
     """A 3000 m/s speed command drives the velocity loop's throttle beyond [throttle_min, throttle_max]."""
     from hsv_casadi.control.controller import build_controller
     from sims.closed_loop import run_closed_loop
-    from trim import trim
-    point = trim(4590.28, 33528.0)
+    point = nominal_trim
     ctrl = build_controller()
     X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.0, point.V, 0.0)]
 
