@@ -40,4 +40,8 @@ def test_baseline_rests_at_trim(point):
 def test_baseline_tracks_the_nominal_scenario():
     sc = dataclasses.replace(SCENARIOS["paper-case2"], duration=400.0)
     m = simulate_scenario(sc, SimulationOptions(nominal=True, controller_kind="baseline"), progress=False).metrics[0]
-    assert m["max_abs_gamma_error_deg"] < 0.05 and m["max_abs_V_error_mps"] < 2.0
+    assert m["max_abs_gamma_error_deg"] < 0.05 and m["max_abs_V_error_mps"] < 2.0  # what the baseline must meet
+    # Measured 2026-12-22: 0.0174353 deg and 0.540137 m/s; the run is deterministic, so like the L1 goldens a drift
+    # beyond rel 1e-4 is a change in the baseline, the plant or the integration (the bound above alone allowed 3x).
+    assert m["max_abs_gamma_error_deg"] == pytest.approx(0.0174353, rel=1e-4)
+    assert m["max_abs_V_error_mps"] == pytest.approx(0.540137, rel=1e-4)

@@ -76,9 +76,12 @@ def test_halving_the_step_changes_peak_errors_by_less_than_one_percent():
     finer_plant = simulate_scenario(sc, SimulationOptions(seed=3, substeps=2), progress=False).metrics[0]
     finer_all = simulate_scenario(sc, SimulationOptions(seed=3, controller=ControllerSettings(dt=5e-4)),
                                   progress=False).metrics[0]
-    for other in (finer_plant, finer_all):
+    # Measured 2026-12-22 (seed 3, 250 s): two RK4 substeps change the peaks by 2.8e-11 (V) and 2.3e-13 (gamma)
+    # relative, halving the controller period too by 2.2e-5 and 1.25e-4; tolerances a few times those (was 1e-2).
+    for other, rtol in ((finer_plant, 1e-10), (finer_all, 5e-4)):
         for k in ("max_abs_V_error_mps", "max_abs_gamma_error_deg"):
-            assert other[k] == pytest.approx(base[k], rel=0.01)
+            assert other[k] == pytest.approx(base[k], rel=rtol), k
+    assert finer_all["max_abs_gamma_error_deg"] != pytest.approx(base["max_abs_gamma_error_deg"], rel=1e-6)  # dt reached
 
 
 def test_case1_runs_four_kappa_settings_with_the_same_throttle():
