@@ -26,9 +26,14 @@ from tests.test_wiring import CORNER, GOLDEN
 from trim import trim
 
 METRICS = ("max_abs_V_error_mps", "max_abs_gamma_error_deg", "rms_V_error_mps", "rms_gamma_error_deg")
-#: Simulator against reference, relative, for the metrics of the 800-s runs.  Measured: nominal 1.4e-13
-#: (max |V err| bit-equal, max |gamma err| 3.5e-14, RMS 1.4e-13 and 3.7e-15).
-METRIC_RTOL = 1e-11
+#: Simulator against reference for the 800-s runs: (metrics, relative; plant states before / after ``SPLIT_S``,
+#: fraction of each state's range over the flight).  Measured 2026-12-22: nominal metrics 1.4e-13 (max |V err|
+#: bit-equal), seed 5 1.8e-14; the states of both pass 1e-9 (not measured closer).  Corner 6 agrees to 1e-12 of
+#: each state's range up to 583.35 s; there the throttle command sits on its clip (3123 saturated steps) and the
+#: nozzle on its limit (159), the loop has lost authority, and a last-bit difference grows to 2.0e-4 of q's range
+#: (1.3e-8 of V's) before it decays: metrics 7.1e-9 relative (V), 2.5e-9 (RMS gamma).
+SPLIT_S = 583.0
+TOLERANCES = {"nominal": (1e-12, 1e-9, 1e-9), "seed 5": (1e-12, 1e-9, 1e-9), f"corner {CORNER}": (3e-8, 1e-9, 1e-3)}
 #: The 6-digit goldens are the reference's numbers rounded: |golden - reference| <= half a unit in the last digit.
 GOLDEN_NOMINAL = {"max_abs_V_error_mps": 0.379536, "max_abs_gamma_error_deg": 0.056584}
 
@@ -147,23 +152,25 @@ def reference_flights(tmp_path_factory):
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_800s_paper_case2_run_and_its_goldens_match_the_reference(case, reference_flights):
-    """The simulator's metrics equal the reference's (METRIC_RTOL), the trajectories agree once per second, and
+    """The simulator's metrics equal the reference's (TOLERANCES), the trajectories agree once per second, and
     the golden numbers of test_simulation / test_wiring are the reference's numbers rounded to their 6 digits."""
     options = CASES[case]
     mine = reference_flights[case]
     result = simulate_scenario(SCENARIOS["paper-case2"], options, progress=False)
     m, h = result.metrics[0], result.runs[0].history
     assert m["status"] == "ok" and m["samples"] == mine["samples"] == 800_000
+    metric_rtol, before, after = TOLERANCES[case]
     for key in METRICS:
-        assert m[key] == pytest.approx(mine[key], rel=METRIC_RTOL), key
+        assert m[key] == pytest.approx(mine[key], rel=metric_rtol), key
     assert m["t_max_abs_V_error_s"] == pytest.approx(mine["t_max_V_s"], abs=1e-9)
     assert m["t_max_abs_gamma_error_s"] == pytest.approx(mine["t_max_gamma_s"], abs=1e-9)
     every = int(round(1.0 / options.log_interval))
     kept = mine["kept"]  # the state at each whole second
+    early = np.arange(len(kept)) < SPLIT_S
     for i, name in enumerate(STATE_NAMES):
-        sim = h[name][::every][:len(kept)]
+        diff = np.abs(h[name][::every][:len(kept)] - kept[:, i])
         scale = np.ptp(kept[:, i]) + 1e-9
-        assert np.max(np.abs(sim - kept[:, i])) <= 1e-9 * scale, name  # measured: see docs/TESTING.md
+        assert np.max(diff[early]) <= before * scale and np.max(diff) <= after * scale, name
     golden = GOLDEN_NOMINAL if case == "nominal" else GOLDEN[case][1]
     for key, value in golden.items():
         assert abs(mine[key] - value) <= 0.5e-6 * (1 + 1e-9), (key, mine[key], value)
