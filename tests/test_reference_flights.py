@@ -30,10 +30,11 @@ METRICS = ("max_abs_V_error_mps", "max_abs_gamma_error_deg", "rms_V_error_mps", 
 #: fraction of each state's range over the flight).  Measured 2026-12-22: nominal metrics 1.4e-13 (max |V err|
 #: bit-equal), seed 5 1.8e-14; the states of both pass 1e-9 (not measured closer).  Corner 6 agrees to 1e-12 of
 #: each state's range up to 583.35 s; there the throttle command sits on its clip (3123 saturated steps) and the
-#: nozzle on its limit (159), the loop has lost authority, and a last-bit difference grows to 2.0e-4 of q's range
-#: (1.3e-8 of V's) before it decays: metrics 7.1e-9 relative (V), 2.5e-9 (RMS gamma).
+#: nozzle on its limit (159), the loop has lost authority, and a last-bit difference moves the step at which the
+#: throttle leaves its clip: 4.2e-3 of beta_dot's range, 2.0e-4 of q's, 1.3e-8 of V's, before it decays; metrics
+#: 7.1e-9 relative (V), 2.5e-9 (RMS gamma).
 SPLIT_S = 583.0
-TOLERANCES = {"nominal": (1e-12, 1e-9, 1e-9), "seed 5": (1e-12, 1e-9, 1e-9), f"corner {CORNER}": (3e-8, 1e-9, 1e-3)}
+TOLERANCES = {"nominal": (1e-12, 1e-9, 1e-9), "seed 5": (1e-12, 1e-9, 1e-9), f"corner {CORNER}": (3e-8, 1e-9, 2e-2)}
 #: The 6-digit goldens are the reference's numbers rounded: |golden - reference| <= half a unit in the last digit.
 GOLDEN_NOMINAL = {"max_abs_V_error_mps": 0.379536, "max_abs_gamma_error_deg": 0.056584}
 
