@@ -68,39 +68,6 @@ class ScalarClosedLoop:
         A = self.A
         return A.thrust_lean_slope * b if b < 1 else A.thrust_rich_offset + A.thrust_rich_slope * b
 
-    def dynamics(self, x, u, eps):
-        P, A = self.P, self.A
-        V, h, a, g, q, b, bd = x
-        bc, de, phi = u
-        e_CL, e_CD, e_CMa, e_CMq, e_ce, e_CT, e_m = eps
-        qS = 0.5 * P.sea_level_density * math.exp(-h / P.density_scale_height) * V * V * P.reference_area
-        r = h + P.earth_radius
-        c_e = e_ce * P.elevator_coefficient
-        lift = qS * e_CL * A.lift_alpha * a
-        drag = qS * e_CD * (A.drag_alpha2 * a * a + A.drag_alpha * a + A.drag_zero)
-        thrust = qS * e_CT * self.c_t(b)
-        CMa = e_CMa * (A.moment_alpha2 * a * a + A.moment_alpha * a + A.moment_zero)
-        CMq = e_CMq * q * P.mean_chord / (2 * V) * (A.pitch_damping_alpha2 * a * a + A.pitch_damping_alpha * a
-                                                    + A.pitch_damping_zero)
-        moment = qS * P.mean_chord * (CMa - c_e * a + CMq) + qS * P.mean_chord * c_e * de \
-            + thrust * P.nozzle_arm * math.sin(phi)
-        mu, m = P.gravitational_parameter, e_m * P.mass
-        Vd = (thrust * math.cos(a + phi) - drag) / m - mu * math.sin(g) / (r * r)
-        gd = (lift + thrust * math.sin(a + phi)) / (m * V) - (mu - V * V * r) * math.cos(g) / (V * r * r)
-        wn, z = P.engine_natural_frequency, P.engine_damping
-        return (Vd, V * math.sin(g), q - gd, gd, moment / P.pitch_inertia, bd, -2 * z * wn * bd - wn * wn * b + wn * wn * bc)
-
-    def rk4(self, x, u, eps):
-        h = self.dt / self.substeps
-        f = self.dynamics
-        for _ in range(self.substeps):
-            k1 = f(x, u, eps)
-            k2 = f([xi + h / 2 * ki for xi, ki in zip(x, k1)], u, eps)
-            k3 = f([xi + h / 2 * ki for xi, ki in zip(x, k2)], u, eps)
-            k4 = f([xi + h * ki for xi, ki in zip(x, k3)], u, eps)
-            x = [xi + h / 6 * (a + 2 * b + 2 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
-        return x
-
     # --- one period, as straight-line code -----------------------------------------------------------
     def _compile(self):
         """Write :meth:`step` out as one straight-line function: every matrix-vector product unrolled with the
@@ -157,7 +124,7 @@ class ScalarClosedLoop:
             for est, reg in (("omega", f"{pre}_y * {u}"), ("chi", f"{pre}_y * {pre}_norm"), ("sigma", f"{pre}_y")):
                 lo, hi = lm["bounds"][est]
                 eps, th, t = lm["eps"], c[at[est]], o[at[est]]
-                # _adapt written out: projection (scales an outward update in the boundary layer), Euler step, clip
+                # NumpyClosedLoop.adapt written out: projection (scales an outward update in the boundary layer), Euler step, clip
                 lines += [f"    yy = {reg}",
                           f"    zz = ({th} - {0.5 * hi + 0.5 * lo!r}) / {0.5 * hi - 0.5 * lo!r}",
                           f"    ff = ({1.0 + eps!r} * zz * zz - 1.0) / {eps!r}",
@@ -172,19 +139,11 @@ class ScalarClosedLoop:
             a, _ = self.sl["alloc_prev"]
             lines += [f"    {o[a]} = u[1]", f"    {o[a + 1]} = u[2]"]
         lines.append(f"    return rk4(x, u, w), [{', '.join(o)}], V - V_r, gamma - gamma_r")
-        scope = {"P": self.P, "adapt": self._adapt, "allocation": self._allocation, "rk4": self._rk4_source(),
+        scope = {"P": self.P, "allocation": self._allocation, "rk4": self._rk4_source(),
                  "abs": abs, "max": max, "min": min}
         exec(compile("\n".join(lines), "<scalar reference step>", "exec"), scope)
         self.source = "\n".join(lines)
         return scope["step"]
-
-    def _adapt(self, theta, y, lo, hi, eps, gain):
-        """One projected Euler step of theta_dot = Gamma Proj(theta, y), saturated to [lo, hi]."""
-        z = (theta - (0.5 * hi + 0.5 * lo)) / (0.5 * hi - 0.5 * lo)
-        f = ((1.0 + eps) * z * z - 1.0) / eps
-        if f > 0 and y * z > 0:
-            y = y * (1.0 - f)
-        return min(max(theta + self.dt * (gain * y), lo), hi)
 
     def _allocation(self, V, h, beta_c, dM_c, kappa):
         """Throttle thrust, moment (34) and the clipped closed form (35) on the nominal model."""
@@ -201,8 +160,9 @@ class ScalarClosedLoop:
         return dM, kappa, eff * de + thrust * P.nozzle_arm * math.sin(phi), (beta_c, de, phi)
 
     def _rk4_source(self):
-        """:meth:`rk4` with :meth:`dynamics` written out with the vehicle's constants as literals (the same
-        expressions, in the same order; ``tests/test_reference_flights.py`` checks the two agree)."""
+        """Classical RK4 over one period (``substeps`` steps, input and multipliers held) of eqs. (1)-(5) with the
+        Table 1 multipliers, the expressions of ``NumpyClosedLoop.dynamics`` with the vehicle's constants written in
+        as literals (``tests/test_reference_flights.py`` checks the whole step against ``NumpyClosedLoop``)."""
         P, A = self.P, self.A
         k = {n: repr(float(getattr(P, n))) for n in (
             "sea_level_density", "density_scale_height", "reference_area", "earth_radius", "elevator_coefficient",
@@ -248,10 +208,6 @@ def f(V, h, a, g, q, b, bd):
         exec(compile("\n".join(src), "<scalar reference plant>", "exec"), scope)
         self.plant_source = "\n".join(src)
         return scope["rk4"]
-
-    def _rk4(self, x, u, w):
-        p = w[3:]
-        return self.rk4(x, u, tuple(1.0 if i is None else p[i] for i in self.term_index))
 
     def step(self, x, c, w):
         """``(x_next, c_next, V_err, gamma_err)``: the errors are those of the step's start (x against V_r, gamma_r)."""
