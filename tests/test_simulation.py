@@ -10,7 +10,6 @@ from hsv_casadi.cli import main
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from sims import SCENARIOS, SimulationDiverged, SimulationOptions, run_closed_loop, scenario_figures, simulate_scenario
 from sims.closed_loop import EXOGENOUS_NAMES
-from trim import trim
 
 
 @pytest.fixture(scope="module")
@@ -77,9 +76,12 @@ def test_halving_the_step_changes_peak_errors_by_less_than_one_percent():
     finer_plant = simulate_scenario(sc, SimulationOptions(seed=3, substeps=2), progress=False).metrics[0]
     finer_all = simulate_scenario(sc, SimulationOptions(seed=3, controller=ControllerSettings(dt=5e-4)),
                                   progress=False).metrics[0]
-    for other in (finer_plant, finer_all):
+    # Measured 2026-12-22 (seed 3, 250 s): two RK4 substeps change the peaks by 2.8e-11 (V) and 2.3e-13 (gamma)
+    # relative, halving the controller period too by 2.2e-5 and 1.25e-4; tolerances a few times those (was 1e-2).
+    for other, rtol in ((finer_plant, 1e-10), (finer_all, 5e-4)):
         for k in ("max_abs_V_error_mps", "max_abs_gamma_error_deg"):
-            assert other[k] == pytest.approx(base[k], rel=0.01)
+            assert other[k] == pytest.approx(base[k], rel=rtol), k
+    assert finer_all["max_abs_gamma_error_deg"] != pytest.approx(base["max_abs_gamma_error_deg"], rel=1e-6)  # dt reached
 
 
 def test_case1_runs_four_kappa_settings_with_the_same_throttle():
@@ -107,8 +109,8 @@ def test_figures_have_units_one_line_per_run_and_a_legend():
             "κ = 0", "κ = 0.3", "κ = 0.6", "κ = 1"]
 
 
-def test_nan_stops_the_simulation_and_says_where():
-    point = trim(4590.28, 33528.0)
+def test_nan_stops_the_simulation_and_says_where(nominal_trim):
+    point = nominal_trim
     ctrl = build_controller()
     X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.0, point.V, 0.0)]
 
