@@ -36,8 +36,9 @@ def test_jacobians_match_central_differences(kappa):
         # relative to each entry, floored at 1e-6 of its row's largest entry (exact zeros must stay ~0)
         scale = np.maximum(np.abs(exact), np.abs(exact).max(axis=1, keepdims=True) * 1e-6)
         assert (np.abs(exact - fd) <= 1e-6 * scale).all()
-    np.testing.assert_array_equal(lin.C, [[1, 0, 0, 0, 0, 0, 0], [0, 0, 0, 1, 0, 0, 0]])
-    assert not lin.D.any()
+    # the state outputs are the states themselves (unit rows of C, no feedthrough)
+    np.testing.assert_array_equal(lin.C[:7], np.eye(7))
+    assert not lin.D[:7].any()
 
 
 def test_nominal_modes(nominal_trim):

@@ -104,9 +104,12 @@ def cmd_linearize(args) -> int:
           f"mode {point.mode}, kappa = {point.kappa:g}")
     for label, M, rows, cols in (("A", lin.A, lin.state_names, lin.state_names),
                                  ("B", lin.B, lin.state_names, lin.input_names),
-                                 ("C", lin.C, lin.output_names, lin.state_names)):
+                                 ("C", lin.C, lin.output_names, lin.state_names),
+                                 ("D", lin.D, lin.output_names, lin.input_names)):
         print(f"\n{label} (rows {', '.join(rows)}; columns {', '.join(cols)}):")
         print(M)
+    print("\nOutputs (y = C dx + D du, deviations about the trim):")
+    print("  " + ", ".join(f"{n} [{u}]" for n, u in zip(lin.output_names, lin.output_units)))
     print("\nModes:")
     print(f"  {'mode':<13} {'eigenvalue [1/s]':>28} {'wn [rad/s]':>11} {'zeta':>8} {'t_double [s]':>13}")
     for m in lin.modes:

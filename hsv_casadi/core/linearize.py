@@ -1,7 +1,10 @@
 """Jacobian linearization and modal analysis of the winged-cone dynamics.
 
 A = df/dx, B = df/du, C = dy/dx, D = dy/du of eqs. (1), (4) at any operating
-point, from CasADi's exact (algorithmic) Jacobians.  Eigenvalues are labelled
+point, from CasADi's exact (algorithmic) Jacobians.  The outputs y are every signal of
+:attr:`~hsv_casadi.core.model.VehicleModel.signals` (:data:`~hsv_casadi.core.model.OUTPUT_NAMES`: the
+states, theta, n_z, q_bar and the effector signals, units in ``OUTPUT_UNITS``), so C and D carry
+the exact Jacobians of each output formula of the model itself.  Eigenvalues are labelled
 by participation factors: a pole whose participation is mostly in (alpha, q)
 is ``short_period``, mostly in (beta, beta_dot) ``engine``, and otherwise it is
 one of the three slow trajectory poles (V, h, gamma).  Of those, an
@@ -23,9 +26,10 @@ import casadi as ca
 import numpy as np
 
 from .errors import HsvError, InputRangeError
-from .model import INPUT_NAMES, NU, NX, OUTPUT_NAMES, STATE_NAMES, VehicleModel, vehicle_model
+from .model import (INPUT_NAMES, INPUT_UNITS, NU, NX, OUTPUT_NAMES, OUTPUT_UNITS, STATE_NAMES, STATE_UNITS,
+                    VehicleModel, vehicle_model)
 from .output_folder import new_file
-from .validation import check_finite_array
+from .validation import check_finite_array, nearest_name
 
 #: State groups used to name the modes ("slow" is split into phugoid and height).
 MODE_STATES: dict[str, tuple[str, ...]] = {
@@ -94,6 +98,9 @@ class LinearModel:
     state_names: tuple = STATE_NAMES
     input_names: tuple = INPUT_NAMES
     output_names: tuple = OUTPUT_NAMES
+    state_units: tuple = STATE_UNITS
+    input_units: tuple = INPUT_UNITS
+    output_units: tuple = OUTPUT_UNITS
 
     def mode(self, name: str) -> list[Mode]:
         """The modes with this name (a real pair gives two entries)."""
@@ -105,29 +112,51 @@ class LinearModel:
             "A": self.A.tolist(), "B": self.B.tolist(), "C": self.C.tolist(), "D": self.D.tolist(),
             "x0": self.x0.tolist(), "u0": self.u0.tolist(), "p0": self.p0.tolist(),
             "state_names": list(self.state_names), "input_names": list(self.input_names),
-            "output_names": list(self.output_names),
+            "output_names": list(self.output_names), "state_units": list(self.state_units),
+            "input_units": list(self.input_units), "output_units": list(self.output_units),
             "eigenvalues": [[float(e.real), float(e.imag)] for e in self.eigenvalues],
             "modes": [m.to_dict() for m in self.modes],
         }
 
-    def to_statespace(self, name: Optional[str] = None):
+    def unit(self, signal: str) -> str:
+        """The unit of a state, input or output by name (an output's first: ``unit("n_z") == "g"``)."""
+        for names, units in ((self.output_names, self.output_units), (self.state_names, self.state_units),
+                             (self.input_names, self.input_units)):
+            if signal in names:
+                return units[names.index(signal)]
+        raise InputRangeError(_unknown_signal(signal, self.output_names + self.input_names))
+
+    def output_rows(self, outputs: Sequence[str]) -> list[int]:
+        """Row indices of the named outputs in C and D; an unknown name raises one line listing the valid ones."""
+        rows = []
+        for n in outputs:
+            if n not in self.output_names:
+                raise InputRangeError(_unknown_signal(n, self.output_names))
+            rows.append(self.output_names.index(n))
+        return rows
+
+    def to_statespace(self, name: Optional[str] = None, outputs: Optional[Sequence[str]] = None):
         """The model as a python-control ``StateSpace`` with named states, inputs and outputs.
 
-        Signal names are the plain model names (``V``, ``h``, ``alpha``, ..., ``delta_e``), so
-        ``sys["gamma", "delta_e"]`` and :func:`control.interconnect` work by name; python-control has
-        no unit field, so the units are those of :data:`hsv_casadi.core.model.STATE_UNITS`,
-        ``INPUT_UNITS`` and ``OUTPUT_UNITS`` (SI, rad).  Deviation variables about (x0, u0).
+        Signal names are the plain model names (``V``, ``h``, ``alpha``, ..., ``theta``, ``n_z``,
+        ``q_bar``, ``delta_e``), so ``sys["q", "delta_e"]`` and :func:`control.interconnect` work by
+        name; python-control has no unit field, so the units are those of :meth:`unit`
+        (:data:`hsv_casadi.core.model.STATE_UNITS`, ``INPUT_UNITS`` and ``OUTPUT_UNITS``: SI, rad,
+        n_z in g).  Deviation variables about (x0, u0).
 
         Parameters
         ----------
         name : str, optional
             System name; by default ``hsv_V<V>_h<h>`` (m/s, m, rounded) from the operating point.
+        outputs : sequence of str, optional
+            The outputs to keep, by name and in this order (default: every one of ``output_names``).
         """
         control = python_control()
         if name is None:
             name = f"hsv_V{self.x0[0]:.0f}_h{self.x0[1]:.0f}"  # python-control forbids "." in names
-        return control.ss(self.A, self.B, self.C, self.D, states=list(self.state_names),
-                          inputs=list(self.input_names), outputs=list(self.output_names), name=name)
+        rows = self.output_rows(self.output_names if outputs is None else tuple(outputs))
+        return control.ss(self.A, self.B, self.C[rows], self.D[rows], states=list(self.state_names),
+                          inputs=list(self.input_names), outputs=[self.output_names[i] for i in rows], name=name)
 
     def save(self, path) -> Path:
         """Save by extension: ``.npz``, ``.mat`` or ``.json`` (replaced atomically; a link at ``path`` is refused)."""
@@ -136,7 +165,8 @@ class LinearModel:
         arrays = {"A": self.A, "B": self.B, "C": self.C, "D": self.D, "x0": self.x0, "u0": self.u0,
                   "p0": self.p0, "eigenvalues": self.eigenvalues,
                   "state_names": np.array(self.state_names), "input_names": np.array(self.input_names),
-                  "output_names": np.array(self.output_names),
+                  "output_names": np.array(self.output_names), "state_units": np.array(self.state_units),
+                  "input_units": np.array(self.input_units), "output_units": np.array(self.output_units),
                   "mode_names": np.array([m.name for m in self.modes])}
         if path.suffix not in (".npz", ".mat", ".json"):
             raise InputRangeError(f"unknown file type {path.suffix!r} for {path}; use .npz, .mat or .json")
@@ -152,6 +182,12 @@ class LinearModel:
         return path
 
 
+def _unknown_signal(name, valid: tuple) -> str:
+    near = nearest_name(name, valid)
+    return (f"signal {name!r} is not valid{f' (did you mean {near!r}?)' if near else ''}; "
+            f"valid: {', '.join(valid)}")
+
+
 def python_control():
     """The ``control`` module (python-control, an optional extra), or a one-line HsvError if missing."""
     try:
@@ -163,10 +199,10 @@ def python_control():
 
 @lru_cache(maxsize=32)
 def jacobian_function(model: VehicleModel) -> ca.Function:
-    """``(x, u, p) -> (A, B, C, D)`` for one vehicle, built once."""
+    """``(x, u, p) -> (A, B, C, D)`` for one vehicle, built once; y is every signal of ``model.signals``."""
     x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("p", model.n_parameters)
     f = model.dynamics(x, u, p)
-    y = model.output(x)
+    y = model.signals(x, u, p)
     return ca.Function("hsv_jacobians", [x, u, p],
                        [ca.jacobian(f, x), ca.jacobian(f, u), ca.jacobian(y, x), ca.jacobian(y, u)],
                        ["x", "u", "p"], ["A", "B", "C", "D"])

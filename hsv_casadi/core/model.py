@@ -29,8 +29,16 @@ STATE_NAMES: tuple[str, ...] = ("V", "h", "alpha", "gamma", "q", "beta", "beta_d
 STATE_UNITS: tuple[str, ...] = ("m/s", "m", "rad", "rad", "rad/s", "-", "1/s")
 INPUT_NAMES: tuple[str, ...] = ("beta_c", "delta_e", "phi")
 INPUT_UNITS: tuple[str, ...] = ("-", "rad", "rad")
-OUTPUT_NAMES: tuple[str, ...] = ("V", "gamma")
-OUTPUT_UNITS: tuple[str, ...] = ("m/s", "rad")
+#: The tracked outputs ``y`` of :attr:`VehicleModel.output` (the loops' commands are on V and gamma).
+TRACKED_NAMES: tuple[str, ...] = ("V", "gamma")
+#: Every signal of :attr:`VehicleModel.signals`, by name, with its unit: each state, the pitch attitude
+#: theta = alpha + gamma, the normal load factor n_z (docs/FIDELITY.md), the dynamic pressure and the
+#: effector signals (the three inputs, the thrust, the elevator's and the nozzle's pitching moments).
+#: These are the outputs of the linearization (:mod:`hsv_casadi.core.linearize`).
+OUTPUT_NAMES: tuple[str, ...] = ("V", "h", "alpha", "gamma", "q", "beta", "beta_dot", "theta", "n_z", "q_bar",
+                                 "beta_c", "delta_e", "phi", "thrust", "elevator_moment", "nozzle_moment")
+OUTPUT_UNITS: tuple[str, ...] = ("m/s", "m", "rad", "rad", "rad/s", "-", "1/s", "rad", "g", "Pa",
+                                 "-", "rad", "rad", "N", "N m", "N m")
 NX, NU = len(STATE_NAMES), len(INPUT_NAMES)
 #: Size of ``p`` for the paper's parameter set (a model of another set: ``VehicleModel.n_parameters``).
 NP = len(PAPER_PARAMETERS)
@@ -96,13 +104,21 @@ def _terms(x, u, p, params: VehicleParams, aero: AeroCoefficients, parameters: t
     wn, zeta = P.engine_natural_frequency, P.engine_damping
     beta_ddot = -2 * zeta * wn * beta_dot - wn**2 * beta + wn**2 * beta_c
 
+    # The normal load factor: the specific force normal to the velocity, in the plane of symmetry,
+    # positive up (lift and the thrust's normal component over the weight at the surface, m g_0 with
+    # g_0 = mu / R_E^2); docs/FIDELITY.md.  Level flight at 4590 m/s gives n_z < 1 (centrifugal relief).
+    g_0 = P.gravitational_parameter / P.earth_radius**2
+    n_z = (lift + thrust * ca.sin(alpha + phi)) / (mass * g_0)
+    signals = ca.vertcat(V, h, alpha, gamma, q, beta, beta_dot, alpha + gamma, n_z, dynamic_pressure,
+                         beta_c, delta_e, phi, thrust, elevator_moment, nozzle_moment)  # OUTPUT_NAMES, in order
+
     return dict(
         V=V, h=h, alpha=alpha, gamma=gamma, q=q, beta=beta, phi=phi, delta_e=delta_e, r=r, rho=rho, eps=eps, mass=mass,
         dynamic_pressure=dynamic_pressure, c_e=c_e, C_L=C_L, C_D=C_D, C_T=C_T, C_M_alpha=C_M_alpha,
         C_M_q=C_M_q, C_M_de0=C_M_de0, pitch_damping_poly=pitch_damping_poly,
         lift=lift, drag=drag, thrust=thrust, elevator_moment=elevator_moment, nozzle_moment=nozzle_moment,
         control_moment=control_moment, pitching_moment=pitching_moment,
-        xdot=ca.vertcat(V_dot, h_dot, alpha_dot, gamma_dot, q_dot, beta_dot, beta_ddot),
+        xdot=ca.vertcat(V_dot, h_dot, alpha_dot, gamma_dot, q_dot, beta_dot, beta_ddot), n_z=n_z, signals=signals,
     )
 
 
@@ -119,7 +135,7 @@ class VehicleModel:
         N, N, N, N m, N m, Pa; eqs. (2), (3), (5).  ``pitching_moment`` is M_yy and
         ``control_moment`` is Delta M.
     output : casadi.Function
-        ``x -> y = [V, gamma]``.
+        ``x -> y = [V, gamma]`` (:data:`TRACKED_NAMES`).
     decomposition : casadi.Function
         ``(x, u, p, V_r, V_r_dot) -> (M_q, M_star, sigma_gamma, sigma_V, thrust_per_throttle)``,
         the terms of eqs. (8), (10) and (28) (1/s, rad/s^2, rad/s, m/s^2, N).
@@ -127,6 +143,9 @@ class VehicleModel:
         The constants the Functions were built from.
     parameters : tuple of str
         The parameter set: the names of the multipliers in ``p``, in order.
+    signals : casadi.Function
+        ``(x, u, p) -> s`` with one entry per :data:`OUTPUT_NAMES` (units :data:`OUTPUT_UNITS`): every
+        state, theta, n_z, q_bar and the effector signals; the outputs of the linearization.
     """
 
     params: VehicleParams
@@ -137,6 +156,7 @@ class VehicleModel:
     decomposition: ca.Function
     trim_terms: ca.Function
     parameters: tuple = PAPER_PARAMETERS
+    signals: ca.Function = None
 
     @property
     def n_parameters(self) -> int:
@@ -216,4 +236,5 @@ def _vehicle_model(params: VehicleParams, aero: AeroCoefficients, parameters: tu
         [ca.vertcat(scale_V, scale_gamma, scale_q), t["elevator_moment"], t["nozzle_moment"], qSc],
         ["x", "u", "p"], ["scales", "elevator_moment", "nozzle_moment", "qSc"])
 
-    return VehicleModel(params, aero, dynamics, forces, output, decomposition, trim_terms, parameters)
+    signals = ca.Function("hsv_signals", [x, u, p], [t["signals"]], ["x", "u", "p"], ["s"])
+    return VehicleModel(params, aero, dynamics, forces, output, decomposition, trim_terms, parameters, signals)
