@@ -1,4 +1,4 @@
-"""Classical stability margins of the baseline pitch loop, with python-control (optional extra).
+"""Classical stability margins of the baseline pitch loop (the continuous law; python-control builds L).
 
 The loop is the fixed-gain baseline's inner pitch law (:mod:`hsv_casadi.control.baseline`) with
 the elevator only (kappa = 0), broken at the elevator command:
@@ -29,6 +29,7 @@ from hsv_casadi.core.model import STATE_NAMES, vehicle_model
 from hsv_casadi.core.params import VehicleParams
 
 from .baseline import BaselineSettings, baseline_gains
+from .loop_margins import loop_margins
 
 _THETA_ROW = np.array([[1.0 if s in ("alpha", "gamma") else 0.0 for s in STATE_NAMES]])  # theta = alpha + gamma
 _Q_ROW = np.array([[1.0 if s == "q" else 0.0 for s in STATE_NAMES]])
@@ -106,7 +107,11 @@ def pitch_loop_transfer(point, design=None, settings: BaselineSettings = Baselin
 
 def pitch_loop_margins(point, design=None, settings: BaselineSettings = BaselineSettings(),
                        params: VehicleParams = VehicleParams()) -> PitchLoopMargins:
-    """Gain, phase and delay margins of :func:`pitch_loop_transfer` with ``control.margin``.
+    """Gain, phase and delay margins of :func:`pitch_loop_transfer` by :func:`~hsv_casadi.control.loop_margins.loop_margins`.
+
+    The same margin arithmetic as ``hsv margins`` (:mod:`hsv_casadi.control.loop_analysis`), whose
+    ``pitch`` loop is this loop linearized from the baseline's own step by AD and sampled at the
+    controller period; python-control's ``margin`` on this loop is the test oracle.
 
     Parameters
     ----------
@@ -119,16 +124,12 @@ def pitch_loop_margins(point, design=None, settings: BaselineSettings = Baseline
     params : VehicleParams
         Vehicle constants.
     """
-    control = python_control()
     loop = pitch_loop_transfer(point, design, settings, params)
-    gm, pm_deg, w_pc, w_gc = (float(v) for v in control.margin(loop))
-    pm = np.deg2rad(pm_deg)
-    closed = np.linalg.eigvals(loop.A - loop.B @ loop.C)
-    stable = bool(np.all((closed.real < 0) | (np.abs(closed) < 1e-9)))
-    unstable_open = int(np.sum(np.linalg.eigvals(loop.A).real > 1e-9))
-    return PitchLoopMargins(gain_margin=gm, phase_margin=float(pm), phase_crossover=w_pc, gain_crossover=w_gc,
-                            delay_margin=float(pm / w_gc) if w_gc > 0 else float("nan"),
-                            closed_loop_stable=stable, open_loop_unstable_poles=unstable_open, loop=loop)
+    m = loop_margins(loop.A, loop.B, loop.C, loop.D)  # the one margin code path (hsv margins uses it too)
+    return PitchLoopMargins(gain_margin=m.gain_margin, phase_margin=m.phase_margin, phase_crossover=m.phase_crossover,
+                            gain_crossover=m.gain_crossover, delay_margin=m.delay_margin,
+                            closed_loop_stable=m.closed_loop_stable,
+                            open_loop_unstable_poles=m.open_loop_unstable_poles, loop=loop)
 
 
 def margins_summary(m: PitchLoopMargins, label: Optional[str] = None) -> str:

@@ -1,0 +1,152 @@
+"""Loops of the real controllers linearized by AD (issue 22), checked against independent oracles:
+python-control's margin and disk_margins on the same loop, the Jacobian of the generated closed-loop
+step, a delay line built with python-control, the continuous pitch law of control/pitch_margins.py."""
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+
+control = pytest.importorskip("control")
+
+from hsv_casadi.control.closed_loop_function import closed_loop_function  # noqa: E402
+from hsv_casadi.control.controller import AUX_NAMES, ControllerSettings  # noqa: E402
+from hsv_casadi.control.design import pitch_loop  # noqa: E402
+from hsv_casadi.control.loop_analysis import (LOOPS, build, cut_signal, loop_spec, loops_at,  # noqa: E402
+                                              sampled_loop)
+from hsv_casadi.control.loop_margins import frequency_response, loop_margins  # noqa: E402
+from hsv_casadi.control.pitch_margins import pitch_loop_margins  # noqa: E402
+from hsv_casadi.core.errors import InputRangeError  # noqa: E402
+
+
+def _oracle_grid(dt, m):
+    """A log grid to the Nyquist frequency, denser around our crossovers (the FRD oracle interpolates)."""
+    w = [np.logspace(-3, np.log10(np.pi / dt), 3000)[:-1]]
+    w += [np.logspace(np.log10(v / 2), np.log10(min(2 * v, 0.99 * np.pi / dt)), 2000)
+          for v in (m.gain_crossover, m.phase_crossover) if np.isfinite(v)]
+    return np.unique(np.concatenate(w))
+
+
+@pytest.mark.parametrize("name", ["baseline", "l1", "l1-scheduled"])
+def test_cut_step_replays_the_step_exactly_and_feeds_the_cut_downstream(nominal_trim, name):
+    pt = nominal_trim
+    ctrl = build(name, pt)
+    cut = cut_signal(ctrl.step, 2, AUX_NAMES.index("theta_c"))
+    c0 = ctrl.initial_state(pt.x, pt.u, pt.kappa, pt.V, pt.gamma)
+    c = c0 + 1e-4 * np.random.default_rng(1).standard_normal(c0.size) * np.maximum(np.abs(c0), 1e-3)
+    x = np.asarray(pt.x) * (1 + 1e-4)
+    a = [np.asarray(v).ravel() for v in ctrl.step(c, x, pt.V + 3, 0.001, 0.2)]
+    theta_c = float(a[2][AUX_NAMES.index("theta_c")])
+    b = [np.asarray(v).ravel() for v in cut(c, x, pt.V + 3, 0.001, 0.2, theta_c)]
+    for p, q in zip(a, b):
+        np.testing.assert_array_equal(p, q)  # the replayed graph is the step, bit for bit
+    moved = [np.asarray(v).ravel() for v in cut(c, x, pt.V + 3, 0.001, 0.2, theta_c + 0.01)]
+    assert moved[2][AUX_NAMES.index("theta_c")] == a[2][AUX_NAMES.index("theta_c")]  # upstream value kept
+    assert np.abs(np.r_[moved[0] - a[0], moved[1] - a[1]]).max() > 0  # the pitch loop sees the cut
+
+
+def test_sampled_pitch_loop_of_the_baseline_is_the_continuous_pitch_margins_loop(nominal_trim):
+    """GM 0.318, PM 60.0 deg: the AD loop of the generated baseline step against the continuous law."""
+    loop = sampled_loop("baseline", nominal_trim, "pitch")
+    cont = pitch_loop_margins(nominal_trim)
+    m = loop.margins
+    assert loop.status == "ok"
+    assert m.gain_margin == pytest.approx(0.318, abs=1e-3) and cont.gain_margin == pytest.approx(0.318, abs=1e-3)
+    assert m.gain_margin == pytest.approx(cont.gain_margin, rel=2e-3)  # 0.3187 sampled, 0.3183 continuous
+    assert round(np.degrees(m.phase_margin), 1) == round(np.degrees(cont.phase_margin), 1) == 60.0
+    # the sampled loop loses omega_c * dt / 2 of phase to the zero-order hold (0.0625 deg at 2.18 rad/s)
+    assert np.degrees(cont.phase_margin - m.phase_margin) == pytest.approx(
+        np.degrees(m.gain_crossover * loop.dt / 2), abs=0.01)
+    assert m.gain_crossover == pytest.approx(cont.gain_crossover, rel=1e-3)
+
+
+@pytest.mark.parametrize("name,loop", [("baseline", "pitch"), ("baseline", "elevator"), ("l1", "elevator"),
+                                       ("l1", "flight_path")])
+def test_margins_equal_python_controls_margin_and_disk_margins_on_the_same_loop(nominal_trim, name, loop):
+    L = sampled_loop(name, nominal_trim, loop)
+    sys = L.to_statespace()
+    m = L.margins
+    w = _oracle_grid(L.dt, m)
+    gm, pm, _, wgc = control.margin(control.frd(sys, w))
+    assert m.gain_margin == pytest.approx(gm, rel=1e-5)
+    assert np.degrees(m.phase_margin) == pytest.approx(pm, rel=1e-5)
+    assert m.gain_crossover == pytest.approx(wgc, rel=1e-5)
+    dm = control.disk_margins(sys, w)[0]
+    assert m.disk_margin == pytest.approx(dm, rel=1e-3)
+    assert m.disk_margin <= dm + 1e-12  # ours is refined between grid points: never larger
+    # our frequency response against python-control's evaluation of the same system
+    for v in (0.01, 1.0, 30.0, 1000.0):
+        assert frequency_response(L.A, L.B, L.C, 0.0, v, L.dt)[0] == pytest.approx(
+            complex(sys(np.exp(1j * v * L.dt))), rel=1e-9)
+
+
+@pytest.mark.parametrize("name", ["baseline", "l1"])
+def test_reconnected_loop_is_the_jacobian_of_the_generated_closed_loop_step(nominal_trim, name):
+    """Every loop closed: A - B C equals d(X_next)/dX of closed_loop_function (RK4 plant) at rest."""
+    pt = nominal_trim
+    ctrl = build(name, pt)
+    L = sampled_loop(name, pt, "elevator")
+    F = closed_loop_function(ctrl)
+    X = ca.SX.sym("X", F.size1_in(0))
+    w = np.r_[pt.V, pt.gamma, pt.kappa, pt.p]
+    J = np.asarray(ca.Function("J", [X], [ca.jacobian(F(X, w)[0], X)])(
+        np.r_[pt.x, ctrl.initial_state(pt.x, pt.u, pt.kappa, pt.V, pt.gamma)]))
+    A_cl = L.A - L.B @ L.C
+    # RK4 against the exact zero-order hold: O((lambda dt)^5) with the 20 rad/s engine
+    assert np.abs(A_cl - J).max() <= 1e-7 * max(1.0, np.abs(J).max())
+
+
+def test_delay_periods_match_a_python_control_delay_line(nominal_trim):
+    L = sampled_loop("l1", nominal_trim, "elevator")
+    m = L.margins
+    N = m.delay_periods
+    assert m.delay_periods_checked and N == int(np.ceil(m.delay_margin / L.dt)) - 1
+    sys = L.to_statespace()
+
+    def stable_with(n):
+        shift = control.ss(np.eye(n, k=-1), np.eye(n, 1), np.eye(1, n, n - 1), 0, dt=L.dt)  # z^-n
+        z = control.feedback(sys * shift, 1).poles()
+        return bool(np.all((np.abs(z) < 1) | (np.abs(z - 1) < 1e-9)))  # the neutral height mode stays at 1
+
+    assert stable_with(N) and not stable_with(N + 1)
+    assert 0.05 < m.delay_margin < 0.5
+
+
+def test_loop_margins_of_a_known_loop():
+    """L = k / (s (s + 1)): PM from |L| = 1 in closed form, no phase crossover, TDM = PM / w_c."""
+    k = 2.0
+    m = loop_margins([[0, 1], [0, -1]], [[0], [1]], [[k, 0]], 0.0)
+    wc = np.sqrt((-1 + np.sqrt(1 + 4 * k**2)) / 2)
+    assert m.gain_crossover == pytest.approx(wc, rel=1e-10)
+    assert m.phase_margin == pytest.approx(np.pi / 2 - np.arctan(wc), rel=1e-10)
+    assert m.gain_margin == np.inf and m.delay_margin == pytest.approx(m.phase_margin / wc, rel=1e-10)
+    assert m.delay_periods is None and m.closed_loop_stable
+    # balanced disk margin: 1 / max |S - 1/2| by brute force on a fine grid
+    w = np.logspace(-3, 3, 200001)
+    L = k / (1j * w * (1j * w + 1))
+    assert m.disk_margin == pytest.approx(1 / np.abs(1 / (1 + L) - 0.5).max(), rel=1e-6)
+    unstable = loop_margins([[1.0]], [[1.0]], [[0.5]], 0.0)  # 0.5 / (s - 1): closed pole at +0.5
+    assert not unstable.closed_loop_stable and np.isnan(unstable.phase_margin)
+
+
+def test_an_estimate_in_the_projection_boundary_layer_is_reported(nominal_trim):
+    p = pitch_loop()
+    narrow = dataclasses.replace(p, bounds=dataclasses.replace(p.bounds, omega=(0.5, 1.01)))  # omega_0 = 1
+    L = sampled_loop("l1", nominal_trim, "elevator", settings=ControllerSettings(pitch=narrow))
+    assert L.status == "not representable: projection active at the trim (pitch.omega_hat)" and L.margins is None
+
+
+def test_an_unstable_closed_loop_is_reported_not_given_margins(nominal_trim):
+    """The L1 pitch loop with the outer loops open: a slow speed-height divergence at fixed attitude and throttle."""
+    L = sampled_loop("l1", nominal_trim, "pitch")
+    assert L.status == "unstable" and L.margins is None
+    assert np.abs(np.linalg.eigvals(L.A - L.B @ L.C)).max() > 1 + 1e-8
+    assert "closed loop unstable" in L.notes[-1]
+
+
+def test_unknown_loop_and_break_point_are_one_line():
+    with pytest.raises(InputRangeError, match=r"loop 'pich' is not valid \(did you mean 'pitch'\?\); valid: elevator"):
+        loop_spec("pich")
+    with pytest.raises(InputRangeError, match=r"break point 'delta' is not valid \(did you mean 'delta_e'\?\)"):
+        loops_at("delta")
+    assert [s.name for s in loops_at("delta_e")] == ["elevator", "pitch"] and set(LOOPS) >= {"nozzle", "throttle"}
