@@ -44,7 +44,8 @@ def _stubs() -> list[tuple[object, str]]:
             (importlib.import_module("hsv_casadi.bench.benchmark"), "run_benchmark"),
             (importlib.import_module("hsv_casadi.export"), "export_c"),
             (importlib.import_module("hsv_casadi.export.fmu"), "export_fmus"),
-            (importlib.import_module("sims.campaign"), "run_campaign")]
+            (importlib.import_module("sims.campaign"), "run_campaign"),
+            (importlib.import_module("hsv_casadi.control.loop_analysis"), "sampled_loop")]
 
 
 NUMBERS = st.one_of(

@@ -24,6 +24,7 @@ from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
 from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, check_duration_flag, check_grid_size,
                      check_run_size, check_seed)
 from .flags import add_choice, add_export_folder_flags, add_force_flag, add_run_flags, add_vehicle_flags
+from .margins import add_margins_parser
 from .montecarlo import add_montecarlo_parser
 from .study_args import DEFAULT_STUDY, add_study_flags, add_vehicle_study_flag, study_from_args, vehicle_from_args
 
@@ -534,6 +535,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)
 
+    add_margins_parser(sub)
     add_montecarlo_parser(sub)
     add_study_parser(sub)
     return parser

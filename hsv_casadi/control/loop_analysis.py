@@ -45,7 +45,7 @@ from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.registry import controller_entry, unknown_name_message
 
 from .controller import AUX_NAMES, Controller, ControllerSettings
-from .loop_margins import LoopMargins, closed_loop_poles, is_stable, loop_margins
+from .loop_margins import LoopMargins, closed_loop_poles, frequency_response, is_stable, loop_margins
 
 
 @dataclass(frozen=True)
@@ -333,6 +333,9 @@ def sampled_loop(controller: str, point, loop: str = "elevator", design=None,
         notes += (f"closed loop unstable: pole z = {worst.real:.9g}{worst.imag:+.3g}j, s = {s.real:.3g}"
                   f"{s.imag:+.3g}j 1/s (time to double {np.log(2) / s.real:.4g} s)",)
         return SampledLoop(controller, spec, dt, A, B, C, "unstable", None, notes)
+    probe = frequency_response(A, B, C, 0.0, np.logspace(-3, np.log10(np.pi / dt), 7)[:-1], dt)
+    if np.abs(probe).max() < 1e-12:
+        notes += ("L = 0: the controller's command does not respond at this break (e.g. the nozzle at kappa = 0)",)
     return SampledLoop(controller, spec, dt, A, B, C, "ok", margins, notes)
 
 

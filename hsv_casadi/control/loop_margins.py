@@ -33,7 +33,7 @@ import numpy as np
 NEUTRAL_TOLERANCE = 1e-9
 _GRID_POINTS = 4000
 #: Delayed loops up to this many periods are checked by their eigenvalues (an n + N square matrix).
-MAX_CHECKED_PERIODS = 400
+MAX_CHECKED_PERIODS = 500
 
 
 @dataclass(frozen=True)

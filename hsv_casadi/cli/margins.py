@@ -1,0 +1,112 @@
+"""``hsv margins``: the loops of a controller at a trim, linearized by AD, and their margins (issue 22)."""
+from __future__ import annotations
+
+import json
+import math
+
+from hsv_casadi.core.errors import UsageError
+from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
+from hsv_casadi.core.registry import controller_names, unknown_name_message
+
+from .boundary import EXIT_CHECK_FAILED, EXIT_OK
+from .study_args import add_study_flags, study_from_args
+
+#: ``--loop`` and ``--break-at`` choices, written out so that listing them imports no controller
+#: (a test checks them against :data:`hsv_casadi.control.loop_analysis.LOOPS` and ``BREAK_POINTS``).
+LOOP_NAMES = ("elevator", "nozzle", "throttle", "flight_path", "pitch")
+BREAK_POINT_NAMES = ("beta_c", "delta_e", "phi", "theta_c")
+
+
+def add_margins_parser(sub) -> None:
+    p = sub.add_parser("margins", help="gain, phase, disk and time-delay margins of a controller's loops at a trim "
+                       "(the generated step linearized by AD, sampled at the controller period)")
+    add_study_flags(p, "the controller analysed (its kind, settings and vehicle)")
+    p.add_argument("--controller", choices=controller_names(), default=None,
+                   help="the controller (default: the study's)")
+    p.add_argument("--V", type=float, default=NOMINAL_SPEED, help=f"trim speed, m/s (default {NOMINAL_SPEED})")
+    p.add_argument("--h", type=float, default=NOMINAL_ALTITUDE, help=f"trim altitude, m (default {NOMINAL_ALTITUDE:g})")
+    p.add_argument("--gamma-deg", type=float, default=0.0, help="trim flight-path angle, deg (default 0)")
+    p.add_argument("--kappa", type=float, default=0.0, help="nozzle share of the control moment, [0, 1] (default 0)")
+    p.add_argument("--design-V", type=float, default=None,
+                   help="baseline: speed of the trim its gains are designed at, m/s (default: --V)")
+    p.add_argument("--design-h", type=float, default=None,
+                   help="baseline: altitude of the trim its gains are designed at, m (default: --h)")
+    p.add_argument("--loop", action="append", metavar="NAME",
+                   help=f"a loop to analyse ({', '.join(LOOP_NAMES)}); may be repeated (default: every loop)")
+    p.add_argument("--break-at", action="append", metavar="SIGNAL",
+                   help=f"the loops broken at this signal ({', '.join(BREAK_POINT_NAMES)}); may be repeated")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.set_defaults(func=cmd_margins)
+
+
+def _selected_loops(args) -> tuple:
+    names = []
+    for name in args.loop or ():
+        if name not in LOOP_NAMES:
+            raise UsageError(unknown_name_message("--loop", name, LOOP_NAMES))
+        names.append(name)
+    if args.break_at:
+        from hsv_casadi.control.loop_analysis import LOOPS  # noqa: PLC0415
+
+        for b in args.break_at:
+            if b not in BREAK_POINT_NAMES:
+                raise UsageError(unknown_name_message("--break-at", b, BREAK_POINT_NAMES))
+            names += [s.name for s in LOOPS.values() if s.break_at == b]
+    return tuple(dict.fromkeys(names)) or LOOP_NAMES
+
+
+def _fmt(v: float, spec: str) -> str:
+    return "inf" if v == math.inf else ("-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec))
+
+
+def cmd_margins(args) -> int:
+    from trim import trim  # noqa: PLC0415
+    from hsv_casadi.control.loop_analysis import sampled_loop  # noqa: PLC0415
+
+    loops = _selected_loops(args)
+    study = study_from_args(args)
+    o = study.options
+    parameters = o.uncertainty.parameters
+    point = trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa, params=o.params, aero=o.aero,
+                 parameters=parameters)
+    design = None
+    if args.design_V is not None or args.design_h is not None:
+        design = trim(args.design_V if args.design_V is not None else args.V,
+                      args.design_h if args.design_h is not None else args.h, 0.0, args.kappa, params=o.params,
+                      aero=o.aero, parameters=parameters)
+    kind = o.controller_kind
+    results = [sampled_loop(kind, point, name, design=design, settings=o.controller, params=o.params, aero=o.aero,
+                            kind_settings=o.kind_settings, parameters=parameters) for name in loops]
+    unstable = [r.loop.name for r in results if r.status == "unstable"]
+    if args.json:
+        print(json.dumps({"controller": kind, "V": point.V, "h": point.h, "gamma": point.gamma, "kappa": point.kappa,
+                          "design": None if design is None else {"V": design.V, "h": design.h},
+                          "loops": [r.to_dict() for r in results]}))
+        return EXIT_CHECK_FAILED if unstable else EXIT_OK
+    dt = o.controller.dt
+    print(f"Loops of {kind} at V = {point.V:g} m/s, h = {point.h:g} m, gamma = {args.gamma_deg:g} deg, "
+          f"kappa = {point.kappa:g} (sampled at {dt * 1e3:g} ms; L from the step's Jacobian)"
+          + ("" if design is None else f"; gains designed at V = {design.V:g} m/s, h = {design.h:g} m"))
+    head = (f"  {'loop':<12} {'break at':<8} {'GM [dB]':>8} {'PM [deg]':>9} {'disk':>6} {'w_c [rad/s]':>11} "
+            f"{'TDM [s]':>8} {'periods':>8}  status")
+    print(head)
+    for r in results:
+        m = r.margins
+        if m is None:
+            print(f"  {r.loop.name:<12} {r.loop.break_at:<8} {'-':>8} {'-':>9} {'-':>6} {'-':>11} {'-':>8} {'-':>8}  "
+                  f"{r.status}")
+            continue
+        periods = "-" if m.delay_periods is None else f"{m.delay_periods}{'' if m.delay_periods_checked else '*'}"
+        print(f"  {r.loop.name:<12} {r.loop.break_at:<8} {_fmt(m.gain_margin_db, '+8.2f'):>8} "
+              f"{_fmt(math.degrees(m.phase_margin), '9.2f'):>9} {_fmt(m.disk_margin, '6.3f'):>6} "
+              f"{_fmt(m.gain_crossover, '11.4g'):>11} {_fmt(m.delay_margin, '8.4g'):>8} {periods:>8}  {r.status}")
+    for r in results:
+        for note in r.notes:
+            print(f"  {r.loop.name}: {note}")
+    print("  GM below 0 dB: a gain-reduction margin (the open loop is unstable); disk: balanced disk margin alpha; "
+          "TDM: PM / w_c over every crossover; periods: the largest whole number of controller periods of delay "
+          "(* the Nyquist count, above the eigenvalue-checked 500)")
+    return EXIT_CHECK_FAILED if unstable else EXIT_OK
+
+
+__all__ = ["add_margins_parser", "cmd_margins"]
