@@ -23,6 +23,7 @@ from typing import Any, Optional
 import numpy as np
 
 from hsv_casadi.control.controller import ControllerSettings
+from hsv_casadi.control.input_delay import delay_periods, delayed
 from hsv_casadi.control.references import command_steps, time_grid
 from hsv_casadi.core.output_folder import new_file, write_file
 from hsv_casadi.core.options import BACKENDS, STARTS, BackendKind, ControllerKind, StartKind, check_choice, check_controller
@@ -182,7 +183,7 @@ def uncertainty_realization(duration: float, options: SimulationOptions):
 
 
 def simulate_scenario(scenario: Scenario, options: SimulationOptions = SimulationOptions(),
-                      progress: bool = True) -> ScenarioResult:
+                      progress: bool = True, input_delay: float = 0.0) -> ScenarioResult:
     """Run every kappa schedule of ``scenario``.
 
     Parameters
@@ -193,8 +194,12 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
         Seed, nominal flag, controller settings, integration and logging.
     progress : bool
         Show a progress bar on stderr.
+    input_delay : float
+        A pure delay on the actuator commands, s, in whole controller periods
+        (:mod:`hsv_casadi.control.input_delay`); 0 (default) runs the controller itself.
     """
     dt = options.controller.dt
+    periods = delay_periods(input_delay, dt) if input_delay else 0
     n_steps = int(round(scenario.duration / dt))
     if n_steps < 1:
         raise InputRangeError(f"duration = {scenario.duration:g} s is shorter than one controller period "
@@ -210,6 +215,8 @@ def simulate_scenario(scenario: Scenario, options: SimulationOptions = Simulatio
                  trim(ref.V0, scenario.altitude, ref.gamma0, schedule.initial, uncertainty=p_start,
                       params=options.params, aero=options.aero, parameters=options.uncertainty.parameters))
         ctrl = controller_for(point, options)
+        if periods:
+            ctrl = delayed(ctrl, periods)
         X0 = np.concatenate([point.x, ctrl.initial_state(point.x, point.u, schedule.initial, ref.V0, ref.gamma0)])
 
         exogenous = run_inputs(scenario, schedule, dt, t_u, p_u)
