@@ -19,6 +19,12 @@ from hsv_casadi.control.pitch_margins import pitch_loop_margins  # noqa: E402
 from hsv_casadi.core.errors import InputRangeError  # noqa: E402
 
 
+@pytest.fixture(scope="module")
+def high_trim():
+    from trim import trim
+    return trim(5090.28, 49000.0)
+
+
 def _oracle_grid(dt, m):
     """A log grid to the Nyquist frequency, denser around our crossovers (the FRD oracle interpolates)."""
     w = [np.logspace(-3, np.log10(np.pi / dt), 3000)[:-1]]
@@ -134,6 +140,17 @@ def test_an_estimate_in_the_projection_boundary_layer_is_reported(nominal_trim):
     narrow = dataclasses.replace(p, bounds=dataclasses.replace(p.bounds, omega=(0.5, 1.01)))  # omega_0 = 1
     L = sampled_loop("l1", nominal_trim, "elevator", settings=ControllerSettings(pitch=narrow))
     assert L.status == "not representable: projection active at the trim (pitch.omega_hat)" and L.margins is None
+    held = sampled_loop("l1", nominal_trim, "elevator", settings=ControllerSettings(pitch=narrow), estimates="projected")
+    assert held.status == "ok" and held.notes[0].startswith("pitch.omega_hat held at 0.9981")
+
+
+def test_at_49_km_the_velocity_estimate_is_outside_its_bounds_unless_held_on_the_projection(high_trim):
+    L = sampled_loop("l1", high_trim, "elevator")
+    assert L.status.startswith("not representable: projection active at the trim (initial velocity omega_hat = 4.051")
+    held = sampled_loop("l1", high_trim, "elevator", estimates="projected")
+    assert held.status == "ok" and "velocity.omega_hat held at 7.211" in held.notes[0]
+    # held on the edge the rest state is exact: the reconnected loop's rest is a fixed point
+    assert held.margins.closed_loop_stable and 0.05 < held.margins.delay_margin < 0.3
 
 
 def test_an_unstable_closed_loop_is_reported_not_given_margins(nominal_trim):

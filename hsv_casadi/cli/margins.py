@@ -35,6 +35,10 @@ def add_margins_parser(sub) -> None:
                    help=f"a loop to analyse ({', '.join(LOOP_NAMES)}); may be repeated (default: every loop)")
     p.add_argument("--break-at", action="append", metavar="SIGNAL",
                    help=f"the loops broken at this signal ({', '.join(BREAK_POINT_NAMES)}); may be repeated")
+    p.add_argument("--estimates", choices=("trim", "projected"), default="trim",
+                   help="where the adaptive estimates rest: 'trim' (the controller's own initial state; an "
+                        "estimate outside its projection's inner set is reported, not linearized) or 'projected' "
+                        "(held on the projection's edge, as in flight; noted)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=cmd_margins)
 
@@ -76,7 +80,8 @@ def cmd_margins(args) -> int:
                       aero=o.aero, parameters=parameters)
     kind = o.controller_kind
     results = [sampled_loop(kind, point, name, design=design, settings=o.controller, params=o.params, aero=o.aero,
-                            kind_settings=o.kind_settings, parameters=parameters) for name in loops]
+                            kind_settings=o.kind_settings, parameters=parameters, estimates=args.estimates)
+               for name in loops]
     unstable = [r.loop.name for r in results if r.status == "unstable"]
     if args.json:
         print(json.dumps({"controller": kind, "V": point.V, "h": point.h, "gamma": point.gamma, "kappa": point.kappa,

@@ -26,7 +26,10 @@ of :mod:`hsv_casadi.control.pitch_margins`.
 
 Not representable (``status`` other than ``"ok"``): an actuator saturated at the rest point, an
 adaptive estimate outside its projection's inner set (the projection is active, one-sided), or no
-rest state.  A closed loop with a pole outside the unit disc is ``"unstable"`` (no margins).
+rest state.  An estimate whose own trim value lies outside its projection bounds (the velocity
+loop's omega_hat at 49 km) is reported as such by default; with ``estimates="projected"`` it is held on
+the edge of its inner set, as the projection holds it in flight, the rest state solved around it,
+and the loop's notes say so.  A closed loop with a pole outside the unit disc is ``"unstable"`` (no margins).
 """
 from __future__ import annotations
 
@@ -69,7 +72,9 @@ LOOPS: dict = {s.name: s for s in (
 )}
 #: The break points (``--break-at``): the actuator inputs and the internal signals that can be cut.
 BREAK_POINTS: tuple = INPUT_NAMES + ("theta_c",)
-_CUTTABLE = ("theta_c",)  # internal signals of the step (AUX_NAMES) a loop can be broken at or hold
+_CUTTABLE = ("theta_c",)
+#: Where the adaptive estimates rest (:func:`rest_linearization`).
+ESTIMATES = ("trim", "projected")  # internal signals of the step (AUX_NAMES) a loop can be broken at or hold
 
 
 @dataclass(frozen=True)
@@ -223,18 +228,34 @@ class RestLinearization:
     notes: tuple
 
 
-def rest_linearization(ctrl: Controller, point, cuts: tuple = ()) -> RestLinearization:
-    """Rest state of ``ctrl`` on ``point`` (commands V, gamma, kappa of the trim) and the Jacobian there."""
+def rest_linearization(ctrl: Controller, point, cuts: tuple = (), estimates: str = "trim") -> RestLinearization:
+    """Rest state of ``ctrl`` on ``point`` (commands V, gamma, kappa of the trim) and the Jacobian there.
+
+    ``estimates``: ``"trim"`` (the controller's own initial state; an estimate outside its projection's
+    inner set is reported, not linearized) or ``"projected"`` (such an estimate held on the inner
+    set's edge, as the projection holds it in flight, and noted).
+    """
     J = _jacobians(ctrl, cuts)
     nc = ctrl.n_state
     x0, u0 = np.asarray(point.x, float), np.asarray(point.u, float)
     cmd = (float(point.V), float(point.gamma), float(point.kappa))
     notes = []
+    pinned: list = []
+    c = np.asarray(ctrl.init(x0, u0, float(point.kappa), float(point.V), float(point.gamma)), float).ravel()
+    if estimates == "projected":
+        # In flight the projection holds every estimate inside its bounds: the rest state with each
+        # estimate whose own trim value lies outside the inner set on that set's edge (where Proj is
+        # smooth to first order at rest), the rest of the state solved for rest.
+        pinned, moved = _onto_inner_sets(ctrl, c)
+        notes += moved
+    elif estimates != "trim":
+        raise InputRangeError(unknown_name_message("estimates", estimates, ESTIMATES))
     try:
-        c = np.asarray(ctrl.initial_state(x0, u0, point.kappa, point.V, point.gamma), float).ravel()
+        ctrl.initial_state(x0, u0, point.kappa, point.V, point.gamma) if not pinned else None
     except InputRangeError as e:
-        return RestLinearization(np.zeros(nc), np.zeros(0), np.zeros((0, 0)), np.zeros(0),
-                                 f"not representable: {e}", ())
+        return RestLinearization(c, np.zeros(0), np.zeros((0, 0)), np.zeros(0),
+                                 f"not representable: projection active at the trim ({e}; "
+                                 "estimates='projected' holds it on the projection's edge)", ())
     # The cut signals' rest values: what the upstream loop commands at rest.
     full = _jacobians(ctrl, ())
     cut_vals = lambda cc: np.array([float(np.asarray(full(cc, x0, *cmd)[2]).ravel()[AUX_NAMES.index(n)]) for n in cuts])  # noqa: E731
@@ -248,6 +269,7 @@ def rest_linearization(ctrl: Controller, point, cuts: tuple = ()) -> RestLineari
     if np.max(np.abs(r) / scale) > 1e-10:
         for _ in range(8):  # Gauss-Newton on the controller state (the baseline off its design trim)
             Jc = np.asarray(full(c, x0, *cmd)[3], float)[:nc + 3, :nc] - np.vstack([np.eye(nc), np.zeros((3, nc))])
+            Jc[:, pinned] = 0.0  # estimates held on their projection edge
             c = c - np.linalg.lstsq(Jc, r, rcond=None)[0]
             r = residual(c)
             if np.max(np.abs(r) / scale) <= 1e-10:
@@ -270,6 +292,24 @@ def rest_linearization(ctrl: Controller, point, cuts: tuple = ()) -> RestLineari
     return RestLinearization(c, cv, jac, aux, "ok", tuple(notes))
 
 
+def _onto_inner_sets(ctrl: Controller, c: np.ndarray) -> tuple:
+    """Move every estimate outside its projection's inner set onto the set's edge (in place); ``(indices, notes)``."""
+    pinned, notes = [], []
+    for name, ls in ctrl.loops.items():
+        b = ls.design.bounds
+        for label in ("omega", "chi", "sigma"):
+            lo, hi = getattr(b, label)
+            centre, half = 0.5 * hi + 0.5 * lo, (0.5 * hi - 0.5 * lo) / np.sqrt(1.0 + b.epsilon) * (1 - 1e-9)
+            i = ctrl.layout[f"{name}.{label}"].start
+            value = float(c[i])
+            if abs(value - centre) > half:
+                c[i] = centre + np.sign(value - centre) * half
+                pinned.append(i)
+                notes.append(f"{name}.{label}_hat held at {c[i]:.4g}, the edge of its projection's inner set "
+                             f"(its trim value {value:.4g} lies outside it; bounds [{lo:g}, {hi:g}])")
+    return pinned, notes
+
+
 def _active_projections(ctrl: Controller, c: np.ndarray) -> list:
     """The adaptive estimates outside their projection's inner set (f > 0, :func:`hsv_casadi.control.l1.projection`)."""
     active = []
@@ -289,7 +329,8 @@ def _active_projections(ctrl: Controller, c: np.ndarray) -> list:
 
 def sampled_loop(controller: str, point, loop: str = "elevator", design=None,
                  settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
-                 aero: AeroCoefficients = AeroCoefficients(), kind_settings=None, parameters=None) -> SampledLoop:
+                 aero: AeroCoefficients = AeroCoefficients(), kind_settings=None, parameters=None,
+                 estimates: str = "trim") -> SampledLoop:
     """The sampled-data loop of ``controller`` at the trim ``point`` broken as ``loop`` (:data:`LOOPS`), with margins.
 
     Parameters
@@ -310,11 +351,13 @@ def sampled_loop(controller: str, point, loop: str = "elevator", design=None,
         The controller's own settings (registry).
     parameters : tuple of str, optional
         The plant's parameter set (the trim's ``p``); the paper's five by default.
+    estimates : str
+        ``"trim"`` or ``"projected"``: where the adaptive estimates rest (:func:`rest_linearization`).
     """
     spec = loop_spec(loop)
     ctrl = build(controller, point, design, settings, params, aero, kind_settings)
     cuts = tuple(n for n in (spec.break_at, *spec.held) if n in _CUTTABLE)
-    rest = rest_linearization(ctrl, point, cuts)
+    rest = rest_linearization(ctrl, point, cuts, estimates)
     dt = ctrl.settings.dt
     nc = ctrl.n_state
     empty = np.zeros((0, 0))
