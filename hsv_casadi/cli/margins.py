@@ -3,12 +3,16 @@ from __future__ import annotations
 
 import json
 import math
+from contextlib import nullcontext
 
 from hsv_casadi.core.errors import UsageError
 from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
 from hsv_casadi.core.registry import controller_names, unknown_name_message
 
+from hsv_casadi.core.output_folder import open_output
+
 from .boundary import EXIT_CHECK_FAILED, EXIT_OK
+from .flags import add_force_flag
 from .study_args import add_study_flags, study_from_args
 
 #: ``--loop`` and ``--break-at`` choices, written out so that listing them imports no controller
@@ -39,6 +43,9 @@ def add_margins_parser(sub) -> None:
                    help="where the adaptive estimates rest: 'trim' (the controller's own initial state; an "
                         "estimate outside its projection's inner set is reported, not linearized) or 'projected' "
                         "(held on the projection's edge, as in flight; noted)")
+    p.add_argument("--out", metavar="DIR", help="also write margins.json, bode.png and nichols.png (margins "
+                   "marked) in this folder")
+    add_force_flag(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=cmd_margins)
 
@@ -64,37 +71,26 @@ def _fmt(v: float, spec: str) -> str:
 
 
 def cmd_margins(args) -> int:
-    from trim import trim  # noqa: PLC0415
-    from hsv_casadi.control.loop_analysis import sampled_loop  # noqa: PLC0415
-
     loops = _selected_loops(args)
-    study = study_from_args(args)
-    o = study.options
-    parameters = o.uncertainty.parameters
-    point = trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa, params=o.params, aero=o.aero,
-                 parameters=parameters)
-    design = None
-    if args.design_V is not None or args.design_h is not None:
-        design = trim(args.design_V if args.design_V is not None else args.V,
-                      args.design_h if args.design_h is not None else args.h, 0.0, args.kappa, params=o.params,
-                      aero=o.aero, parameters=parameters)
-    kind = o.controller_kind
-    results = [sampled_loop(kind, point, name, design=design, settings=o.controller, params=o.params, aero=o.aero,
-                            kind_settings=o.kind_settings, parameters=parameters, estimates=args.estimates)
-               for name in loops]
+    names = ["margins.json", "bode.png", "nichols.png"]
+    with (open_output(args.out, names, args.force, "margins") if args.out is not None else nullcontext()) as stage:
+        results, document, header = _analyse(args, loops)
+        if stage is not None:
+            from hsv_casadi.control.margin_figures import plot_margins  # noqa: PLC0415 - matplotlib only here
+            from hsv_casadi.core.output_folder import write_file  # noqa: PLC0415
+
+            write_file(stage.path / "margins.json", json.dumps(document, indent=1).encode())
+            plot_margins(results, stage.path, f"{document['controller']} at {document['V']:g} m/s, "
+                         f"{document['h'] / 1e3:g} km")
+            stage.commit({"tool": "hsv-casadi", "command": "margins"})
+    written = [] if stage is None else [stage.final(stage.path / n) for n in names]
     unstable = [r.loop.name for r in results if r.status == "unstable"]
     if args.json:
-        print(json.dumps({"controller": kind, "V": point.V, "h": point.h, "gamma": point.gamma, "kappa": point.kappa,
-                          "design": None if design is None else {"V": design.V, "h": design.h},
-                          "loops": [r.to_dict() for r in results]}))
+        print(json.dumps(document))
         return EXIT_CHECK_FAILED if unstable else EXIT_OK
-    dt = o.controller.dt
-    print(f"Loops of {kind} at V = {point.V:g} m/s, h = {point.h:g} m, gamma = {args.gamma_deg:g} deg, "
-          f"kappa = {point.kappa:g} (sampled at {dt * 1e3:g} ms; L from the step's Jacobian)"
-          + ("" if design is None else f"; gains designed at V = {design.V:g} m/s, h = {design.h:g} m"))
-    head = (f"  {'loop':<12} {'break at':<8} {'GM [dB]':>8} {'PM [deg]':>9} {'disk':>6} {'w_c [rad/s]':>11} "
-            f"{'TDM [s]':>8} {'periods':>8}  status")
-    print(head)
+    print(header)
+    print(f"  {'loop':<12} {'break at':<8} {'GM [dB]':>8} {'PM [deg]':>9} {'disk':>6} {'w_c [rad/s]':>11} "
+          f"{'TDM [s]':>8} {'periods':>8}  status")
     for r in results:
         m = r.margins
         if m is None:
@@ -111,7 +107,37 @@ def cmd_margins(args) -> int:
     print("  GM below 0 dB: a gain-reduction margin (the open loop is unstable); disk: balanced disk margin alpha; "
           "TDM: PM / w_c over every crossover; periods: the largest whole number of controller periods of delay "
           "(* the Nyquist count, above the eigenvalue-checked 500)")
+    for path in written:
+        print(f"wrote {path}")
     return EXIT_CHECK_FAILED if unstable else EXIT_OK
+
+
+def _analyse(args, loops: tuple) -> tuple:
+    """``(loops, JSON document, table header)`` of the controller and trim the flags name."""
+    from trim import trim  # noqa: PLC0415
+    from hsv_casadi.control.loop_analysis import sampled_loop  # noqa: PLC0415
+
+    study = study_from_args(args)
+    o = study.options
+    parameters = o.uncertainty.parameters
+    point = trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa, params=o.params, aero=o.aero,
+                 parameters=parameters)
+    design = None
+    if args.design_V is not None or args.design_h is not None:
+        design = trim(args.design_V if args.design_V is not None else args.V,
+                      args.design_h if args.design_h is not None else args.h, 0.0, args.kappa, params=o.params,
+                      aero=o.aero, parameters=parameters)
+    kind = o.controller_kind
+    results = [sampled_loop(kind, point, name, design=design, settings=o.controller, params=o.params, aero=o.aero,
+                            kind_settings=o.kind_settings, parameters=parameters, estimates=args.estimates)
+               for name in loops]
+    document = {"controller": kind, "V": point.V, "h": point.h, "gamma": point.gamma, "kappa": point.kappa,
+                "design": None if design is None else {"V": design.V, "h": design.h}, "estimates": args.estimates,
+                "loops": [r.to_dict() for r in results]}
+    header = (f"Loops of {kind} at V = {point.V:g} m/s, h = {point.h:g} m, gamma = {args.gamma_deg:g} deg, "
+              f"kappa = {point.kappa:g} (sampled at {o.controller.dt * 1e3:g} ms; L from the step's Jacobian)"
+              + ("" if design is None else f"; gains designed at V = {design.V:g} m/s, h = {design.h:g} m"))
+    return results, document, header
 
 
 __all__ = ["add_margins_parser", "cmd_margins"]
