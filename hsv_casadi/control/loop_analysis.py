@@ -48,7 +48,7 @@ from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.registry import controller_entry, unknown_name_message
 
 from .controller import AUX_NAMES, Controller, ControllerSettings
-from .loop_margins import LoopMargins, closed_loop_poles, frequency_response, is_stable, loop_margins
+from .loop_margins import LoopMargins, closed_loop_poles, frequency_response, loop_margins
 
 
 @dataclass(frozen=True)
@@ -435,15 +435,6 @@ def closed_loop_matrix(loop: SampledLoop) -> np.ndarray:
 def margins_table(controller: str, point, loops: tuple = tuple(LOOPS), **kwargs) -> list:
     """:func:`sampled_loop` for each loop name (one build, one rest linearization per cut set)."""
     return [sampled_loop(controller, point, name, **kwargs) for name in loops]
-
-
-def time_delay_periods_text(m: LoopMargins) -> str:
-    return "-" if m.delay_periods is None else str(m.delay_periods)
-
-
-def stable_closed(loop: SampledLoop) -> bool:
-    """Whether the reconnected loop is stable (neutral poles at z = 1 allowed)."""
-    return is_stable(closed_loop_poles(loop.A, loop.B, loop.C, 0.0), loop.dt)
 
 
 __all__ = ["BREAK_POINTS", "LOOPS", "LoopSpec", "SampledLoop", "broken_loop", "build", "closed_loop_matrix",
