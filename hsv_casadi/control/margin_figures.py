@@ -43,8 +43,11 @@ def plot_margins(loops, out, title: str = "") -> dict:
         ph_ax.semilogx(w, ph, color=color)
         n_ax.plot(ph, mag, color=color, label=label)
         if math.isfinite(m.gain_crossover):
-            p = float(np.interp(math.log(m.gain_crossover), np.log(w), ph))
-            crit = p - math.degrees(m.phase_margin)  # the -180 deg line nearest this phase
+            near = float(np.interp(math.log(m.gain_crossover), np.log(w), ph))
+            exact = math.degrees(float(np.angle(frequency_response(lp.A, lp.B, lp.C, 0.0, m.gain_crossover,
+                                                                   lp.dt)[0])))
+            p = exact + 360.0 * round((near - exact) / 360.0)  # the exact phase on the drawn branch
+            crit = p - math.degrees(m.phase_margin)  # the -180 deg line of this margin
             ph_ax.plot([m.gain_crossover] * 2, [crit, p], color=color, lw=2.5, alpha=0.6)
             ph_ax.annotate(f"PM {math.degrees(m.phase_margin):.1f}°", (m.gain_crossover, p), color=color, fontsize=8,
                            xytext=(4, 4), textcoords="offset points")
