@@ -175,7 +175,8 @@ def cmd_simulate(args) -> int:
     scenario, options = study.scenario, study.options
     settings = options.controller
     check_run_size(scenario.duration, settings.dt, options.substeps, args.allow_long)
-    if args.input_delay:  # refused in one line before any work
+    delay = {"input_delay": args.input_delay} if args.input_delay else {}  # none: the simulate call as before
+    if delay:  # refused in one line before any work
         import_module("hsv_casadi.control.input_delay").delay_periods(args.input_delay, settings.dt)
     names = list(SIMULATE_FILES) + ([] if args.no_plots else [f"{n}.png" for n in SIMULATE_FIGURES])
     with open_output(args.out if args.out is not None else f"results/{scenario.name}", names, args.force,
@@ -189,12 +190,12 @@ def cmd_simulate(args) -> int:
         print(f"hsv simulate: {scenario.name} ({scenario.description}), {which}, dt = {settings.dt:g} s, controller "
               f"{options.controller_kind}, allocator {settings.allocator}, backend: {options.backend} "
               f"({DESCRIPTIONS[options.backend]})", file=sys.stderr)
-        result = simulate_scenario(scenario, options, progress=not args.quiet, input_delay=args.input_delay)
+        result = simulate_scenario(scenario, options, progress=not args.quiet, **delay)
         paths = save_results(result, stage.path, study_text=study.to_toml())
         if not args.no_plots:
             from sims.plots import plot_scenario
             paths.update(plot_scenario(result, stage.path))
-        stage.commit(_manifest("simulate", scenario=scenario.name, **({"input_delay_s": args.input_delay} if args.input_delay else {})))
+        stage.commit(_manifest("simulate", scenario=scenario.name, **{k + "_s": v for k, v in delay.items()}))
     paths = {k: stage.final(v) for k, v in paths.items()}
     diverged = sum(m["status"] != "ok" for m in result.metrics)
     if diverged:
@@ -459,8 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: the study's, 1)")
     p.add_argument("--allow-long", action="store_true",
                    help="allow runs above 2e7 integration steps (duration / dt x substeps)")
-    p.add_argument("--input-delay", type=float, default=0.0, metavar="SECONDS",
-                   help="pure delay on the actuator commands, s, whole controller periods (default 0; see hsv margins)")
+    p.add_argument("--input-delay", type=float, default=0.0, metavar="SECONDS", help="delay on the commands, whole periods")
     add_choice(p, "--norm", NORMS, from_study=True)
     add_choice(p, "--velocity-reference", VELOCITY_REFERENCES, from_study=True)
     add_choice(p, "--adaptation-input", ADAPTATION_INPUTS, from_study=True)
