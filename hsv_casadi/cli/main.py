@@ -6,6 +6,7 @@ import json
 import math
 import os
 import sys
+from importlib import import_module
 from typing import Optional, Sequence
 
 import numpy as np
@@ -24,6 +25,7 @@ from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
 from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, check_duration_flag, check_grid_size,
                      check_run_size, check_seed)
 from .flags import add_choice, add_export_folder_flags, add_force_flag, add_run_flags, add_vehicle_flags
+from .margins import add_margins_parser
 from .montecarlo import add_montecarlo_parser
 from .study_args import DEFAULT_STUDY, add_study_flags, add_vehicle_study_flag, study_from_args, vehicle_from_args
 
@@ -104,9 +106,12 @@ def cmd_linearize(args) -> int:
           f"mode {point.mode}, kappa = {point.kappa:g}")
     for label, M, rows, cols in (("A", lin.A, lin.state_names, lin.state_names),
                                  ("B", lin.B, lin.state_names, lin.input_names),
-                                 ("C", lin.C, lin.output_names, lin.state_names)):
+                                 ("C", lin.C, lin.output_names, lin.state_names),
+                                 ("D", lin.D, lin.output_names, lin.input_names)):
         print(f"\n{label} (rows {', '.join(rows)}; columns {', '.join(cols)}):")
         print(M)
+    print("\nOutputs (y = C dx + D du, deviations about the trim):")
+    print("  " + ", ".join(f"{n} [{u}]" for n, u in zip(lin.output_names, lin.output_units)))
     print("\nModes:")
     print(f"  {'mode':<13} {'eigenvalue [1/s]':>28} {'wn [rad/s]':>11} {'zeta':>8} {'t_double [s]':>13}")
     for m in lin.modes:
@@ -171,6 +176,9 @@ def cmd_simulate(args) -> int:
     settings = options.controller
     check_run_size(scenario.duration, settings.dt, options.substeps, args.allow_long)
     check_sampling(scenario.duration, settings.dt, options.log_interval)
+    delay = {"input_delay": args.input_delay} if args.input_delay else {}  # none: the simulate call as before
+    if delay:  # refused in one line before any work
+        import_module("hsv_casadi.control.input_delay").delay_periods(args.input_delay, settings.dt)
     names = list(SIMULATE_FILES) + ([] if args.no_plots else [f"{n}.png" for n in SIMULATE_FIGURES])
     with open_output(args.out if args.out is not None else f"results/{scenario.name}", names, args.force,
                      "simulate") as stage:
@@ -186,12 +194,12 @@ def cmd_simulate(args) -> int:
         print(f"hsv simulate: {scenario.name} ({scenario.description}), {which}, dt = {settings.dt:g} s, controller "
               f"{options.controller_kind}, allocator {settings.allocator}, backend: {options.backend} "
               f"({DESCRIPTIONS[options.backend]})", file=sys.stderr)
-        result = simulate_scenario(scenario, options, progress=not args.quiet)
+        result = simulate_scenario(scenario, options, progress=not args.quiet, **delay)
         paths = save_results(result, stage.path, study_text=study.to_toml())
         if not args.no_plots:
             from sims.plots import plot_scenario
             paths.update(plot_scenario(result, stage.path))
-        stage.commit(_manifest("simulate", scenario=scenario.name))
+        stage.commit(_manifest("simulate", scenario=scenario.name, **{k + "_s": v for k, v in delay.items()}))
     paths = {k: stage.final(v) for k, v in paths.items()}
     diverged = sum(m["status"] != "ok" for m in result.metrics)
     if diverged:
@@ -457,6 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: the study's, 1)")
     p.add_argument("--allow-long", action="store_true",
                    help="allow runs above 2e7 integration steps (duration / dt x substeps)")
+    p.add_argument("--input-delay", type=float, default=0.0, metavar="SECONDS", help="delay on the commands, whole periods")
     add_choice(p, "--norm", NORMS, from_study=True)
     add_choice(p, "--velocity-reference", VELOCITY_REFERENCES, from_study=True)
     add_choice(p, "--adaptation-input", ADAPTATION_INPUTS, from_study=True)
@@ -536,6 +545,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)
 
+    add_margins_parser(sub)
     add_montecarlo_parser(sub)
     add_study_parser(sub)
     return parser
