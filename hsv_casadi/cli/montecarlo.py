@@ -100,7 +100,11 @@ def add_montecarlo_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="campaign folder (default results/montecarlo-SCENARIO; "
                    "with --load: the file's folder)")
     p.add_argument("--load", metavar="FILE", help="reload a campaign.npz: print its summary and redraw the figures")
+    p.add_argument("--table", action="store_true", help="with --load: also write the campaign table (runs.csv, "
+                   "runs.schema.json, runs.parquet with the analysis extra) into the file's folder or --out "
+                   "(a campaign run always writes it)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--report", action="store_true", help="also write report.html (as hsv report) into the folder")
     p.add_argument("--json", action="store_true", help="print the aggregate JSON instead of the summary")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_montecarlo)
@@ -122,10 +126,14 @@ def cmd_montecarlo(args) -> int:
     if args.load:
         campaign = mc.load_campaign(args.load)
         out = Path(args.out) if args.out is not None else campaign.path.parent
-        if not args.no_plots or args.out is not None:
+        if not args.no_plots or args.out is not None or args.table:
             mc.check_writable(args.out if args.out is not None else out, subfolder="")
         files = {"campaign": campaign.path}
+        if args.table:  # the wall times of the campaign's own timing.json, beside the file
+            files.update(mc.write_table(campaign, out, mc.read_timing(campaign.path.parent)))
     else:
+        if args.table:
+            raise UsageError("--table goes with --load (a campaign run always writes its table)")
         th = _thresholds(args)
         spec = _campaign_spec(args, mc)
         mc.check_run_count(spec, args.allow_large)
@@ -152,9 +160,14 @@ def cmd_montecarlo(args) -> int:
                   "rerun the same command to resume", file=sys.stderr)
             return 130
         campaign = outcome.campaign
-        files = {"campaign": outcome.path, "timing": outcome.timing_path}
+        files = {"campaign": outcome.path, "timing": outcome.timing_path, **outcome.table}
     if not args.no_plots:
         files.update(mc.plot_campaign(campaign, out))
+    if args.report:
+        from sims.report import write_report
+        if args.load:
+            mc.check_writable(out, subfolder="")
+        files["report"] = write_report(campaign.path.parent, Path(out) / "report.html")
     if args.json:
         print(json.dumps({**campaign.aggregates, "files": {k: str(v) for k, v in files.items()}}))
     else:

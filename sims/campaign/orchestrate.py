@@ -32,6 +32,7 @@ def default_batch(pending: int, workers: int) -> int:
     """
     return max(1, min(MAX_BATCH, -(-pending // (4 * max(1, workers)))))
 from .storage import Campaign, atomic_write, build_campaign_file, check_writable, load_campaign, load_run, save_run
+from .table import write_table
 
 
 @dataclass
@@ -45,6 +46,7 @@ class CampaignOutcome:
     timing_path: Path
     figures: dict = field(default_factory=dict)
     wall_time_s: float = 0.0
+    table: dict = field(default_factory=dict)  # runs.csv, runs.schema.json (and runs.parquet): their paths
 
 
 def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", workers: Optional[int] = None,
@@ -145,8 +147,10 @@ def run_campaign(spec: CampaignSpec, out_dir, *, executor: str = "local", worker
               "per_run": {rid: timings.get(rid, {}) for rid in ids}}
     timing_path = out / "timing.json"
     atomic_write(timing_path, json.dumps(timing, indent=1).encode())
+    table = write_table(campaign, out, {rid: t["elapsed_s"] for rid, t in timing["per_run"].items()
+                                        if isinstance(t, dict) and isinstance(t.get("elapsed_s"), (int, float))})
     new = set(computed)
-    return CampaignOutcome(campaign, path, [r for r in ids if r in new], skipped, timing_path, figures, wall)
+    return CampaignOutcome(campaign, path, [r for r in ids if r in new], skipped, timing_path, figures, wall, table)
 
 
 def study_campaign(study, out_dir, runs: int = 100, seed: int = 1, corners: bool = False, **kwargs) -> CampaignOutcome:

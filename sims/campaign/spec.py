@@ -25,9 +25,21 @@ N_CORNERS = n_corners(PAPER_PARAMETERS)
 ENVELOPE_WINDOW_S = 1.0
 #: Names of the envelope arrays (units in the name).
 ENVELOPE_NAMES = ("abs_V_error_mps", "abs_gamma_error_deg")
-#: Per-run scalars summarized by percentiles (worst value over the scenario's kappa runs).
-SCALARS = ("max_abs_gamma_error_deg", "max_abs_V_error_mps", "gamma_error_pct_of_step", "rms_gamma_error_deg",
-           "rms_V_error_mps", "max_abs_delta_e_deg", "max_abs_phi_deg", "max_beta_c")
+#: Per-run scalars summarized by percentiles (worst value over the scenario's kappa runs): name -> (unit,
+#: description).  The one definition of them: the statistics, the thresholds, the campaign table (``runs.csv``)
+#: and its schema (``runs.schema.json``, :mod:`sims.campaign.table`) all read it.
+SCALAR_FIELDS: dict = {
+    "max_abs_gamma_error_deg": ("deg", "peak |gamma - gamma_r| over every controller step, worst kappa run"),
+    "max_abs_V_error_mps": ("m/s", "peak |V - V_r| over every controller step, worst kappa run"),
+    "gamma_error_pct_of_step": ("%", "peak |gamma - gamma_r| over the largest gamma command step, in % (the paper's "
+                                     "3.5 % reading), worst kappa run"),
+    "rms_gamma_error_deg": ("deg", "RMS of gamma - gamma_r over the run, worst kappa run"),
+    "rms_V_error_mps": ("m/s", "RMS of V - V_r over the run, worst kappa run"),
+    "max_abs_delta_e_deg": ("deg", "peak |delta_e| (elevator deflection), worst kappa run"),
+    "max_abs_phi_deg": ("deg", "peak |phi| (nozzle deflection), worst kappa run"),
+    "max_beta_c": ("1", "peak throttle command beta_c, worst kappa run"),
+}
+SCALARS = tuple(SCALAR_FIELDS)
 EFFECTORS = ("throttle", "elevator", "nozzle")
 PERCENTILES = (5, 50, 95)
 #: Ceiling on the number of runs of one campaign (the run list, its files and the campaign file grow with it;
