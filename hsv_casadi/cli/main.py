@@ -25,6 +25,7 @@ from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, ch
                      check_run_size, check_seed)
 from .flags import add_choice, add_export_folder_flags, add_force_flag, add_run_flags, add_vehicle_flags
 from .montecarlo import add_montecarlo_parser
+from .report import add_report_parser, add_result_flags, extra_output_names, write_extra_outputs
 from .study_args import DEFAULT_STUDY, add_study_flags, add_vehicle_study_flag, study_from_args, vehicle_from_args
 
 NOMINAL_V, NOMINAL_H = NOMINAL_SPEED, NOMINAL_ALTITUDE  # m/s, m: the paper's trim (core/params.py)
@@ -171,6 +172,7 @@ def cmd_simulate(args) -> int:
     settings = options.controller
     check_run_size(scenario.duration, settings.dt, options.substeps, args.allow_long)
     names = list(SIMULATE_FILES) + ([] if args.no_plots else [f"{n}.png" for n in SIMULATE_FIGURES])
+    names += extra_output_names(args)  # histories.nc (--format netcdf), report.html (--report): checked first
     with open_output(args.out if args.out is not None else f"results/{scenario.name}", names, args.force,
                      "simulate") as stage:
         from trim import memoized_trim
@@ -187,6 +189,7 @@ def cmd_simulate(args) -> int:
         if not args.no_plots:
             from sims.plots import plot_scenario
             paths.update(plot_scenario(result, stage.path))
+        paths.update(write_extra_outputs(args, stage.path))
         stage.commit(_manifest("simulate", scenario=scenario.name))
     paths = {k: stage.final(v) for k, v in paths.items()}
     diverged = sum(m["status"] != "ok" for m in result.metrics)
@@ -462,6 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     add_vehicle_flags(p)
+    add_result_flags(p)  # --format, --report
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("export-c", help="write plant, controller and allocator as a standalone C99 library")
@@ -532,6 +536,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_l1_check)
 
     add_montecarlo_parser(sub)
+    add_report_parser(sub)
     add_study_parser(sub)
     return parser
 

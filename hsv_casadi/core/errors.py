@@ -57,3 +57,8 @@ class UntrustedCacheError(HsvError):
     An environment error like :class:`OutputLocationError`, but not an ``OSError``: code that treats an
     unwritable cache as a miss (``except OSError``) must not swallow it.
     """
+
+
+class ResultsError(HsvError, ValueError):
+    """A results folder or file cannot be read or reported as asked (it holds no results, a foreign or damaged
+    file, an optional package is missing): one line, exit 2."""
