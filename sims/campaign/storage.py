@@ -217,7 +217,16 @@ class Campaign:
 
     def scalar(self, name: str) -> np.ndarray:
         """Per-run :data:`~sims.campaign.spec.SCALARS` value (NaN for diverged or invalid runs)."""
-        return np.array([run_scalars(r)[name] for r in self.records], dtype=float)
+        return np.array([s[name] for s in self.run_scalars()], dtype=float)
+
+    def run_scalars(self) -> list:
+        """:func:`~sims.campaign.aggregate.run_scalars` of every record, in campaign order (computed once for
+        this list of records: a report asks for them many times)."""
+        cached = self.__dict__.get("_scalars")
+        if cached is None or cached[0] is not self.records or cached[1] != len(self.records):
+            cached = (self.records, len(self.records), [run_scalars(r) for r in self.records])
+            self.__dict__["_scalars"] = cached
+        return cached[2]
 
 
 def build_campaign_file(out_dir, spec: CampaignSpec, thresholds: Optional[dict] = None) -> Path:

@@ -1,0 +1,186 @@
+"""hsv report (issue 23): one self-contained HTML page of a real run and of a real campaign with failed runs.
+
+The browser checks are in tests/test_report_browser.py (headless Chromium).
+"""
+import html
+import json
+import math
+import os
+import re
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hsv_casadi.cli import main
+from sims import campaign as mc
+from sims import report as rp
+
+SPEC = mc.CampaignSpec(runs=14, seed=3, duration=2.0)
+DIVERGED, INVALID = "seed-00005", "seed-00008"
+
+
+def make_run(folder):
+    """A real paper-case2 run of 3 s with its report (hsv simulate --report)."""
+    assert main(["simulate", "--duration", "3", "--out", str(folder), "--quiet", "--no-plots", "--report"]) == 0
+    return folder
+
+
+def make_campaign(folder):
+    """A real 14-run campaign of 2 s in which one run is made diverged and one invalid, with its table and report."""
+    mc.run_campaign(SPEC, folder, workers=1, progress=False, plots=False)
+    for rid, change in ((DIVERGED, {"status": "diverged", "metrics": [], "diverged_at_s": 1.5,
+                                    "message": "simulation stopped at t = 1.5000 s: <b>NaN</b> \x1b[31m"}),
+                        (INVALID, None)):
+        path = mc.run_path(folder, rid)
+        doc = json.loads(path.read_text())
+        if change is None:
+            doc["record"]["metrics"][0]["max_abs_V_error_mps"] = math.nan
+        else:
+            doc["record"].update(change)
+        path.write_text(json.dumps(doc))
+    mc.build_campaign_file(folder, SPEC)
+    campaign = mc.load_campaign(folder / "campaign.npz")
+    mc.write_table(campaign, folder)
+    assert main(["report", str(folder)]) == 0
+    return folder
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    return make_run(tmp_path_factory.mktemp("report-run") / "case2")
+
+
+@pytest.fixture(scope="module")
+def campaign_dir(tmp_path_factory):
+    return make_campaign(tmp_path_factory.mktemp("report-mc"))
+
+
+def self_contained(text: str) -> None:
+    """No address to fetch, no external resource, no script; the strict policy in the page."""
+    assert not re.search(r"https?://", text), re.search(r".{40}https?://.{40}", text)
+    assert not re.search(r"<(img|script|link|iframe|object|embed)\b", text, re.I)
+    assert not re.search(r"\s(src|srcset)=", text, re.I)
+    assert not re.search(r"url\((?!#)", text)  # only references inside the page (SVG clip paths)
+    assert re.search(r"<meta http-equiv=\"Content-Security-Policy\" content=\"default-src &#39;none&#39;", text)
+
+
+def summary_cells(text: str) -> dict:
+    """{metric key: (shown text, exact value)} of the run report's summary table."""
+    cells = re.findall(r'<td class="num" data-key="([^"]+)" data-value="([^"]*)">([^<]*)</td>', text)
+    return {k: (shown, json.loads(html.unescape(v))) for k, v, shown in cells}
+
+
+def worst_ids(text: str) -> list:
+    part = text[text.index('id="worst-table"'):]
+    part = part[:part.index("</table>")]
+    return re.findall(r'<td class="run-id">([^<]*)</td>', part)
+
+
+def table_worst(folder, n=rp.N_WORST) -> list:
+    df = pd.read_csv(folder / "runs.csv")
+    df = df[np.isfinite(df["max_abs_gamma_error_deg"])]
+    return list(df.sort_values("max_abs_gamma_error_deg", ascending=False, kind="stable")["id"][:n])
+
+
+def test_run_report_is_self_contained_and_its_summary_is_metrics_json(run_dir):
+    text = (run_dir / "report.html").read_text()
+    self_contained(text)
+    metrics = json.loads((run_dir / "metrics.json").read_text())["runs"][0]
+    cells = summary_cells(text)
+    assert len(cells) == len(rp.RUN_COLUMNS)
+    for key, (shown, value) in cells.items():
+        assert value == metrics[key], key
+        assert shown == format(metrics[key], ".6g"), key
+    assert text.count("<svg ") == 3 and "paper-case2" in text and "No failures" not in text
+    assert 'id="no-failures"' in text  # nothing failed, and the page says so
+    manifest = json.loads((run_dir / "hsv-export.json").read_text())
+    assert "report.html" in json.dumps(manifest)
+
+
+def test_campaign_report_lists_worst_failed_diverged_and_invalid_runs(campaign_dir):
+    text = (campaign_dir / "report.html").read_text()
+    self_contained(text)
+    assert worst_ids(text) == table_worst(campaign_dir) and len(worst_ids(text)) == rp.N_WORST
+    failed = text[text.index('id="failed-table"'):]
+    failed = failed[:failed.index("</table>")]
+    assert re.findall(r'<td class="run-id">([^<]*)</td>', failed) == [DIVERGED, INVALID]
+    assert "&lt;b&gt;NaN&lt;/b&gt; \\x1b[31m" in failed and "\x1b" not in text  # escaped, control shown
+    assert "invalid run record: metric max_abs_V_error_mps of kappa run 1 is nan" in failed
+    assert "hsv simulate --scenario paper-case2 --seed 5" in failed
+    assert text.count("<svg ") == 3 and "3.5 % of the step" in text
+    counts = dict(re.findall(r'<td class="num" data-count="([^"]+)">(\d+)</td>', text))
+    assert counts["runs"] == "14" and counts["diverged"] == "1" and counts["invalid records"] == "1"
+
+
+def test_study_values_differing_from_the_paper_come_first(run_dir, tmp_path):
+    out = tmp_path / "lim"
+    assert main(["simulate", "--duration", "2", "--out", str(out), "--quiet", "--no-plots",
+                 "--set", "elevator_limit=0.2", "--allocator", "qp"]) == 0
+    assert main(["report", str(out), "--out", str(tmp_path / "lim.html")]) == 0
+    text = (tmp_path / "lim.html").read_text()
+    differ = text[text.index('id="study-differ"'):]
+    differ = differ[:differ.index("</table>")]
+    keys = re.findall(r"<tr><td><code>([^<]+)</code>", differ)
+    assert "vehicle.elevator_limit" in keys and "controller.allocator" in keys and "scenario.duration" in keys
+    assert "vehicle.mass" not in keys
+    base = (run_dir / "report.html").read_text()
+    assert "<code>vehicle.mass</code>" in base[base.index('id="study-all"'):]
+
+
+def test_bad_input_is_one_line_and_exit_2(campaign_dir, tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "trunc").mkdir()
+    data = (campaign_dir / "campaign.npz").read_bytes()
+    (tmp_path / "trunc" / "campaign.npz").write_bytes(data[: len(data) // 2])
+    (tmp_path / "foreign").mkdir()
+    np.savez(tmp_path / "foreign" / "campaign.npz", t=np.arange(3.0))
+    (tmp_path / "link.html").symlink_to(tmp_path / "elsewhere.html")
+    cases = [([str(tmp_path / "empty")], "holds no results"), ([str(tmp_path / "missing")], "no such folder"),
+             ([str(tmp_path / "trunc")], "truncated or damaged"), ([str(tmp_path / "foreign")], "no meta_json member"),
+             ([str(campaign_dir), "--out", str(tmp_path / "link.html")], "link"),
+             ([str(campaign_dir), "--out", str(tmp_path / "no" / "such" / "dir.html")], "")]
+    for argv, needle in cases:
+        capsys.readouterr()
+        assert main(["report", *argv]) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("hsv report: error: ") and needle in err[0], (argv, err)
+    assert not (tmp_path / "elsewhere.html").exists()
+
+
+def test_montecarlo_report_flag_writes_it_at_the_end(tmp_path):
+    assert main(["montecarlo", "--runs", "2", "--seed", "1", "--duration", "1", "--workers", "1", "--quiet",
+                 "--no-plots", "--report", "--out", str(tmp_path)]) == 0
+    self_contained((tmp_path / "report.html").read_text())
+
+
+def _fake_result(spec, rid, rng):
+    kind, number = mc.parse_run_id(rid, spec.n_corners)
+    g = float(rng.lognormal(-3, 0.5))
+    m = {"max_abs_gamma_error_deg": g, "max_abs_V_error_mps": 40 * g, "gamma_error_pct_of_step": g / 0.008,
+         "rms_gamma_error_deg": g / 3, "rms_V_error_mps": 12 * g, "delta_e_min_deg": -3.0, "delta_e_max_deg": 2.0,
+         "phi_min_deg": -1.0, "phi_max_deg": 4.0, "beta_c_max": 0.3, "saturated_throttle_samples": 0,
+         "saturated_elevator_samples": int(rng.integers(0, 3)), "saturated_nozzle_samples": 0}
+    env = rng.random(spec.n_envelope).astype(np.float32) * g
+    return {"id": rid, "kind": kind, "seed": number if kind == "seed" else None,
+            "corner": number if kind == "corner" else None, "status": "ok", "message": None, "metrics": [m],
+            "diverged_at_s": None, "reproduce": spec.reproduce_command(rid),
+            "envelopes": {"abs_V_error_mps": 40 * env, "abs_gamma_error_deg": env}, "timing": {}}
+
+
+def test_report_of_a_1032_run_campaign_takes_under_10_s_and_5_mb(tmp_path):
+    """1000 realizations + 32 corners of 800 s (the records synthetic, the files real): the issue's limits."""
+    spec = mc.CampaignSpec(runs=1000, seed=1, corners=True)
+    rng = np.random.default_rng(0)
+    for rid in spec.run_ids():
+        mc.save_run(tmp_path, spec, _fake_result(spec, rid, rng))
+    mc.build_campaign_file(tmp_path, spec)
+    # CPU time of this process: the wall time on a shared 2-core machine measures the other jobs too.
+    t0, c0 = time.perf_counter(), time.process_time()
+    assert main(["report", str(tmp_path)]) == 0
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
+    size = os.path.getsize(tmp_path / "report.html")
+    print(f"report of 1032 runs: {cpu:.2f} s CPU ({elapsed:.2f} s wall), {size / 1e6:.2f} MB")
+    assert cpu < 10 and size < 5e6
+    assert len(worst_ids((tmp_path / "report.html").read_text())) == rp.N_WORST
