@@ -25,7 +25,7 @@ from typing import Optional
 import numpy as np
 
 from hsv_casadi.core.errors import ResultsError
-from hsv_casadi.core.output_folder import write_file
+from hsv_casadi.core.output_folder import write_owned_file
 
 from .campaign.aggregate import printable
 from .campaign.spec import EFFECTORS, SCALAR_FIELDS, CampaignError
@@ -95,7 +95,7 @@ def svg_markup(fig, key: str) -> str:
     return text
 
 
-def _run_figures(labels, runs) -> list:
+def _run_figures(labels, runs, parameters=()) -> list:
     plt = _plt()
     deg = 180 / math.pi
     figs = []
@@ -121,6 +121,18 @@ def _run_figures(labels, runs) -> list:
         np.atleast_1d(axes)[0].legend(fontsize=7, loc="best")
         fig.suptitle(title, fontsize=11)
         figs.append((title, fig))
+    keys = [k for k in runs[0] if re.fullmatch(r"p\d+", k)]
+    if keys:  # one realization shared by the runs: the first run's
+        fig, ax = plt.subplots(figsize=(8, 2.8), constrained_layout=True)
+        for j, k in enumerate(keys):
+            t, y = _decimate(runs[0]["t"], runs[0][k])
+            ax.plot(t, y, lw=0.9, label=parameters[j] if j < len(parameters) else k)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("multiplier [-]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=3, loc="best")
+        fig.suptitle("Uncertainty multipliers", fontsize=11)
+        figs.append(("Uncertainty multipliers (1 = nominal)", fig))
     return figs
 
 
@@ -257,7 +269,9 @@ def _run_context(folder: Path) -> dict:
                                                         "uncertainty_corner", "controller", "allocator", "backend",
                                                         "duration_s", "controller_dt_s", "study_sha256")
                    if k in metrics]
-    figures = [{"title": t, "svg": svg_markup(f, f"fig{i}")} for i, (t, f) in enumerate(_run_figures(labels, runs))]
+    parameters = tuple(study.options.uncertainty.parameters) if study is not None else ()
+    figures = [{"title": t, "svg": svg_markup(f, f"fig{i}")}
+               for i, (t, f) in enumerate(_run_figures(labels, runs, parameters))]
     failed = [r for r in rows if r["status"] != "ok"]
     return {"kind": "run", "title": f"{_text(metrics.get('scenario', folder.name))}: {len(rows)} run(s)",
             "folder": _text(folder.name), "description": description, "columns": RUN_COLUMNS, "rows": rows,
@@ -364,7 +378,9 @@ def report_html(results_dir) -> str:
 def write_report(results_dir, out: Optional[str] = None) -> Path:
     """Write :func:`report_html` of ``results_dir`` to ``out`` (default ``results_dir/report.html``); return it.
 
-    Through :func:`hsv_casadi.core.output_folder.write_file` (atomic; a link at ``out`` is refused).
+    Through :func:`hsv_casadi.core.output_folder.write_owned_file` (atomic; a link at ``out`` is refused; in an
+    earlier ``hsv simulate`` output the report is recorded in its manifest, and a file of the user's in the way is
+    refused).
 
     Parameters
     ----------
@@ -376,7 +392,8 @@ def write_report(results_dir, out: Optional[str] = None) -> Path:
     html = report_html(results_dir)
     base = Path(results_dir)
     target = Path(out) if out is not None else (base.parent if base.is_file() else base) / REPORT_FILE
-    return write_file(target, html, flag="--out")
+    # Into an earlier output of hsv simulate: the report joins its manifest (a later run replaces it).
+    return write_owned_file(target.parent, target.name, html, flag="--out")
 
 
 __all__ = ["REPORT_FILE", "report_html", "study_rows", "worst_runs", "write_report", "svg_markup", "environment"]

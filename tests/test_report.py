@@ -93,7 +93,7 @@ def test_run_report_is_self_contained_and_its_summary_is_metrics_json(run_dir):
     for key, (shown, value) in cells.items():
         assert value == metrics[key], key
         assert shown == format(metrics[key], ".6g"), key
-    assert text.count("<svg ") == 3 and "paper-case2" in text and "No failures" not in text
+    assert text.count("<svg ") == 4 and "paper-case2" in text and "No failures" not in text
     assert 'id="no-failures"' in text  # nothing failed, and the page says so
     manifest = json.loads((run_dir / "hsv-export.json").read_text())
     assert "report.html" in json.dumps(manifest)
@@ -147,6 +147,21 @@ def test_bad_input_is_one_line_and_exit_2(campaign_dir, tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("hsv report: error: ") and needle in err[0], (argv, err)
     assert not (tmp_path / "elsewhere.html").exists()
+
+
+def test_a_report_added_to_a_run_output_joins_its_manifest_and_never_overwrites_a_users_file(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "--duration", "1", "--out", str(out), "--quiet", "--no-plots"]) == 0
+    assert main(["report", str(out)]) == 0
+    manifest = json.loads((out / "hsv-export.json").read_text())
+    assert "report.html" in manifest["files"]
+    assert main(["report", str(out)]) == 0  # again: its own file
+    assert main(["simulate", "--duration", "1", "--out", str(out), "--quiet", "--no-plots", "--report"]) == 0
+    (out / "report.html").write_text("my notes")  # now the user's
+    capsys.readouterr()
+    assert main(["report", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "did not write" in err[0] and (out / "report.html").read_text() == "my notes"
 
 
 def test_montecarlo_report_flag_writes_it_at_the_end(tmp_path):

@@ -138,7 +138,7 @@ def test_run_report_in_chromium_shows_metrics_json_and_fetches_nothing(tmp_path)
     cells = summary_cells(dom)
     assert cells and all(value == metrics[key] and shown == format(metrics[key], ".6g")
                          for key, (shown, value) in cells.items())
-    assert dom.count("<svg") == 3 and "<img" not in dom
+    assert dom.count("<svg") == 4 and "<img" not in dom
 
 
 def test_campaign_report_in_chromium_lists_the_tables_worst_runs_and_fetches_nothing(tmp_path):

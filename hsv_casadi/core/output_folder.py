@@ -186,6 +186,29 @@ def read_manifest(folder: Path) -> Optional[dict]:
     return doc
 
 
+def write_owned_file(folder, name: str, data: Union[bytes, str], flag: str = "--out") -> Path:
+    """Write one file into ``folder``; where ``folder`` is an earlier output (it holds the manifest) the file
+    becomes one of its owned files (its SHA-256 recorded in the manifest), so a later command replacing the
+    output replaces it too.  Used by commands that add a file to an output (``hsv report``).
+
+    In an earlier output, a file of that name that the tool did not write, or an owned one edited since, is
+    refused (:class:`OutputTargetError`): it belongs to the user.  Elsewhere this is :func:`write_file`.
+    """
+    folder = Path(folder)
+    path = folder / name
+    manifest = read_manifest(folder)
+    if manifest is not None and os.path.lexists(path):
+        digest = manifest["files"].get(name)
+        if digest is None or not _owned_unchanged(path, digest):
+            raise OutputTargetError(f"{flag} {path}: a file hsv did not write (or edited since) is in the way; "
+                                    "move it away or choose another --out")
+    write_file(path, data, flag)
+    if manifest is not None:
+        manifest["files"] = dict(sorted({**manifest["files"], name: sha256_file(path)}.items()))
+        write_file(folder / MANIFEST, json.dumps(manifest, indent=2) + "\n", flag)
+    return path
+
+
 # -- staging folders ---------------------------------------------------------------------------
 def _host_tag() -> str:
     return hashlib.sha256(os.uname().nodename.encode()).hexdigest()[:6]
