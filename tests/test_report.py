@@ -199,3 +199,12 @@ def test_report_of_a_1032_run_campaign_takes_under_10_s_and_5_mb(tmp_path):
     print(f"report of 1032 runs: {cpu:.2f} s CPU ({elapsed:.2f} s wall), {size / 1e6:.2f} MB")
     assert cpu < 10 and size < 5e6
     assert len(worst_ids((tmp_path / "report.html").read_text())) == rp.N_WORST
+
+
+def test_the_example_report_in_docs_is_self_contained():
+    from pathlib import Path
+    docs = Path(__file__).resolve().parents[1] / "docs" / "report-example"
+    text = (docs / "paper-case2.html").read_text()
+    self_contained(text)
+    assert "paper-case2" in text and text.count("<svg ") == 4
+    assert (docs / "paper-case2.png").read_bytes()[:4] == b"\x89PNG"
