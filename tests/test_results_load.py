@@ -62,10 +62,8 @@ def test_netcdf_is_written_beside_the_unchanged_files(run_dir, tmp_path):
     plain = tmp_path / "plain"
     assert main(["simulate", "--duration", "3", "--out", str(plain), "--quiet", "--no-plots"]) == 0
     assert not (plain / "histories.nc").exists()
-    for name in ("uncertainty.csv", "study.toml"):
+    for name in ("histories.npz", "uncertainty.csv", "study.toml"):  # the same bytes, histories.nc or not
         assert (plain / name).read_bytes() == (run_dir / name).read_bytes(), name
-    with np.load(plain / "histories.npz") as a, np.load(run_dir / "histories.npz") as b:  # (zip times differ)
-        assert a.files == b.files and all(np.array_equal(a[k], b[k], equal_nan=True) for k in a.files)
     manifest = json.loads((run_dir / "hsv-export.json").read_text())
     assert "histories.nc" in json.dumps(manifest)
 
