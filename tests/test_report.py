@@ -184,13 +184,33 @@ def _fake_result(spec, rid, rng):
             "envelopes": {"abs_V_error_mps": 40 * env, "abs_gamma_error_deg": env}, "timing": {}}
 
 
-def test_report_of_a_1032_run_campaign_takes_under_10_s_and_5_mb(tmp_path):
-    """1000 realizations + 32 corners of 800 s (the records synthetic, the files real): the issue's limits."""
-    spec = mc.CampaignSpec(runs=1000, seed=1, corners=True)
+LARGE = mc.CampaignSpec(runs=1000, seed=1, corners=True)
+
+
+@pytest.fixture(scope="module")
+def large_campaign(tmp_path_factory):
+    """1000 realizations + 32 corners of 800 s: the records synthetic, the run files and campaign file real."""
+    out = tmp_path_factory.mktemp("mc-1032")
     rng = np.random.default_rng(0)
-    for rid in spec.run_ids():
-        mc.save_run(tmp_path, spec, _fake_result(spec, rid, rng))
-    mc.build_campaign_file(tmp_path, spec)
+    for rid in LARGE.run_ids():
+        mc.save_run(out, LARGE, _fake_result(LARGE, rid, rng))
+    mc.build_campaign_file(out, LARGE)
+    return out
+
+
+def test_the_table_of_a_1032_run_campaign_has_1032_rows_equal_to_the_campaign_file(large_campaign):
+    assert main(["montecarlo", "--load", str(large_campaign / "campaign.npz"), "--table", "--no-plots"]) == 0
+    df = pd.read_csv(large_campaign / "runs.csv")
+    c = mc.load_campaign(large_campaign / "campaign.npz")
+    assert len(df) == 1032 and list(df["id"]) == c.ids
+    for name in mc.SCALARS:
+        np.testing.assert_array_equal(df[name].to_numpy(float), c.scalar(name), err_msg=name)
+    schema = json.loads((large_campaign / "runs.schema.json").read_text())
+    assert [f["name"] for f in schema["fields"]] == list(df.columns) and all(f["unit"] for f in schema["fields"])
+
+
+def test_report_of_a_1032_run_campaign_takes_under_10_s_and_5_mb(large_campaign):
+    tmp_path = large_campaign
     # CPU time of this process: the wall time on a shared 2-core machine measures the other jobs too.
     t0, c0 = time.perf_counter(), time.process_time()
     assert main(["report", str(tmp_path)]) == 0
