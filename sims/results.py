@@ -250,7 +250,7 @@ def campaign_frame(path):
             return mc.read_table(folder)
         campaign = mc.load_campaign(folder / "campaign.npz")
         fields = mc.table_fields(mc.table.campaign_parameters(campaign))
-        return mc.table.table_frame(fields, mc.table_rows(campaign, mc.read_timing(folder)))
+        return mc.table.table_frame(fields, mc.table_rows(campaign, mc.read_timing(folder), folder))
     except mc.CampaignError as err:
         raise ResultsError(str(err)) from None
 

@@ -132,3 +132,12 @@ def test_load_writes_the_table_of_an_old_campaign_and_leaves_its_files_byte_iden
     assert main(["montecarlo", "--runs", "1", "--table", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--table goes with --load" in err[0]
+
+
+def test_the_run_files_multiplier_statistics_equal_the_realizations_sampled_again(small):
+    out = small.path.parent
+    c = mc.load_campaign(small.path)
+    saved = mc.load_run(out, SPEC, "seed-00007")
+    assert set(saved["multipliers"]) == set(tb.campaign_parameters(c))
+    assert tb.multiplier_statistics(c, out) == tb.multiplier_statistics(c)  # stored == sampled again, bit for bit
+    assert tb.table_rows(c, {}, out) == tb.table_rows(c, {})

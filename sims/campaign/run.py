@@ -24,6 +24,7 @@ from sims.scenarios import clear_prefetched, prefetch_uncertainty, simulate_scen
 from sims.uncertainty import corners as table1_corners
 
 from .spec import ENVELOPE_NAMES, ENVELOPE_WINDOW_S, CampaignSpec, parse_run_id
+from .table import realization_statistics
 
 # One simulation at a time per process: CasADi code generation (done on a process's first run) is not
 # thread-safe, so a thread-based executor (e.g. dask workers with several threads) must not overlap runs.
@@ -94,7 +95,9 @@ def run_one(spec: CampaignSpec, run_id: str) -> dict:
     ``metrics`` (one dict per kappa run of the scenario, the names of ``metrics.json`` without
     ``wall_time_s``; empty if the simulation raised), ``reproduce`` (an ``hsv simulate``
     command), then, outside the deterministic record, ``envelopes`` (:func:`error_envelopes`,
-    the worst over kappa runs; NaN where nothing was simulated) and ``timing``.
+    the worst over kappa runs; NaN where nothing was simulated), ``multipliers`` (the mean, minimum and
+    maximum of each multiplier of the run's realization, for the campaign table; absent if the simulation
+    raised) and ``timing``.
 
     Parameters
     ----------
@@ -134,6 +137,8 @@ def run_one(spec: CampaignSpec, run_id: str) -> dict:
             diverged_at = stopped[0][2]
         record.update(status="diverged" if stopped else "ok", message=message, metrics=metrics)
         wall = [float(mt.get("wall_time_s", math.nan)) for mt in result.metrics]
+        record["multipliers"] = realization_statistics(result.uncertainty_t, result.uncertainty,
+                                                       options.uncertainty.parameters, scenario.duration)
         for run in result.runs:
             env = error_envelopes(run.history, n)  # NaN in the windows after a divergence
             for k in ENVELOPE_NAMES:

@@ -121,9 +121,11 @@ def save_run(out_dir, spec: CampaignSpec, result: dict) -> Path:
     result : dict
         Output of :func:`~sims.campaign.run.run_one`.
     """
-    record = {k: v for k, v in result.items() if k not in ("envelopes", "timing")}
+    record = {k: v for k, v in result.items() if k not in ("envelopes", "timing", "multipliers")}
     doc = {"format": RUN_FORMAT, "campaign": spec.simulation_key(), "record": record,
            "envelopes": {k: _encode(result["envelopes"][k]) for k in ENVELOPE_NAMES}, "timing": result.get("timing", {})}
+    if result.get("multipliers") is not None:  # for the campaign table; not part of the record (campaign.npz)
+        doc["multipliers"] = result["multipliers"]
     path = run_path(out_dir, record["id"])
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(path, json.dumps(doc, sort_keys=True).encode())
@@ -131,7 +133,7 @@ def save_run(out_dir, spec: CampaignSpec, result: dict) -> Path:
 
 
 def load_run(out_dir, spec: CampaignSpec, run_id: str) -> Optional[dict]:
-    """The saved run ``run_id`` as ``{"record", "envelopes", "timing"}``, or None if absent or unreadable.
+    """The saved run ``run_id`` as ``{"record", "envelopes", "timing", "multipliers"}``, or None if absent or unreadable.
 
     The record goes through :func:`~sims.campaign.aggregate.validate_record`: one whose metrics
     are NaN, missing or not numbers comes back marked ``"invalid"`` (a failed run), not dropped.
@@ -168,7 +170,8 @@ def load_run(out_dir, spec: CampaignSpec, run_id: str) -> Optional[dict]:
         return None
     if any(e.shape != (spec.n_envelope,) for e in envelopes.values()):
         return None
-    return {"record": record, "envelopes": envelopes, "timing": doc.get("timing", {})}
+    return {"record": record, "envelopes": envelopes, "timing": doc.get("timing", {}),
+            "multipliers": doc.get("multipliers")}
 
 
 def _write_npz(path: Path, arrays: dict) -> None:

@@ -107,24 +107,71 @@ def campaign_parameters(campaign: Campaign) -> tuple:
     return tuple(spec.options("seed", spec.seed).uncertainty.parameters)
 
 
-def multiplier_statistics(campaign: Campaign) -> dict:
+def realization_statistics(t, values, parameters, duration: float) -> dict:
+    """``{parameter: [mean, min, max]}`` of a run's multipliers ``values`` (n x parameters) sampled on ``t``,
+    over 0 <= t <= ``duration``.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, s.
+    values : array_like
+        The multipliers, one column per parameter.
+    parameters : sequence of str
+        Their names.
+    duration : float
+        The run's simulated time, s.
+    """
+    v = np.asarray(values, dtype=float)[np.asarray(t, dtype=float) <= duration + 1e-9]
+    return {n: list(_mean_min_max(v[:, j])) for j, n in enumerate(parameters)}
+
+
+def _stored(saved, names) -> Optional[dict]:
+    """The multiplier statistics a run file holds, if they are complete finite numbers; else None."""
+    m = saved.get("multipliers") if isinstance(saved, dict) else None
+    if not isinstance(m, dict):
+        return None
+    out = {}
+    for n in names:
+        v = m.get(n)
+        if not (isinstance(v, list) and len(v) == 3 and all(isinstance(x, numbers.Real) and not isinstance(x, bool)
+                                                            and math.isfinite(x) for x in v)):
+            return None
+        out[n] = tuple(float(x) for x in v)
+    return out
+
+
+def multiplier_statistics(campaign: Campaign, folder=None) -> dict:
     """``{run id: {parameter: (mean, min, max)}}`` of every run's multipliers over 0 <= t <= duration.
 
-    The realizations are sampled again (the same code and seeds as the runs, bit for bit); a corner's are
-    its constant values.
+    From the run files in ``folder/runs`` where they hold them (written by the run); otherwise the
+    realizations are sampled again (the same code and seeds as the runs, bit for bit; a corner's are its
+    constant values): an older campaign costs ~10 ms a run of 800 s.
 
     Parameters
     ----------
     campaign : Campaign
         From :func:`~sims.campaign.storage.load_campaign`.
+    folder : path, optional
+        The campaign folder (its ``runs/<id>.json``).
     """
     from sims.scenarios import clear_prefetched, prefetch_uncertainty, uncertainty_realization
+
+    from .storage import load_run
 
     spec = campaign.spec
     duration = spec.effective_duration
     names = campaign_parameters(campaign)
     out = {}
-    ids = campaign.ids
+    if folder is not None:
+        for rid in campaign.ids:
+            try:
+                stored = _stored(load_run(folder, spec, rid), names)
+            except CampaignError:  # a run file of another campaign: sample instead
+                stored = None
+            if stored is not None:
+                out[rid] = stored
+    ids = [rid for rid in campaign.ids if rid not in out]
     for i in range(0, len(ids), _SAMPLE_BATCH):
         chunk = ids[i:i + _SAMPLE_BATCH]
         options = [spec.options(*parse_run_id(rid, spec.n_corners)) for rid in chunk]
@@ -132,8 +179,7 @@ def multiplier_statistics(campaign: Campaign) -> dict:
         try:
             for rid, o in zip(chunk, options):
                 t, values = uncertainty_realization(duration, o)
-                v = np.asarray(values, dtype=float)[np.asarray(t) <= duration + 1e-9]
-                out[rid] = {n: _mean_min_max(v[:, j]) for j, n in enumerate(names)}
+                out[rid] = {n: tuple(v) for n, v in realization_statistics(t, values, names, duration).items()}
         finally:
             clear_prefetched()
     return out
@@ -174,7 +220,7 @@ def _text(value) -> str:
     return printable(str(value)).replace("\t", "\\x09").replace("\n", "\\x0a")
 
 
-def table_rows(campaign: Campaign, wall_times: Optional[dict] = None) -> list:
+def table_rows(campaign: Campaign, wall_times: Optional[dict] = None, folder=None) -> list:
     """The rows of the campaign table, one dict per run keyed by the :func:`table_fields` names.
 
     Values are str, int, float or None (missing); NaN scalars are None.
@@ -185,10 +231,12 @@ def table_rows(campaign: Campaign, wall_times: Optional[dict] = None) -> list:
         From :func:`~sims.campaign.storage.load_campaign`.
     wall_times : dict, optional
         ``{run id: s}`` (:func:`read_timing`).
+    folder : path, optional
+        The campaign folder: the multiplier statistics its run files hold (:func:`multiplier_statistics`).
     """
     wall_times = wall_times or {}
     names = campaign_parameters(campaign)
-    stats = multiplier_statistics(campaign)
+    stats = multiplier_statistics(campaign, folder)
     rows = []
     for r in campaign.records:
         row = {"id": _text(r["id"]), "kind": r["kind"], "seed": r["seed"], "corner": r["corner"],
@@ -297,7 +345,8 @@ def write_table(campaign: Campaign, out_dir, wall_times: Optional[dict] = None, 
     if wall_times is None:
         wall_times = read_timing(out)
     fields = table_fields(campaign_parameters(campaign))
-    rows = table_rows(campaign, wall_times)
+    home = Path(campaign.path).parent if campaign.path is not None else out  # where its run files are
+    rows = table_rows(campaign, wall_times, home if (home / "runs").is_dir() else None)
     paths = {"table": write_file(out / TABLE_FILE, table_csv(fields, rows), flag="campaign table"),
              "table_schema": write_file(out / SCHEMA_FILE, json.dumps(table_schema(campaign_parameters(campaign)),
                                                                       indent=1) + "\n", flag="campaign table")}
