@@ -124,9 +124,11 @@ def save_run(out_dir, spec: CampaignSpec, result: dict) -> Path:
     result : dict
         Output of :func:`~sims.campaign.run.run_one`.
     """
-    record = {k: v for k, v in result.items() if k not in ("envelopes", "timing")}
+    record = {k: v for k, v in result.items() if k not in ("envelopes", "timing", "multipliers")}
     doc = {"format": RUN_FORMAT, "campaign": spec.simulation_key(), "record": record,
            "envelopes": {k: _encode(result["envelopes"][k]) for k in ENVELOPE_NAMES}, "timing": result.get("timing", {})}
+    if result.get("multipliers") is not None:  # for the campaign table; not part of the record (campaign.npz)
+        doc["multipliers"] = result["multipliers"]
     path = run_path(out_dir, record["id"])
     make_folder(path.parent, flag="campaign folder")
     atomic_write(path, json.dumps(doc, sort_keys=True).encode())
@@ -134,7 +136,7 @@ def save_run(out_dir, spec: CampaignSpec, result: dict) -> Path:
 
 
 def load_run(out_dir, spec: CampaignSpec, run_id: str) -> Optional[dict]:
-    """The saved run ``run_id`` as ``{"record", "envelopes", "timing"}``, or None if absent or unreadable.
+    """The saved run ``run_id`` as ``{"record", "envelopes", "timing", "multipliers"}``, or None if absent or unreadable.
 
     The record goes through :func:`~sims.campaign.aggregate.validate_record`: one whose metrics
     are NaN, missing or not numbers comes back marked ``"invalid"`` (a failed run), not dropped.
@@ -171,7 +173,8 @@ def load_run(out_dir, spec: CampaignSpec, run_id: str) -> Optional[dict]:
         return None
     if any(e.shape != (spec.n_envelope,) for e in envelopes.values()):
         return None
-    return {"record": record, "envelopes": envelopes, "timing": doc.get("timing", {})}
+    return {"record": record, "envelopes": envelopes, "timing": doc.get("timing", {}),
+            "multipliers": doc.get("multipliers")}
 
 
 def _write_npz(path: Path, arrays: dict) -> None:
@@ -220,7 +223,16 @@ class Campaign:
 
     def scalar(self, name: str) -> np.ndarray:
         """Per-run :data:`~sims.campaign.spec.SCALARS` value (NaN for diverged or invalid runs)."""
-        return np.array([run_scalars(r)[name] for r in self.records], dtype=float)
+        return np.array([s[name] for s in self.run_scalars()], dtype=float)
+
+    def run_scalars(self) -> list:
+        """:func:`~sims.campaign.aggregate.run_scalars` of every record, in campaign order (computed once for
+        this list of records: a report asks for them many times)."""
+        cached = self.__dict__.get("_scalars")
+        if cached is None or cached[0] is not self.records or cached[1] != len(self.records):
+            cached = (self.records, len(self.records), [run_scalars(r) for r in self.records])
+            self.__dict__["_scalars"] = cached
+        return cached[2]
 
 
 def build_campaign_file(out_dir, spec: CampaignSpec, thresholds: Optional[dict] = None) -> Path:
