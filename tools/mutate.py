@@ -226,9 +226,8 @@ MUTANTS: tuple[Mutant, ...] = (
     M("alloc-cf-no-de-clip", CF, "de = ca.fmin(ca.fmax(de_raw, -P.elevator_limit), P.elevator_limit)",
       "de = ca.fmin(de_raw, P.elevator_limit)", "elevator not clipped at its lower limit", T_ALLOC),
     M("alloc-cf-guard-ge", CF, "has_elevator = effectiveness > G.min_elevator_effectiveness",
-      "has_elevator = effectiveness >= G.min_elevator_effectiveness", "elevator guard inclusive", T_ALLOC,
-      equivalent="differs only at q_bar S c_bar c_e == 1e-6 N m/rad exactly, where both branches give a "
-                 "deflection within 1e-6 N m of the same moment; no test input hits the guard exactly"),
+      "has_elevator = effectiveness >= G.min_elevator_effectiveness", "elevator guard inclusive",
+      ("tests/test_allocation_guard_boundary.py",) + T_ALLOC),  # not equivalent (issue 21): differs at E == guard
     M("alloc-cf-sat-flag", CF, "ca.fabs(de_raw) > P.elevator_limit, ca.fabs(elevator_share) > 0)",
       "ca.fabs(de_raw) > 2 * P.elevator_limit, ca.fabs(elevator_share) > 0)", "elevator flag at twice the limit",
       T_ALLOC),
@@ -285,9 +284,9 @@ MUTANTS: tuple[Mutant, ...] = (
       "second lag driven by x1 one step late", T_UNC),
     M("unc-drive-index", UNC, "drive[1:] += Ad[1, 0] * x1[:-1]", "drive[1:] += Ad[0, 1] * x1[:-1]",
       "second lag driven through Ad[0, 1] (= 0): first lag disconnected", T_UNC),
-    M("unc-lag-pole-index", UNC, "a = Ad[0, 0]", "a = Ad[1, 1]", "recursion pole from Ad[1, 1]", T_UNC,
-      equivalent="the two lags are identical, so Ad[0, 0] = Ad[1, 1] = exp(-dt / T) exactly (the lower "
-                 "triangular exp of a matrix with equal diagonal entries)"),
+    M("unc-lag-pole-index", UNC, "a = Ad[0, 0]", "a = Ad[1, 1]", "recursion pole from Ad[1, 1]", T_UNC),
+    # Not equivalent (issue 21): on the Van Loan branch expm gives Ad[0, 0] and Ad[1, 1] 1 ulp apart in
+    # about a fifth of (dt, tau) cases; the label was removed and the result counts as it comes.
     M("unc-no-clip", UNC,
       "return t, np.clip(settings.mean + x2 * settings.sigma, settings.lower, settings.upper)",
       "return t, settings.mean + x2 * settings.sigma", "multipliers not clipped to Table 1", T_UNC),
@@ -481,6 +480,7 @@ def run_mutant(m: Mutant, timeout: float, tests) -> dict:
     t0 = time.perf_counter()
     try:
         path.write_text(original.replace(m.old, m.new))
+        _drop_pyc(m.file)
         cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *(tests or m.tests)]
         try:
             r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
@@ -496,7 +496,316 @@ def run_mutant(m: Mutant, timeout: float, tests) -> dict:
     finally:
         path.write_text(original)
         backup.unlink(missing_ok=True)
+        _drop_pyc(m.file)
     return {"status": status, "detail": detail[:300], "seconds": round(time.perf_counter() - t0, 1)}
+
+
+# --- coverage map: source line -> the tests that execute it (for the drawn mutants)
+
+MAP_DIR = ROOT / "results" / "mutation"
+COV_DATA = MAP_DIR / "coverage.sqlite"
+LINE_MAP = MAP_DIR / "line_tests.json"
+_COV_RC = """[run]
+source = hsv_casadi, allocation, trim, sims
+data_file = {data}
+parallel = true
+patch = subprocess
+"""
+
+
+def build_coverage_map(pytest_args) -> int:
+    """Run pytest once under coverage with per-test contexts and write ``results/mutation/line_tests.json``.
+
+    Needs ``coverage`` and ``pytest-cov`` (the ``test`` extra).  Python subprocesses a test starts
+    are measured too (coverage's ``patch = subprocess``) and credited to that test by the plugin
+    ``tools/mutate_covctx.py``.  The map holds {file: {line: [test node ids]}} and each test's
+    measured time (under coverage: slower than a plain run, so timeouts built on it are generous).
+    """
+    import shutil
+    MAP_DIR.mkdir(parents=True, exist_ok=True)
+    for f in MAP_DIR.glob("coverage.sqlite*"):
+        shutil.rmtree(f) if f.is_dir() else f.unlink()
+    rc = MAP_DIR / "coverage.rc"
+    rc.write_text(_COV_RC.format(data=COV_DATA))
+    durations = MAP_DIR / "durations.json"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "tools"), os.environ.get("PYTHONPATH", "")]),
+               HSV_MUTATE_COVDATA=str(COV_DATA), HSV_MUTATE_DURATIONS=str(durations))
+    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutate_covctx", "--cov",
+           f"--cov-config={rc}", "--cov-context=test", "--cov-report=", *pytest_args]
+    print("mutate: " + " ".join(cmd), file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, cwd=ROOT, env=env)
+    line_tests = _read_coverage(COV_DATA)
+    LINE_MAP.write_text(json.dumps({"pytest_args": list(pytest_args), "returncode": r.returncode,
+                                    "seconds": round(time.perf_counter() - t0, 1),
+                                    "durations": json.loads(durations.read_text()) if durations.exists() else {},
+                                    "lines": line_tests}, indent=0, sort_keys=True))
+    n = sum(len(v) for v in line_tests.values())
+    print(f"mutate: {n} covered lines in {len(line_tests)} files -> {LINE_MAP.relative_to(ROOT)}", file=sys.stderr)
+    return 0
+
+
+def _numbits(blob: bytes):
+    for i, byte in enumerate(blob):
+        for b in range(8):
+            if byte & (1 << b):
+                yield i * 8 + b
+
+
+def _read_coverage(data: Path) -> dict:
+    """{relative file: {line: sorted node ids}} from coverage's SQLite data (stdlib sqlite3)."""
+    import sqlite3
+    out: dict = {}
+
+    def read(db: Path, fixed_test=None):
+        con = sqlite3.connect(db)
+        try:
+            files = dict(con.execute("select id, path from file"))
+            ctx = dict(con.execute("select id, context from context"))
+            for file_id, ctx_id, bits in con.execute("select file_id, context_id, numbits from line_bits"):
+                test = fixed_test or ctx[ctx_id].rsplit("|", 1)[0]
+                if not test:
+                    continue
+                try:
+                    rel = Path(files[file_id]).resolve().relative_to(ROOT).as_posix()
+                except ValueError:
+                    continue
+                lines = out.setdefault(rel, {})
+                for ln in _numbits(bits):
+                    lines.setdefault(str(ln), set()).add(test)
+        finally:
+            con.close()
+
+    if data.exists():
+        read(data)
+    sub = Path(str(data) + ".sub")
+    index = json.loads((sub / "index.json").read_text()) if (sub / "index.json").exists() else {}
+    for f in sorted(sub.glob("*.*")) if sub.is_dir() else []:
+        if f.name != "index.json" and f.name.split(".")[0] in index:
+            try:
+                read(f, index[f.name.split(".")[0]])
+            except Exception as exc:  # a subprocess killed mid-write: its lines are lost, say so
+                print(f"mutate: warning: {f.name}: {exc}", file=sys.stderr)
+    return {f: {ln: sorted(t) for ln, t in lines.items()} for f, lines in out.items()}
+
+
+# --- drawn mutants (tools/mutate_gen.py): a seeded, stratified sample of the systematic candidates
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import mutate_gen  # noqa: E402  (standard library only, beside this file)
+
+EQUIVALENT_FILE = ROOT / "tools" / "mutants_equivalent.json"
+# C templates: coverage cannot see C, so a template mutant runs the tests that execute the Python
+# line that reads the template or keys its compiled build (any test that compiles or runs it).
+C_READERS = {
+    "hsv_casadi/export/templates/": ("hsv_casadi/export/c_library.py", ("joinpath(name).read_text()", "def render(")),
+    "hsv_casadi/export/fmu_templates/": ("hsv_casadi/export/fmu.py", ("(TEMPLATES / WRAPPER_SOURCE).read_text()",)),
+    "sims/templates/flight_driver.c": ("sims/driver.py", ("for f in (PRELUDE, TEMPLATE)", "TEMPLATE.read_text()")),
+    "sims/templates/flight_prelude.c": ("sims/driver.py", ("for f in (PRELUDE, TEMPLATE)", "PRELUDE.read_text()")),
+    "sims/templates/first_order_recursion.c": ("sims/uncertainty.py", ("source = _RECURSION_C.read_text()",)),
+}
+
+
+def _gen_source(rel: str) -> str:
+    backup = ROOT / (rel + ".mutate-orig")
+    return (backup if backup.exists() else ROOT / rel).read_text()
+
+
+def load_equivalent() -> dict:
+    """{id: {file, line, old, new, proof}}; a label whose mutant no longer matches the tree is an error."""
+    return json.loads(EQUIVALENT_FILE.read_text()) if EQUIVALENT_FILE.exists() else {}
+
+
+def _load_map() -> dict:
+    if not LINE_MAP.exists():
+        raise SystemExit("mutate: error: no coverage map; run: python tools/mutate.py --coverage-map")
+    return json.loads(LINE_MAP.read_text())
+
+
+def tests_for(c, cmap) -> list:
+    """Node ids of the tests that execute the candidate's lines, fastest first (a C template: its readers')."""
+    lines = cmap["lines"]
+    tests = set()
+    if c.file.endswith(".py"):
+        for ln in range(c.line, c.last_line + 1):
+            tests.update(lines.get(c.file, {}).get(str(ln), ()))
+    else:
+        for prefix, (py, patterns) in C_READERS.items():
+            if c.file.startswith(prefix):
+                for i, text in enumerate(_gen_source(py).splitlines(), 1):
+                    if any(pt in text for pt in patterns):
+                        tests.update(lines.get(py, {}).get(str(i), ()))
+    d = cmap["durations"]
+    return sorted(tests, key=lambda t: (d.get(t, 0.0), t))
+
+
+def _drop_pyc(rel: str) -> None:
+    """Remove the module's cached bytecode: a same-size edit within one second would reuse it."""
+    p = ROOT / rel
+    if p.suffix == ".py":
+        for f in (p.parent / "__pycache__").glob(p.stem + ".*.pyc"):
+            f.unlink(missing_ok=True)
+
+
+def run_candidate(c, cmap) -> dict:
+    tests = tests_for(c, cmap)
+    if not tests:
+        return {"status": "survived", "detail": "no test executes this line", "seconds": 0.0, "tests": 0}
+    base = sum(cmap["durations"].get(t, 1.0) for t in tests)
+    timeout = max(60.0, 3 * base)
+    path = ROOT / c.file
+    original = path.read_text()
+    try:
+        mutated = c.apply(original)
+    except ValueError as exc:
+        return {"status": "invalid", "detail": str(exc)}
+    backup = ROOT / (c.file + ".mutate-orig")
+    backup.write_text(original)
+    t0 = time.perf_counter()
+    try:
+        path.write_text(mutated)
+        _drop_pyc(c.file)
+        cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+        try:
+            r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+            status = "survived" if r.returncode == 0 else "killed"
+            lines = [ln for ln in r.stdout.splitlines() if re.match(r"(FAILED|ERROR) \S+\.py", ln)]
+            detail = lines[0] if lines else (r.stdout.strip().splitlines() or [""])[-1]
+            if r.returncode == 5:  # no tests collected: a map naming tests that no longer exist
+                status = "error"
+        except subprocess.TimeoutExpired:
+            status, detail = "killed", f"timeout after {timeout:g} s"
+    finally:
+        path.write_text(original)
+        backup.unlink(missing_ok=True)
+        _drop_pyc(c.file)
+    return {"status": status, "detail": detail[:300], "seconds": round(time.perf_counter() - t0, 1),
+            "tests": len(tests), "timeout": round(timeout)}
+
+
+def _interleave(picked: list) -> list:
+    """Run order: packages interleaved in proportion (a run stopped early is still a stratified sample)."""
+    by_pkg: dict = {}
+    for c in picked:
+        by_pkg.setdefault(mutate_gen.package_of(c.file), []).append(c)
+    keyed = [((i + 0.5) / len(cs), p, c) for p, cs in by_pkg.items() for i, c in enumerate(cs)]
+    return [c for _, _, c in sorted(keyed, key=lambda t: (t[0], t[1]))]
+
+
+def drawn_summary(picked: list, results: dict, equivalent: dict, all_cands: list) -> list:
+    """Rows per package: candidates, sampled, run, killed, survivors (non-equivalent / uncovered), equivalent, score."""
+    rows = {}
+    for c in all_cands:
+        rows.setdefault(mutate_gen.package_of(c.file), dict(candidates=0, sampled=0, run=0, killed=0,
+                                                             survived=0, uncovered=0, equivalent=0))
+        rows[mutate_gen.package_of(c.file)]["candidates"] += 1
+    for c in picked:
+        row = rows[mutate_gen.package_of(c.file)]
+        row["sampled"] += 1
+        r = results.get(c.id)
+        if not r or r["status"] not in ("killed", "survived"):
+            continue
+        row["run"] += 1
+        if r["status"] == "killed":
+            row["killed"] += 1
+        elif c.id in equivalent:
+            row["equivalent"] += 1
+        else:
+            row["survived"] += 1
+            row["uncovered"] += r.get("tests", 1) == 0
+    total = {k: sum(r[k] for r in rows.values()) for k in next(iter(rows.values()))}
+    out = []
+    for name, r in sorted(rows.items()) + [("all", total)]:
+        den = r["killed"] + r["survived"]
+        out.append((name, r, r["killed"] / den if den else None))
+    return out
+
+
+def drawn_markdown(rows) -> str:
+    lines = ["| package | candidates | sampled | run | killed | survived (non-equiv.) | of which no test runs the line "
+             "| equivalent | score |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, r, score in rows:
+        sc = "n/a" if score is None else f"{100 * score:.1f} %"
+        lines.append(f"| {name} | {r['candidates']} | {r['sampled']} | {r['run']} | {r['killed']} | {r['survived']} "
+                     f"| {r['uncovered']} | {r['equivalent']} | {sc} |")
+    return "\n".join(lines)
+
+
+def main_drawn(args, ids) -> int:
+    cands = mutate_gen.candidates(ROOT, read=_gen_source)
+    by_id = {c.id: c for c in cands}
+    if args.list_candidates:
+        counts: dict = {}
+        for c in cands:
+            counts.setdefault(mutate_gen.package_of(c.file), {}).setdefault(c.op, 0)
+            counts[mutate_gen.package_of(c.file)][c.op] += 1
+        ops = sorted({c.op for c in cands})
+        print("package".ljust(24) + "".join(o.rjust(9) for o in ops) + "    total")
+        for pkg in sorted(counts):
+            print(pkg.ljust(24) + "".join(str(counts[pkg].get(o, 0)).rjust(9) for o in ops)
+                  + str(sum(counts[pkg].values())).rjust(9))
+        print("all".ljust(24) + "".join(str(sum(c.op == o for c in cands)).rjust(9) for o in ops) + str(len(cands)).rjust(9))
+        return 0
+    equivalent = load_equivalent()
+    stale = [i for i, e in equivalent.items() if i not in by_id or (by_id[i].old, by_id[i].new) != (e["old"], e["new"])]
+    if stale:
+        print(f"mutate: error: equivalence label(s) that match no candidate: {', '.join(stale)}", file=sys.stderr)
+        return 2
+    picked = _interleave(mutate_gen.sample(cands, args.sample, args.seed)) if args.sample else []
+    if ids:
+        unknown = sorted(set(ids) - set(by_id))
+        if unknown:
+            print(f"mutate: error: unknown candidate id(s) {', '.join(unknown)}", file=sys.stderr)
+            return 2
+        selected = [by_id[i] for i in dict.fromkeys(ids)]
+        picked = picked or selected
+    else:
+        selected = picked
+    report = Path(args.report) if args.report else MAP_DIR / f"drawn-seed{args.seed}.json"
+    results = json.loads(report.read_text()) if report.exists() else {}
+    if args.rerun:
+        results = {} if not ids else {k: v for k, v in results.items() if k not in ids}
+    if args.list:
+        for c in selected:
+            r = results.get(c.id, {})
+            print(f"{c.id:<52} {c.file}:{c.line}:{c.col} {c.describe()} [{r.get('status', 'not run')}]"
+                  + (" [equivalent]" if c.id in equivalent else ""))
+        return 0
+    if args.markdown:
+        print(drawn_markdown(drawn_summary(picked, results, equivalent, cands)))
+        return 0
+    cmap = _load_map()
+    other = _active_run()
+    if other:
+        print(f"mutate: error: another mutation run (pid {other}) is mutating this tree; wait for it", file=sys.stderr)
+        return 2
+    LOCK.write_text(str(os.getpid()))
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    try:
+        for rel in {c.file for c in cands}:
+            backup = ROOT / (rel + ".mutate-orig")
+            if backup.exists():
+                os.replace(backup, ROOT / rel)
+                print(f"restored {rel} from an interrupted run", file=sys.stderr)
+        report.parent.mkdir(parents=True, exist_ok=True)
+        todo = [c for c in selected if c.id not in results]
+        t_start = time.perf_counter()
+        for n, c in enumerate(todo, 1):
+            if args.max_minutes and time.perf_counter() - t_start > 60 * args.max_minutes:
+                print(f"mutate: stopped after {args.max_minutes:g} min ({n - 1} of {len(todo)} run)", file=sys.stderr)
+                break
+            r = run_candidate(c, cmap)
+            r.update(file=c.file, line=c.line, col=c.col, old=c.old, new=c.new, op=c.op)
+            results[c.id] = r
+            tmp = report.with_suffix(".tmp")
+            tmp.write_text(json.dumps(results, indent=1))
+            os.replace(tmp, report)
+            print(f"[{n}/{len(todo)}] {c.id}: {r['status']} ({r.get('seconds', 0)} s, {r.get('tests', 0)} tests) "
+                  f"{c.describe()} | {r['detail'][:120]}", flush=True)
+    finally:
+        LOCK.unlink(missing_ok=True)
+    print(drawn_markdown(drawn_summary(picked, results, equivalent, cands)))
+    return 0
 
 
 def summary(results: dict) -> dict:
@@ -539,9 +848,23 @@ def main(argv=None) -> int:
     ap.add_argument("--tests", nargs="+", help="pytest arguments replacing every mutant's own subset")
     ap.add_argument("--report", help="JSON report (default results/mutation/report.json)")
     ap.add_argument("--markdown", action="store_true", help="print the report as a Markdown table and exit")
+    ap.add_argument("--coverage-map", nargs="?", const="", metavar="'PYTEST ARGS'",
+                    help="run pytest (these arguments, one shell-quoted string; default the whole suite) once "
+                         "under coverage and write "
+                         "the line -> tests map the drawn mutants use (results/mutation/line_tests.json)")
+    ap.add_argument("--sample", type=int, default=0, metavar="N",
+                    help="drawn mutants: a seeded sample of N stratified by package (tools/mutate_gen.py)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
+    ap.add_argument("--list-candidates", action="store_true", help="drawn mutants: counts per package and operator")
+    ap.add_argument("--max-minutes", type=float, default=0.0, help="drawn mutants: stop starting new ones after this")
     args = ap.parse_args(argv)
+    if args.coverage_map is not None:
+        import shlex
+        return build_coverage_map(shlex.split(args.coverage_map))
 
     ids = [i for group in args.only for i in group.split(",") if i]
+    if args.sample or args.list_candidates or (ids and all(i.startswith("gen-") for i in ids)):
+        return main_drawn(args, ids)
     unknown = sorted(set(ids) - {m.id for m in MUTANTS})
     if unknown:
         print(f"mutate: error: unknown mutant id(s) {', '.join(unknown)}; see --list", file=sys.stderr)
