@@ -517,7 +517,7 @@ patch = subprocess
 """
 
 
-def build_coverage_map(pytest_args) -> int:
+def build_coverage_map(pytest_args, name="") -> int:
     """Run pytest once under coverage with per-test contexts and write ``results/mutation/line_tests.json``.
 
     Needs ``coverage`` and ``pytest-cov`` (the ``test`` extra).  Python subprocesses a test starts
@@ -540,12 +540,13 @@ def build_coverage_map(pytest_args) -> int:
     t0 = time.perf_counter()
     r = subprocess.run(cmd, cwd=ROOT, env=env)
     line_tests = _read_coverage(COV_DATA)
-    LINE_MAP.write_text(json.dumps({"pytest_args": list(pytest_args), "returncode": r.returncode,
+    out = LINE_MAP.with_name(f"line_tests-{name}.json") if name else LINE_MAP
+    out.write_text(json.dumps({"pytest_args": list(pytest_args), "returncode": r.returncode,
                                     "seconds": round(time.perf_counter() - t0, 1),
                                     "durations": json.loads(durations.read_text()) if durations.exists() else {},
                                     "lines": line_tests}, indent=0, sort_keys=True))
     n = sum(len(v) for v in line_tests.values())
-    print(f"mutate: {n} covered lines in {len(line_tests)} files -> {LINE_MAP.relative_to(ROOT)}", file=sys.stderr)
+    print(f"mutate: {n} covered lines in {len(line_tests)} files -> {out.relative_to(ROOT)}", file=sys.stderr)
     return 0
 
 
@@ -621,9 +622,19 @@ def load_equivalent() -> dict:
 
 
 def _load_map() -> dict:
-    if not LINE_MAP.exists():
+    """The line -> tests map: line_tests.json merged with every line_tests-NAME.json (--map-name)."""
+    files = sorted(MAP_DIR.glob("line_tests*.json"))
+    if not files:
         raise SystemExit("mutate: error: no coverage map; run: python tools/mutate.py --coverage-map")
-    return json.loads(LINE_MAP.read_text())
+    merged = {"lines": {}, "durations": {}}
+    for f in files:
+        m = json.loads(f.read_text())
+        merged["durations"].update(m["durations"])
+        for file, lines in m["lines"].items():
+            into = merged["lines"].setdefault(file, {})
+            for ln, tests in lines.items():
+                into[ln] = sorted(set(into.get(ln, ())) | set(tests))
+    return merged
 
 
 def tests_for(c, cmap) -> list:
@@ -856,6 +867,8 @@ def main(argv=None) -> int:
                     help="run pytest (these arguments, one shell-quoted string; default the whole suite) once "
                          "under coverage and write "
                          "the line -> tests map the drawn mutants use (results/mutation/line_tests.json)")
+    ap.add_argument("--map-name", default="", help="--coverage-map: write line_tests-NAME.json (merged with the "
+                    "others when mutants run), e.g. the slow tests mapped in a second pass")
     ap.add_argument("--sample", type=int, default=0, metavar="N",
                     help="drawn mutants: a seeded sample of N stratified by package (tools/mutate_gen.py)")
     ap.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
@@ -864,7 +877,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.coverage_map is not None:
         import shlex
-        return build_coverage_map(shlex.split(args.coverage_map))
+        return build_coverage_map(shlex.split(args.coverage_map), args.map_name)
 
     ids = [i for group in args.only for i in group.split(",") if i]
     if args.sample or args.list_candidates or (ids and all(i.startswith("gen-") for i in ids)):

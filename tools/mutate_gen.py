@@ -8,7 +8,8 @@ Python modules (``ast``), operator classes:
 
 * ``cmp``     comparison flips ``<``/``<=``, ``>``/``>=``, ``==``/``!=``
 * ``index``   off-by-one (+1 and -1) on an integer constant used as a subscript or slice bound
-* ``swap``    two adjacent positional arguments of a call swapped (when their texts differ)
+* ``swap``    two adjacent positional arguments of a call swapped (when their texts differ; not a literal
+              against another kind of argument, not the symmetric ``min``/``max``/``fmin``/... )
 * ``kwarg``   one keyword argument of a call dropped
 * ``const``   a number changed (int + 1, float x 2, 0.0 -> 1.0), ``True`` <-> ``False``
 * ``stmt``    a simple statement (expression, assignment, return, raise, assert, ...) -> ``pass``
@@ -120,8 +121,11 @@ _SIMPLE_STMTS = (ast.Expr, ast.Assign, ast.AugAssign, ast.AnnAssign, ast.Return,
                  ast.Delete)
 
 
-# calls whose two arguments are of different kinds by definition (object, type / name, ...)
-_NO_SWAP = {"isinstance", "issubclass", "getattr", "setattr", "hasattr", "delattr", "field", "replace"}
+# calls whose two arguments are of different kinds by definition (object, type / name, ...), and the
+# symmetric functions of two numbers (a swap there changes at most which NaN comes out)
+_NO_SWAP = {"isinstance", "issubclass", "getattr", "setattr", "hasattr", "delattr", "field", "replace",
+            "min", "max", "fmin", "fmax", "minimum", "maximum", "hypot", "add", "multiply", "isclose", "allclose",
+            "array_equal"}
 
 
 def _is_docstring(stmt) -> bool:
