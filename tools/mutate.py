@@ -637,6 +637,10 @@ def _load_map() -> dict:
     return merged
 
 
+def _map_stamp() -> tuple:
+    return tuple((f.name, f.stat().st_mtime_ns) for f in sorted(MAP_DIR.glob("line_tests*.json")))
+
+
 def tests_for(c, cmap) -> list:
     """Node ids of the tests that execute the candidate's lines, fastest first (a C template: its readers')."""
     lines = cmap["lines"]
@@ -789,7 +793,7 @@ def main_drawn(args, ids) -> int:
     if args.markdown:
         print(drawn_markdown(drawn_summary(picked, results, equivalent, cands)))
         return 0
-    cmap = _load_map()
+    cmap, stamp = _load_map(), _map_stamp()
     other = _active_run()
     if other:
         print(f"mutate: error: another mutation run (pid {other}) is mutating this tree; wait for it", file=sys.stderr)
@@ -809,6 +813,8 @@ def main_drawn(args, ids) -> int:
             if args.max_minutes and time.perf_counter() - t_start > 60 * args.max_minutes:
                 print(f"mutate: stopped after {args.max_minutes:g} min ({n - 1} of {len(todo)} run)", file=sys.stderr)
                 break
+            if LINE_MAP.parent.exists() and _map_stamp() != stamp:  # a map pass finished meanwhile
+                cmap, stamp = _load_map(), _map_stamp()
             r = run_candidate(c, cmap)
             r.update(file=c.file, line=c.line, col=c.col, old=c.old, new=c.new, op=c.op)
             results[c.id] = r
