@@ -671,7 +671,9 @@ def run_candidate(c, cmap) -> dict:
     if not tests:
         return {"status": "survived", "detail": "no test executes this line", "seconds": 0.0, "tests": 0}
     base = sum(cmap["durations"].get(t, 1.0) for t in tests)
-    timeout = max(60.0, 3 * base)
+    # 3x the tests' own measured time (at least 60 s), plus 30 s for the interpreter start and the
+    # collection, which the per-test times of the map do not contain
+    timeout = max(60.0, 3 * base) + 30.0
     path = ROOT / c.file
     original = path.read_text()
     try:
