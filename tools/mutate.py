@@ -648,6 +648,11 @@ def tests_for(c, cmap) -> list:
     if c.file.endswith(".py"):
         for ln in range(c.line, c.last_line + 1):
             tests.update(lines.get(c.file, {}).get(str(ln), ()))
+        if not tests and c.toplevel:
+            # Import-time code (module / class level) runs during collection, outside any test's
+            # context: every test that executes some line of the module depends on it.
+            for ts in lines.get(c.file, {}).values():
+                tests.update(ts)
     else:
         for prefix, (py, patterns) in C_READERS.items():
             if c.file.startswith(prefix):

@@ -49,6 +49,7 @@ class Candidate:
     old: str
     new: str
     op: str
+    toplevel: bool = False  # runs at import (module or class body, decorators, defaults), not in a call
 
     def apply(self, source: str) -> str:
         """The mutated source; ValueError if the original text is not at (line, col)."""
@@ -290,6 +291,8 @@ def _py_candidates(rel: str, text: str) -> list:
                         s, e = src.start(stmt), src.end(stmt)
                         add(s, text[s:e], "pass", "stmt")
 
+    bodies = [(src.start(n.body[0]), src.end(n.body[-1])) for n in ast.walk(tree)
+              if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))]
     out, seen = [], {}
     for start, old, new, op in sorted(set(raw)):
         line, col = src.pos(start)
@@ -300,7 +303,8 @@ def _py_candidates(rel: str, text: str) -> list:
         n = seen.get(key, 0)
         seen[key] = n + 1
         mod = rel[:-3].replace("/", ".")
-        out.append(Candidate(f"gen-{mod}-{line}-{op}-{n}", rel, line, col, old, new, op))
+        top = not any(a <= start < b for a, b in bodies)
+        out.append(Candidate(f"gen-{mod}-{line}-{op}-{n}", rel, line, col, old, new, op, top))
     return out
 
 
