@@ -601,7 +601,7 @@ import mutate_gen  # noqa: E402  (standard library only, beside this file)
 
 EQUIVALENT_FILE = ROOT / "tools" / "mutants_equivalent.json"
 # C templates: coverage cannot see C, so a template mutant runs the tests that execute the Python
-# line that reads the template or keys its compiled build (any test that compiles or runs it).
+# module that reads the template (the lines named here read it or key its compiled build).
 C_READERS = {
     "hsv_casadi/export/templates/": ("hsv_casadi/export/c_library.py", ("joinpath(name).read_text()", "def render(")),
     "hsv_casadi/export/fmu_templates/": ("hsv_casadi/export/fmu.py", ("(TEMPLATES / WRAPPER_SOURCE).read_text()",)),
@@ -654,11 +654,12 @@ def tests_for(c, cmap) -> list:
             for ts in lines.get(c.file, {}).values():
                 tests.update(ts)
     else:
-        for prefix, (py, patterns) in C_READERS.items():
+        # every test that executes the Python module reading the template (a compiled build is
+        # cached across tests and processes, so the reading line itself runs for only a few of them)
+        for prefix, (py, _patterns) in C_READERS.items():
             if c.file.startswith(prefix):
-                for i, text in enumerate(_gen_source(py).splitlines(), 1):
-                    if any(pt in text for pt in patterns):
-                        tests.update(lines.get(py, {}).get(str(i), ()))
+                for ts in lines.get(py, {}).values():
+                    tests.update(ts)
     d = cmap["durations"]
     return sorted(tests, key=lambda t: (d.get(t, 0.0), t))
 
