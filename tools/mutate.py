@@ -672,11 +672,11 @@ def _drop_pyc(rel: str) -> None:
             f.unlink(missing_ok=True)
 
 
-def run_candidate(c, cmap) -> dict:
-    tests = tests_for(c, cmap)
+def run_candidate(c, cmap, extra=()) -> dict:
+    tests = list(extra) + [t for t in tests_for(c, cmap) if t.split("::")[0] not in extra]
     if not tests:
         return {"status": "survived", "detail": "no test executes this line", "seconds": 0.0, "tests": 0}
-    base = sum(cmap["durations"].get(t, 1.0) for t in tests)
+    base = sum(cmap["durations"].get(t, 1.0) for t in tests)  # a file given whole (--add-tests): 1 s
     # 3x the tests' own measured time (at least 60 s), plus 30 s for the interpreter start and the
     # collection, which the per-test times of the map do not contain
     timeout = max(60.0, 3 * base) + 30.0
@@ -823,7 +823,7 @@ def main_drawn(args, ids) -> int:
                 break
             if LINE_MAP.parent.exists() and _map_stamp() != stamp:  # a map pass finished meanwhile
                 cmap, stamp = _load_map(), _map_stamp()
-            r = run_candidate(c, cmap)
+            r = run_candidate(c, cmap, tuple(args.add_tests or ()))
             r.update(file=c.file, line=c.line, col=c.col, old=c.old, new=c.new, op=c.op)
             results[c.id] = r
             tmp = report.with_suffix(".tmp")
@@ -887,6 +887,9 @@ def main(argv=None) -> int:
                     help="drawn mutants: a seeded sample of N stratified by package (tools/mutate_gen.py)")
     ap.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
     ap.add_argument("--list-candidates", action="store_true", help="drawn mutants: counts per package and operator")
+    ap.add_argument("--add-tests", nargs="+", metavar="TEST_FILE",
+                    help="drawn mutants: run these test files first, besides the map's tests (tests written "
+                         "after the map was built, e.g. to rerun the survivors)")
     ap.add_argument("--max-minutes", type=float, default=0.0, help="drawn mutants: stop starting new ones after this")
     args = ap.parse_args(argv)
     if args.coverage_map is not None:
