@@ -85,6 +85,8 @@ CLI = "hsv_casadi/cli/main.py"
 BOUNDARY = "hsv_casadi/cli/boundary.py"
 GUARDS = "hsv_casadi/cli/guards.py"
 MC = "hsv_casadi/cli/montecarlo.py"
+STUDY_ARGS = "hsv_casadi/cli/study_args.py"
+EXO = "sims/exogenous.py"
 PARAMS = "hsv_casadi/core/params.py"
 
 
@@ -226,9 +228,8 @@ MUTANTS: tuple[Mutant, ...] = (
     M("alloc-cf-no-de-clip", CF, "de = ca.fmin(ca.fmax(de_raw, -P.elevator_limit), P.elevator_limit)",
       "de = ca.fmin(de_raw, P.elevator_limit)", "elevator not clipped at its lower limit", T_ALLOC),
     M("alloc-cf-guard-ge", CF, "has_elevator = effectiveness > G.min_elevator_effectiveness",
-      "has_elevator = effectiveness >= G.min_elevator_effectiveness", "elevator guard inclusive", T_ALLOC,
-      equivalent="differs only at q_bar S c_bar c_e == 1e-6 N m/rad exactly, where both branches give a "
-                 "deflection within 1e-6 N m of the same moment; no test input hits the guard exactly"),
+      "has_elevator = effectiveness >= G.min_elevator_effectiveness", "elevator guard inclusive",
+      ("tests/test_allocation_guard_boundary.py",) + T_ALLOC),  # not equivalent (issue 21): differs at E == guard
     M("alloc-cf-sat-flag", CF, "ca.fabs(de_raw) > P.elevator_limit, ca.fabs(elevator_share) > 0)",
       "ca.fabs(de_raw) > 2 * P.elevator_limit, ca.fabs(elevator_share) > 0)", "elevator flag at twice the limit",
       T_ALLOC),
@@ -272,9 +273,9 @@ MUTANTS: tuple[Mutant, ...] = (
     M("alloc-osqp-fallback-rate", OSQP, "de = min(max(de_cf, p.de_lo), p.de_hi)", "de = de_cf",
       "fallback elevator not clipped into the rate box", T_ALLOC),
     # --- uncertainty process and scenario / closed-loop wiring
-    M("unc-shared-stream", UNC, "w = rng.standard_normal((n, 2, NP))",
-      "w = np.repeat(rng.standard_normal((n, 2, 1)), NP, axis=2)", "one noise stream for all five multipliers", T_UNC),
-    M("unc-seed-ignored", UNC, "rng = np.random.default_rng(seed)", "rng = np.random.default_rng(1)",
+    M("unc-shared-stream", UNC, ".standard_normal((n, 2, NP)) for s in seeds], axis=2)",
+      ".standard_normal((n, 2, 1)).repeat(NP, axis=2) for s in seeds], axis=2)", "one noise stream for all five multipliers", T_UNC),
+    M("unc-seed-ignored", UNC, "np.random.default_rng(s).standard_normal", "np.random.default_rng(1).standard_normal",
       "seed ignored", T_UNC),
     M("unc-sigma-nsigma", UNC, "return (self.upper - self.lower) / (2.0 * self.n_sigma)",
       "return (self.upper - self.lower) / self.n_sigma", "sigma twice as large", T_UNC),
@@ -285,25 +286,26 @@ MUTANTS: tuple[Mutant, ...] = (
       "second lag driven by x1 one step late", T_UNC),
     M("unc-drive-index", UNC, "drive[1:] += Ad[1, 0] * x1[:-1]", "drive[1:] += Ad[0, 1] * x1[:-1]",
       "second lag driven through Ad[0, 1] (= 0): first lag disconnected", T_UNC),
-    M("unc-lag-pole-index", UNC, "a = Ad[0, 0]", "a = Ad[1, 1]", "recursion pole from Ad[1, 1]", T_UNC,
-      equivalent="the two lags are identical, so Ad[0, 0] = Ad[1, 1] = exp(-dt / T) exactly (the lower "
-                 "triangular exp of a matrix with equal diagonal entries)"),
+    M("unc-lag-pole-index", UNC, "a = Ad[0, 0]", "a = Ad[1, 1]", "recursion pole from Ad[1, 1]", T_UNC),
+    # Not equivalent (issue 21): on the Van Loan branch expm gives Ad[0, 0] and Ad[1, 1] 1 ulp apart in
+    # about a fifth of (dt, tau) cases; the label was removed and the result counts as it comes.
     M("unc-no-clip", UNC,
-      "return t, np.clip(settings.mean + x2 * settings.sigma, settings.lower, settings.upper)",
-      "return t, settings.mean + x2 * settings.sigma", "multipliers not clipped to Table 1", T_UNC),
+      "values = np.clip(settings.mean + x2 * sigma, lower, upper)",
+      "values = settings.mean + x2 * sigma", "multipliers not clipped to Table 1", T_UNC),
     M("unc-corners-reversed", UNC, "return np.array(list(itertools.product(*settings.bounds)))",
       "return np.array(list(itertools.product(*settings.bounds[::-1])))[:, ::-1]",
       "corners with the last multiplier slowest", T_UNC),
-    M("scn-reversed-stack", SCN, "for j in range(p_u.shape[1])", "for j in reversed(range(p_u.shape[1]))",
+    M("scn-reversed-stack", EXO, "for j in range(n_p)]", "for j in reversed(range(n_p))]",
       "multipliers fed to the plant in reversed order", T_SIM),
     M("scn-corner-off-by-one", SCN, "corners(options.uncertainty)[options.uncertainty_corner]",
       "corners(options.uncertainty)[options.uncertainty_corner - 1]", "--corner K runs corner K - 1", T_SIM),
     M("scn-nominal-ignored", SCN, "    if options.nominal:\n        values = np.ones_like(values)",
       "    if False:\n        values = np.ones_like(values)", "nominal flag ignored", T_SIM),
-    M("scn-time-off-by-one", SCN, "t = np.arange(start, stop) * dt", "t = np.arange(start + 1, stop + 1) * dt",
+    M("scn-time-off-by-one", EXO, "t = np.arange(start, stop) * self.dt",
+      "t = np.arange(start + 1, stop + 1) * self.dt",
       "commands and multipliers one step early", T_SIM),
-    M("scn-kappa-schedule-ignored", SCN, "return np.vstack([V_c, gamma_c, schedule.value(t), p])",
-      "return np.vstack([V_c, gamma_c, schedule.initial + 0 * t, p])", "kappa schedule steps ignored", T_SIM),
+    M("scn-kappa-schedule-ignored", EXO, "return np.vstack([V_c, gamma_c, self.kappa(t), *p])",
+      "return np.vstack([V_c, gamma_c, self.kappa(0 * t), *p])", "kappa schedule steps ignored", T_SIM),
     M("scn-substeps-ignored", SCN, "substeps=options.substeps, backend=options.backend",
       "substeps=1, backend=options.backend", "SimulationOptions.substeps ignored by the scenario", T_SIM),
     M("cl-p-reversed", CL, "p = w[3:]", "p = w[3:][::-1]",
@@ -355,23 +357,21 @@ MUTANTS: tuple[Mutant, ...] = (
       "if False:", "export-fmu: duration not a whole number of periods accepted",
       ("tests/test_fmu.py::test_cli_bad_inputs_are_one_line_exit_2", "tests/test_fmu.py")),
     # --- CLI: flags reaching the library, range checks, exit codes
-    M("cli-corner-ignored", CLI, "uncertainty_corner=args.corner", "uncertainty_corner=None",
+    M("cli-corner-ignored", STUDY_ARGS, "uncertainty_corner=args.corner)", "uncertainty_corner=None)",
       "hsv simulate --corner ignored", T_CLI),
-    M("cli-duration-check", CLI, "if not 0 < args.duration <= 1e5:", "if False:",
+    M("cli-duration-check", GUARDS, "if value is not None and not lo < value <= hi:", "if False:",
       "--duration range check removed", T_CLI),
-    M("cli-seed-ignored", CLI, "SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings",
-      "SimulationOptions(seed=1, nominal=args.nominal, controller=settings", "--seed ignored", T_CLI),
-    M("cli-nominal-ignored", CLI, "SimulationOptions(seed=args.seed, nominal=args.nominal, controller=settings",
-      "SimulationOptions(seed=args.seed, nominal=False, controller=settings", "hsv simulate --nominal ignored",
+    M("cli-seed-ignored", STUDY_ARGS, "uncertainty_corner=None, seed=args.seed)",
+      "uncertainty_corner=None, seed=1)", "--seed ignored", T_CLI),
+    M("cli-nominal-ignored", STUDY_ARGS, 'if getattr(args, "nominal", False):', "if False:", "hsv simulate --nominal ignored",
       T_CLI_SIM),
-    M("cli-allocator-ignored", CLI, "adaptation_input=args.adaptation_input, allocator=args.allocator)",
-      "adaptation_input=args.adaptation_input)", "hsv simulate --allocator ignored", T_CLI_SIM),
-    M("cli-norm-ignored", CLI, "ControllerSettings(dt=args.dt, norm=args.norm,",
-      "ControllerSettings(dt=args.dt, norm=\"truncated\",", "hsv simulate --norm ignored", T_CLI_SIM),
-    M("cli-dt-ignored", CLI, "ControllerSettings(dt=args.dt, norm=args.norm,", "ControllerSettings(dt=1e-3, norm=args.norm,",
+    M("cli-allocator-ignored", STUDY_ARGS, '("allocator", "controller", "allocator"),',
+      '("allocator_", "controller", "allocator"),', "hsv simulate --allocator ignored", T_CLI_SIM),
+    M("cli-norm-ignored", STUDY_ARGS, '("norm", "controller", "norm"),', '("norm_", "controller", "norm"),', "hsv simulate --norm ignored", T_CLI_SIM),
+    M("cli-dt-ignored", STUDY_ARGS, '("dt", "controller", "dt"),', '("dt_", "controller", "dt"),',
       "hsv simulate --dt ignored", T_CLI_SIM),
-    M("cli-controller-ignored", CLI, "controller_kind=args.controller,\n                                uncertainty_corner",
-      "controller_kind=\"l1\",\n                                uncertainty_corner", "hsv simulate --controller ignored",
+    M("cli-controller-ignored", STUDY_ARGS, '("controller", "controller", "kind"),',
+      '("controller_", "controller", "kind"),', "hsv simulate --controller ignored",
       T_CLI_SIM),
     M("cli-exit-code", BOUNDARY, "EXIT_OK, EXIT_CHECK_FAILED, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3",
       "EXIT_OK, EXIT_CHECK_FAILED, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 1, 3", "usage error exits 1", T_CLI),
@@ -381,11 +381,13 @@ MUTANTS: tuple[Mutant, ...] = (
       T_CLI_MISC),
     M("cli-stderr", BOUNDARY, 'print(f"{command}: error: {first}{where}", file=sys.stderr)',
       'print(f"{command}: error: {first}{where}", file=sys.stdout)', "error printed on stdout", T_CLI),
-    M("cli-set-name-check", PARAMS, "        if name not in names:", "        if False:",
+    M("cli-set-name-check", PARAMS, "if name not in vehicle_names and name not in aero_names:", "if False:",
       "--set accepts unknown names", T_CLI),
     M("cli-gamma-radians", CLI, "trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa, fix_elevator",
       "trim(args.V, args.h, args.gamma_deg, args.kappa, fix_elevator", "--gamma-deg passed as radians", T_CLI),
-    M("cli-substeps-check", CLI, "if not (1 <= args.substeps <= 100):", "if False:",
+    M("cli-substeps-check", CLI,
+      "if args.substeps is not None and not (SUBSTEPS_RANGE[0] <= args.substeps <= SUBSTEPS_RANGE[1]):",
+      "if False:",
       "CLI --substeps range check removed", T_CLI),
     M("cli-run-size-override", GUARDS, "if steps > MAX_INTEGRATION_STEPS and not allow_long:",
       "if steps > MAX_INTEGRATION_STEPS:", "--allow-long silently ignored", T_CLI_MISC),
@@ -393,7 +395,7 @@ MUTANTS: tuple[Mutant, ...] = (
       T_CLI_MISC),
     M("cli-count-upper", GUARDS, "    if not lo <= value <= hi:", "    if not lo <= value:",
       "bench --repeats / --campaign-runs upper bound removed", T_CLI_MISC),
-    M("cli-l1check-exit", CLI, "return EXIT_OK if cond.holds else EXIT_CHECK_FAILED", "return EXIT_OK",
+    M("cli-l1check-exit", CLI, 'return EXIT_OK if result["passed"] else EXIT_CHECK_FAILED', "return EXIT_OK",
       "l1-check exits 0 when (18) fails", T_CLI_MISC + ("tests/test_simulation.py::test_l1_check_cli",)),
     M("cli-simulate-json-exit", CLI,
       "print(json.dumps(result.to_json()))\n        return EXIT_CHECK_FAILED if diverged else EXIT_OK",
@@ -401,14 +403,15 @@ MUTANTS: tuple[Mutant, ...] = (
       T_CLI_MISC),
     M("cli-linearize-out-check", CLI, 'check_output_file(path, "--out", LINEARIZATION_SUFFIXES)', "pass",
       "linearize --out not checked before the work", T_CLI_MISC),
-    M("cli-fmu-duration-check", CLI, "if not 0.001 <= args.duration <= 1e5:", "if False:",
+    M("cli-fmu-duration-check", CLI, "check_seed(args.seed)\n    check_duration_flag(args.duration)\n    study = study_from_args(args)\n    scenario, options",
+      "check_seed(args.seed)\n    study = study_from_args(args)\n    scenario, options",
       "export-fmu --duration range check removed", T_CLI_MISC),
     M("cli-compare-limit-check", CLI, "if not 0 < args.elevator_limit_deg <= 20:", "if False:",
       "compare-allocation --elevator-limit-deg range check removed", T_CLI_MISC),
     M("cli-mc-threshold-check", MC, "if value is not None and not (math.isfinite(value) and value >= 0):",
       "if False:", "montecarlo --max-...-error threshold check removed", T_MC),
-    M("cli-mc-set-ignored", MC, "backend=args.backend, vehicle=_parse_vehicle(args.set))",
-      "backend=args.backend, vehicle=())", "montecarlo --set silently ignored", T_MC),
+    M("cli-mc-set-ignored", MC, "backend=args.backend, vehicle=_parse_vehicle(args.set)",
+      "backend=args.backend, vehicle=()", "montecarlo --set silently ignored", T_MC),
     M("cli-mc-exit", MC, "return 1 if campaign.n_failed else 0", "return 0",
       "montecarlo exits 0 when runs failed", T_MC),
 )
@@ -481,6 +484,7 @@ def run_mutant(m: Mutant, timeout: float, tests) -> dict:
     t0 = time.perf_counter()
     try:
         path.write_text(original.replace(m.old, m.new))
+        _drop_pyc(m.file)
         cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *(tests or m.tests)]
         try:
             r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
@@ -496,7 +500,341 @@ def run_mutant(m: Mutant, timeout: float, tests) -> dict:
     finally:
         path.write_text(original)
         backup.unlink(missing_ok=True)
+        _drop_pyc(m.file)
     return {"status": status, "detail": detail[:300], "seconds": round(time.perf_counter() - t0, 1)}
+
+
+# --- coverage map: source line -> the tests that execute it (for the drawn mutants)
+
+MAP_DIR = ROOT / "results" / "mutation"
+COV_DATA = MAP_DIR / "coverage.sqlite"
+LINE_MAP = MAP_DIR / "line_tests.json"
+_COV_RC = """[run]
+source = hsv_casadi, allocation, trim, sims
+data_file = {data}
+parallel = true
+patch = subprocess
+"""
+
+
+def build_coverage_map(pytest_args, name="") -> int:
+    """Run pytest once under coverage with per-test contexts and write ``results/mutation/line_tests.json``.
+
+    Needs ``coverage`` and ``pytest-cov`` (the ``test`` extra).  Python subprocesses a test starts
+    are measured too (coverage's ``patch = subprocess``) and credited to that test by the plugin
+    ``tools/mutate_covctx.py``.  The map holds {file: {line: [test node ids]}} and each test's
+    measured time (under coverage: slower than a plain run, so timeouts built on it are generous).
+    """
+    import shutil
+    MAP_DIR.mkdir(parents=True, exist_ok=True)
+    for f in MAP_DIR.glob("coverage.sqlite*"):
+        shutil.rmtree(f) if f.is_dir() else f.unlink()
+    rc = MAP_DIR / "coverage.rc"
+    rc.write_text(_COV_RC.format(data=COV_DATA))
+    durations = MAP_DIR / "durations.json"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "tools"), os.environ.get("PYTHONPATH", "")]),
+               HSV_MUTATE_COVDATA=str(COV_DATA), HSV_MUTATE_DURATIONS=str(durations))
+    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutate_covctx", "--cov",
+           f"--cov-config={rc}", "--cov-context=test", "--cov-report=", *pytest_args]
+    print("mutate: " + " ".join(cmd), file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, cwd=ROOT, env=env)
+    line_tests = _read_coverage(COV_DATA)
+    out = LINE_MAP.with_name(f"line_tests-{name}.json") if name else LINE_MAP
+    out.write_text(json.dumps({"pytest_args": list(pytest_args), "returncode": r.returncode,
+                                    "seconds": round(time.perf_counter() - t0, 1),
+                                    "durations": json.loads(durations.read_text()) if durations.exists() else {},
+                                    "lines": line_tests}, indent=0, sort_keys=True))
+    n = sum(len(v) for v in line_tests.values())
+    print(f"mutate: {n} covered lines in {len(line_tests)} files -> {out.relative_to(ROOT)}", file=sys.stderr)
+    return 0
+
+
+def _numbits(blob: bytes):
+    for i, byte in enumerate(blob):
+        for b in range(8):
+            if byte & (1 << b):
+                yield i * 8 + b
+
+
+def _read_coverage(data: Path) -> dict:
+    """{relative file: {line: sorted node ids}} from coverage's SQLite data (stdlib sqlite3)."""
+    import sqlite3
+    out: dict = {}
+
+    def read(db: Path, fixed_test=None):
+        con = sqlite3.connect(db)
+        try:
+            files = dict(con.execute("select id, path from file"))
+            ctx = dict(con.execute("select id, context from context"))
+            for file_id, ctx_id, bits in con.execute("select file_id, context_id, numbits from line_bits"):
+                test = fixed_test or ctx[ctx_id].rsplit("|", 1)[0]
+                if not test:
+                    continue
+                try:
+                    rel = Path(files[file_id]).resolve().relative_to(ROOT).as_posix()
+                except ValueError:
+                    continue
+                lines = out.setdefault(rel, {})
+                for ln in _numbits(bits):
+                    lines.setdefault(str(ln), set()).add(test)
+        finally:
+            con.close()
+
+    if data.exists():
+        read(data)
+    sub = Path(str(data) + ".sub")
+    index = json.loads((sub / "index.json").read_text()) if (sub / "index.json").exists() else {}
+    for f in sorted(sub.glob("*.*")) if sub.is_dir() else []:
+        if f.name != "index.json" and f.name.split(".")[0] in index:
+            try:
+                read(f, index[f.name.split(".")[0]])
+            except Exception as exc:  # a subprocess killed mid-write: its lines are lost, say so
+                print(f"mutate: warning: {f.name}: {exc}", file=sys.stderr)
+    return {f: {ln: sorted(t) for ln, t in lines.items()} for f, lines in out.items()}
+
+
+# --- drawn mutants (tools/mutate_gen.py): a seeded, stratified sample of the systematic candidates
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import mutate_gen  # noqa: E402  (standard library only, beside this file)
+
+EQUIVALENT_FILE = ROOT / "tools" / "mutants_equivalent.json"
+# C templates: coverage cannot see C, so a template mutant runs the tests that execute the Python
+# module that reads the template (the lines named here read it or key its compiled build).
+C_READERS = {
+    "hsv_casadi/export/templates/": ("hsv_casadi/export/c_library.py", ("joinpath(name).read_text()", "def render(")),
+    "hsv_casadi/export/fmu_templates/": ("hsv_casadi/export/fmu.py", ("(TEMPLATES / WRAPPER_SOURCE).read_text()",)),
+    "sims/templates/flight_driver.c": ("sims/driver.py", ("for f in (PRELUDE, TEMPLATE)", "TEMPLATE.read_text()")),
+    "sims/templates/flight_prelude.c": ("sims/driver.py", ("for f in (PRELUDE, TEMPLATE)", "PRELUDE.read_text()")),
+    "sims/templates/first_order_recursion.c": ("sims/uncertainty.py", ("source = _RECURSION_C.read_text()",)),
+}
+
+
+def _gen_source(rel: str) -> str:
+    backup = ROOT / (rel + ".mutate-orig")
+    return (backup if backup.exists() else ROOT / rel).read_text()
+
+
+def load_equivalent() -> dict:
+    """{id: {file, line, old, new, proof}}; a label whose mutant no longer matches the tree is an error."""
+    return json.loads(EQUIVALENT_FILE.read_text()) if EQUIVALENT_FILE.exists() else {}
+
+
+def _load_map() -> dict:
+    """The line -> tests map: line_tests.json merged with every line_tests-NAME.json (--map-name)."""
+    files = sorted(MAP_DIR.glob("line_tests*.json"))
+    if not files:
+        raise SystemExit("mutate: error: no coverage map; run: python tools/mutate.py --coverage-map")
+    merged = {"lines": {}, "durations": {}}
+    for f in files:
+        m = json.loads(f.read_text())
+        merged["durations"].update(m["durations"])
+        for file, lines in m["lines"].items():
+            into = merged["lines"].setdefault(file, {})
+            for ln, tests in lines.items():
+                into[ln] = sorted(set(into.get(ln, ())) | set(tests))
+    return merged
+
+
+def _map_stamp() -> tuple:
+    return tuple((f.name, f.stat().st_mtime_ns) for f in sorted(MAP_DIR.glob("line_tests*.json")))
+
+
+def tests_for(c, cmap) -> list:
+    """Node ids of the tests that execute the candidate's lines, fastest first (a C template: its readers')."""
+    lines = cmap["lines"]
+    tests = set()
+    if c.file.endswith(".py"):
+        for ln in range(c.line, c.last_line + 1):
+            tests.update(lines.get(c.file, {}).get(str(ln), ()))
+        if not tests and c.toplevel:
+            # Import-time code (module / class level) runs during collection, outside any test's
+            # context: every test that executes some line of the module depends on it.
+            for ts in lines.get(c.file, {}).values():
+                tests.update(ts)
+    else:
+        # every test that executes the Python module reading the template (a compiled build is
+        # cached across tests and processes, so the reading line itself runs for only a few of them)
+        for prefix, (py, _patterns) in C_READERS.items():
+            if c.file.startswith(prefix):
+                for ts in lines.get(py, {}).values():
+                    tests.update(ts)
+    d = cmap["durations"]
+    return sorted(tests, key=lambda t: (d.get(t, 0.0), t))
+
+
+def _drop_pyc(rel: str) -> None:
+    """Remove the module's cached bytecode: a same-size edit within one second would reuse it."""
+    p = ROOT / rel
+    if p.suffix == ".py":
+        for f in (p.parent / "__pycache__").glob(p.stem + ".*.pyc"):
+            f.unlink(missing_ok=True)
+
+
+def run_candidate(c, cmap, extra=()) -> dict:
+    tests = list(extra) + [t for t in tests_for(c, cmap) if t.split("::")[0] not in extra]
+    if not tests:
+        return {"status": "survived", "detail": "no test executes this line", "seconds": 0.0, "tests": 0}
+    base = sum(cmap["durations"].get(t, 1.0) for t in tests)  # a file given whole (--add-tests): 1 s
+    # 3x the tests' own measured time (at least 60 s), plus 30 s for the interpreter start and the
+    # collection, which the per-test times of the map do not contain
+    timeout = max(60.0, 3 * base) + 30.0
+    path = ROOT / c.file
+    original = path.read_text()
+    try:
+        mutated = c.apply(original)
+    except ValueError as exc:
+        return {"status": "invalid", "detail": str(exc)}
+    backup = ROOT / (c.file + ".mutate-orig")
+    backup.write_text(original)
+    t0 = time.perf_counter()
+    try:
+        path.write_text(mutated)
+        _drop_pyc(c.file)
+        cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+        try:
+            r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+            status = "survived" if r.returncode == 0 else "killed"
+            lines = [ln for ln in r.stdout.splitlines() if re.match(r"(FAILED|ERROR) \S+\.py", ln)]
+            detail = lines[0] if lines else (r.stdout.strip().splitlines() or [""])[-1]
+            if r.returncode == 5:  # no tests collected: a map naming tests that no longer exist
+                status = "error"
+        except subprocess.TimeoutExpired:
+            status, detail = "killed", f"timeout after {timeout:g} s"
+    finally:
+        path.write_text(original)
+        backup.unlink(missing_ok=True)
+        _drop_pyc(c.file)
+    return {"status": status, "detail": detail[:300], "seconds": round(time.perf_counter() - t0, 1),
+            "tests": len(tests), "timeout": round(timeout)}
+
+
+def _interleave(picked: list) -> list:
+    """Run order: packages interleaved in proportion (a run stopped early is still a stratified sample)."""
+    by_pkg: dict = {}
+    for c in picked:
+        by_pkg.setdefault(mutate_gen.package_of(c.file), []).append(c)
+    keyed = [((i + 0.5) / len(cs), p, c) for p, cs in by_pkg.items() for i, c in enumerate(cs)]
+    return [c for _, _, c in sorted(keyed, key=lambda t: (t[0], t[1]))]
+
+
+def drawn_summary(picked: list, results: dict, equivalent: dict, all_cands: list) -> list:
+    """Rows per package: candidates, sampled, run, killed, survivors (non-equivalent / uncovered), equivalent, score."""
+    rows = {}
+    for c in all_cands:
+        rows.setdefault(mutate_gen.package_of(c.file), dict(candidates=0, sampled=0, run=0, killed=0,
+                                                             survived=0, uncovered=0, equivalent=0))
+        rows[mutate_gen.package_of(c.file)]["candidates"] += 1
+    for c in picked:
+        row = rows[mutate_gen.package_of(c.file)]
+        row["sampled"] += 1
+        r = results.get(c.id)
+        if not r or r["status"] not in ("killed", "survived"):
+            continue
+        row["run"] += 1
+        if r["status"] == "killed":
+            row["killed"] += 1
+        elif c.id in equivalent:
+            row["equivalent"] += 1
+        else:
+            row["survived"] += 1
+            row["uncovered"] += r.get("tests", 1) == 0
+    total = {k: sum(r[k] for r in rows.values()) for k in next(iter(rows.values()))}
+    out = []
+    for name, r in sorted(rows.items()) + [("all", total)]:
+        den = r["killed"] + r["survived"]
+        out.append((name, r, r["killed"] / den if den else None))
+    return out
+
+
+def drawn_markdown(rows) -> str:
+    lines = ["| package | candidates | sampled | run | killed | survived (non-equiv.) | of which no test runs the line "
+             "| equivalent | score |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, r, score in rows:
+        sc = "n/a" if score is None else f"{100 * score:.1f} %"
+        lines.append(f"| {name} | {r['candidates']} | {r['sampled']} | {r['run']} | {r['killed']} | {r['survived']} "
+                     f"| {r['uncovered']} | {r['equivalent']} | {sc} |")
+    return "\n".join(lines)
+
+
+def main_drawn(args, ids) -> int:
+    cands = mutate_gen.candidates(ROOT, read=_gen_source)
+    by_id = {c.id: c for c in cands}
+    if args.list_candidates:
+        counts: dict = {}
+        for c in cands:
+            counts.setdefault(mutate_gen.package_of(c.file), {}).setdefault(c.op, 0)
+            counts[mutate_gen.package_of(c.file)][c.op] += 1
+        ops = sorted({c.op for c in cands})
+        print("package".ljust(24) + "".join(o.rjust(9) for o in ops) + "    total")
+        for pkg in sorted(counts):
+            print(pkg.ljust(24) + "".join(str(counts[pkg].get(o, 0)).rjust(9) for o in ops)
+                  + str(sum(counts[pkg].values())).rjust(9))
+        print("all".ljust(24) + "".join(str(sum(c.op == o for c in cands)).rjust(9) for o in ops) + str(len(cands)).rjust(9))
+        return 0
+    equivalent = load_equivalent()
+    stale = [i for i, e in equivalent.items() if i not in by_id or (by_id[i].old, by_id[i].new) != (e["old"], e["new"])]
+    if stale:
+        print(f"mutate: error: equivalence label(s) that match no candidate: {', '.join(stale)}", file=sys.stderr)
+        return 2
+    picked = _interleave(mutate_gen.sample(cands, args.sample, args.seed)) if args.sample else []
+    if ids:
+        unknown = sorted(set(ids) - set(by_id))
+        if unknown:
+            print(f"mutate: error: unknown candidate id(s) {', '.join(unknown)}", file=sys.stderr)
+            return 2
+        selected = [by_id[i] for i in dict.fromkeys(ids)]
+        picked = picked or selected
+    else:
+        selected = picked
+    report = Path(args.report) if args.report else MAP_DIR / f"drawn-seed{args.seed}.json"
+    results = json.loads(report.read_text()) if report.exists() else {}
+    if args.rerun:
+        results = {} if not ids else {k: v for k, v in results.items() if k not in ids}
+    if args.list:
+        for c in selected:
+            r = results.get(c.id, {})
+            print(f"{c.id:<52} {c.file}:{c.line}:{c.col} {c.describe()} [{r.get('status', 'not run')}]"
+                  + (" [equivalent]" if c.id in equivalent else ""))
+        return 0
+    if args.markdown:
+        print(drawn_markdown(drawn_summary(picked, results, equivalent, cands)))
+        return 0
+    cmap, stamp = _load_map(), _map_stamp()
+    other = _active_run()
+    if other:
+        print(f"mutate: error: another mutation run (pid {other}) is mutating this tree; wait for it", file=sys.stderr)
+        return 2
+    LOCK.write_text(str(os.getpid()))
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    try:
+        for rel in {c.file for c in cands}:
+            backup = ROOT / (rel + ".mutate-orig")
+            if backup.exists():
+                os.replace(backup, ROOT / rel)
+                print(f"restored {rel} from an interrupted run", file=sys.stderr)
+        report.parent.mkdir(parents=True, exist_ok=True)
+        todo = [c for c in selected if c.id not in results]
+        t_start = time.perf_counter()
+        for n, c in enumerate(todo, 1):
+            if args.max_minutes and time.perf_counter() - t_start > 60 * args.max_minutes:
+                print(f"mutate: stopped after {args.max_minutes:g} min ({n - 1} of {len(todo)} run)", file=sys.stderr)
+                break
+            if LINE_MAP.parent.exists() and _map_stamp() != stamp:  # a map pass finished meanwhile
+                cmap, stamp = _load_map(), _map_stamp()
+            r = run_candidate(c, cmap, tuple(args.add_tests or ()))
+            r.update(file=c.file, line=c.line, col=c.col, old=c.old, new=c.new, op=c.op)
+            results[c.id] = r
+            tmp = report.with_suffix(".tmp")
+            tmp.write_text(json.dumps(results, indent=1))
+            os.replace(tmp, report)
+            print(f"[{n}/{len(todo)}] {c.id}: {r['status']} ({r.get('seconds', 0)} s, {r.get('tests', 0)} tests) "
+                  f"{c.describe()} | {r['detail'][:120]}", flush=True)
+    finally:
+        LOCK.unlink(missing_ok=True)
+    print(drawn_markdown(drawn_summary(picked, results, equivalent, cands)))
+    return 0
 
 
 def summary(results: dict) -> dict:
@@ -539,9 +877,28 @@ def main(argv=None) -> int:
     ap.add_argument("--tests", nargs="+", help="pytest arguments replacing every mutant's own subset")
     ap.add_argument("--report", help="JSON report (default results/mutation/report.json)")
     ap.add_argument("--markdown", action="store_true", help="print the report as a Markdown table and exit")
+    ap.add_argument("--coverage-map", nargs="?", const="", metavar="'PYTEST ARGS'",
+                    help="run pytest (these arguments, one shell-quoted string; default the whole suite) once "
+                         "under coverage and write "
+                         "the line -> tests map the drawn mutants use (results/mutation/line_tests.json)")
+    ap.add_argument("--map-name", default="", help="--coverage-map: write line_tests-NAME.json (merged with the "
+                    "others when mutants run), e.g. the slow tests mapped in a second pass")
+    ap.add_argument("--sample", type=int, default=0, metavar="N",
+                    help="drawn mutants: a seeded sample of N stratified by package (tools/mutate_gen.py)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
+    ap.add_argument("--list-candidates", action="store_true", help="drawn mutants: counts per package and operator")
+    ap.add_argument("--add-tests", nargs="+", metavar="TEST_FILE",
+                    help="drawn mutants: run these test files first, besides the map's tests (tests written "
+                         "after the map was built, e.g. to rerun the survivors)")
+    ap.add_argument("--max-minutes", type=float, default=0.0, help="drawn mutants: stop starting new ones after this")
     args = ap.parse_args(argv)
+    if args.coverage_map is not None:
+        import shlex
+        return build_coverage_map(shlex.split(args.coverage_map), args.map_name)
 
     ids = [i for group in args.only for i in group.split(",") if i]
+    if args.sample or args.list_candidates or (ids and all(i.startswith("gen-") for i in ids)):
+        return main_drawn(args, ids)
     unknown = sorted(set(ids) - {m.id for m in MUTANTS})
     if unknown:
         print(f"mutate: error: unknown mutant id(s) {', '.join(unknown)}; see --list", file=sys.stderr)
