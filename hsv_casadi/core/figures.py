@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .output_folder import figure_bytes, make_folder, write_file
+from .output_folder import make_folder, new_file
 
 
 def pyplot():
@@ -17,12 +17,13 @@ def pyplot():
 def save_figure(fig, path, dpi: int = 110) -> Path:
     """Write ``fig`` to ``path`` (PNG by extension), creating the folder, and close it; returns the path.
 
-    The file is replaced atomically and never through a link (:func:`hsv_casadi.core.output_folder.write_file`).
+    The file is replaced atomically and never through a link (:func:`hsv_casadi.core.output_file.new_file`).
     """
     path = Path(path)
     try:
         make_folder(path.parent)
-        write_file(path, figure_bytes(fig, path.suffix.lstrip(".").lower() or "png", dpi))
+        with new_file(path) as f:  # rendered straight into the new file: a full disk there names it
+            fig.savefig(f, format=path.suffix.lstrip(".").lower() or "png", dpi=dpi)
     finally:
         pyplot().close(fig)
     return path

@@ -41,7 +41,6 @@ from __future__ import annotations
 import contextlib
 import errno
 import hashlib
-import io
 import json
 import os
 import shutil
@@ -515,10 +514,3 @@ def prepare_export(target, names: Optional[list[str]] = None, force: bool = Fals
                    command: Optional[str] = None) -> StagedOutput:
     """:func:`open_output` under the name the export commands use."""
     return open_output(target, names, force, command)
-
-
-def figure_bytes(fig, fmt: str, dpi: int) -> bytes:
-    """The bytes ``fig.savefig(path)`` writes for a ``.fmt`` path."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format=fmt, dpi=dpi)
-    return buf.getvalue()
