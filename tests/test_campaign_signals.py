@@ -53,19 +53,26 @@ def _finish(command: list, cwd: Path) -> dict:
     return json.loads((Path(command[command.index("--out") + 1]) / "timing.json").read_text())
 
 
-def test_ctrl_c_stops_the_workers_quietly_with_the_resume_command(tmp_path):
-    out = tmp_path / "mc"
-    p = _start(out, tmp_path)
+def _stop_midway(out: Path, cwd: Path, stop, timeout: float) -> tuple:
+    """Start the campaign, call ``stop(pid, workers)`` once a run is saved; (exit code, stderr, workers)."""
+    p = _start(out, cwd)
     try:
         _wait_for_saved_runs(p, out)
         workers = _workers(p.pid)
         assert workers, "no worker process found under /proc"
-        os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole foreground group
-        _, err = p.communicate(timeout=60)
+        stop(p.pid, workers)
+        _, err = p.communicate(timeout=timeout)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
-    assert p.returncode == 130, err
+    return p.returncode, err, workers
+
+
+def test_ctrl_c_stops_the_workers_quietly_with_the_resume_command(tmp_path):
+    out = tmp_path / "mc"
+    # What Ctrl-C in a terminal does: SIGINT to the whole foreground group.
+    code, err, workers = _stop_midway(out, tmp_path, lambda pid, _: os.killpg(pid, signal.SIGINT), 60)
+    assert code == 130, err
     lines = _messages(err)
     assert len(lines) == 1 and "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert lines[0].startswith("hsv montecarlo: interrupted; ") and " runs saved in " in lines[0], err
@@ -78,18 +85,9 @@ def test_ctrl_c_stops_the_workers_quietly_with_the_resume_command(tmp_path):
 
 def test_a_killed_worker_gives_one_line_with_the_resume_command(tmp_path):
     out = tmp_path / "mc"
-    p = _start(out, tmp_path)
-    try:
-        _wait_for_saved_runs(p, out)
-        workers = _workers(p.pid)
-        assert workers, "no worker process found under /proc"
-        victim = min(workers)
-        os.kill(victim, signal.SIGKILL)  # what the out-of-memory killer does
-        _, err = p.communicate(timeout=120)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-    assert p.returncode == 2, err
+    # What the out-of-memory killer does: one worker gone.
+    code, err, _ = _stop_midway(out, tmp_path, lambda pid, workers: os.kill(min(workers), signal.SIGKILL), 120)
+    assert code == 2, err
     lines = _messages(err)
     assert len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith("hsv montecarlo: error: a worker process ended "), err  # during or between runs

@@ -194,10 +194,9 @@ def check_cache_folder(options: CodegenOptions = CodegenOptions()) -> Path:
     """The cache folder, opened and checked now (its owner and mode, that it can be made and written): a
     command calls this before it starts, so an unusable cache is its one error line, not a failure midway."""
     root = _cache_root(options)
-    probe = root / f".write-test-{os.getpid()}-{os.urandom(4).hex()}"
     try:
-        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600))
-        os.unlink(probe)
+        with tempfile.TemporaryFile(dir=root):  # the probe of core/validation._check_writable_folder
+            pass
     except OSError as err:
         raise CompilationError(f"cannot write the code cache folder {root}: {err.strerror or err}; "
                                f"set {CACHE_ENV} to a writable folder") from None

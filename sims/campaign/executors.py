@@ -198,11 +198,16 @@ def _result(fut, rid: str):
     except (KeyboardInterrupt, NotImplementedError):
         raise
     except Exception as err:
-        label = ", ".join(rid) if isinstance(rid, (list, tuple)) else rid
+        label = _label(rid)
         if _worker_lost(err):
             raise WorkerLostError(f"a worker process ended while it ran {label} (killed, or out of memory); the "
                                   "finished runs are saved") from None
         raise CampaignError(f"run {label} failed: {type(err).__name__}: {err}") from err
+
+
+def _label(rid) -> str:
+    """A run id, or a batch of them, as messages name it."""
+    return ", ".join(rid) if isinstance(rid, (list, tuple)) else rid
 
 
 def _worker_lost(err: BaseException) -> bool:
@@ -238,8 +243,7 @@ def executor_results(pool: Executor, fn: Callable, spec, ids: list, window: int 
             try:
                 running[pool.submit(fn, spec, rid)] = rid
             except BrokenExecutor:  # a worker died between two results
-                label = ", ".join(rid) if isinstance(rid, (list, tuple)) else rid
-                raise WorkerLostError(f"a worker process ended before {label} could start (killed, or out of "
+                raise WorkerLostError(f"a worker process ended before {_label(rid)} could start (killed, or out of "
                                       "memory); the finished runs are saved") from None
             if len(running) >= window:
                 return
