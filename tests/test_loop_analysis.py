@@ -6,6 +6,8 @@ import dataclasses
 import casadi as ca
 import numpy as np
 import pytest
+from scipy import signal as scipy_signal
+from scipy.optimize import brentq
 
 control = pytest.importorskip("control")
 
@@ -167,3 +169,21 @@ def test_unknown_loop_and_break_point_are_one_line():
     with pytest.raises(InputRangeError, match=r"break point 'delta' is not valid \(did you mean 'delta_e'\?\)"):
         loops_at("delta")
     assert [s.name for s in loops_at("delta_e")] == ["elevator", "pitch"] and set(LOOPS) >= {"nozzle", "throttle"}
+
+
+def test_the_delay_margin_is_the_smallest_over_several_gain_crossovers():
+    """A lightly damped resonance gives L = 0.4/s (1 + 100/(s^2 + 0.4 s + 100)) three gain crossovers
+    (closed loop stable); the delay margin is the smallest (phase margin mod 2 pi) / w over them, here from
+    a dense grid and brentq written out here (1.9551, 0.02097, 0.003055 s; loop_margins agrees to 1e-13 rel)."""
+    num = np.polymul([0.4], np.polyadd([1.0, 0.4, 100.0], [100.0]))
+    den = np.polymul([1.0, 0.0], [1.0, 0.4, 100.0])
+    A, B, C, D = scipy_signal.tf2ss(num, den)
+    w = np.logspace(-2, 2.5, 400_001)
+    Lw = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+    crossings = np.nonzero(np.diff(np.sign(np.abs(Lw) - 1.0)))[0]
+    L = lambda v: np.polyval(num, 1j * v) / np.polyval(den, 1j * v)  # noqa: E731
+    wc = [brentq(lambda v: abs(L(v)) - 1.0, w[i], w[i + 1], xtol=1e-14) for i in crossings]
+    taus = [np.remainder(np.angle(L(v)) + np.pi, 2 * np.pi) / v for v in wc]  # PM mod 2 pi, over w
+    assert len(crossings) == 3 and max(taus) > 100 * min(taus)
+    m = loop_margins(A, B, C, D)
+    assert m.delay_margin == pytest.approx(min(taus), rel=1e-9)
