@@ -26,3 +26,31 @@ def test_first_build_lands_in_its_key_folder_and_evaluates_like_the_vm(tmp_path,
     assert f"hash {digest}" in err, err
     for v in ([0.3, -1.2], [2.0, 5.0]):
         assert float(ca.norm_inf(native(v) - fn(v))) == 0.0
+
+
+def test_the_provenance_record_names_what_the_library_was_compiled_from(tmp_path):
+    """``<key>.so.key`` holds the format, the library's SHA-256 and size, then the key as JSON in its documented
+    order (name, C source, compiler, flags, machine, system, CasADi): checked against hashlib, the generated
+    source and the platform, not against the code that writes it."""
+    import hashlib
+    import json
+    import platform
+
+    from hsv_casadi.core.codegen import generate_source
+
+    x = ca.SX.sym("x", 2)
+    fn = ca.Function("hsv_record_probe", [x], [ca.vertcat(x[0] - 2.0 * x[1], ca.cos(x[1]))])
+    options = CodegenOptions(cache_dir=str(tmp_path / "cache"))
+    _, key = _compiled(fn, options)
+    lib = tmp_path / "cache" / key / f"{key}.so"
+    record = lib.with_name(lib.name + ".key").read_text()
+    assert record.endswith("\n") and record.count("\n") == 1
+    magic, version, sha, size, key_json = record.rstrip("\n").split(" ", 4)
+    data = lib.read_bytes()
+    assert (magic, version) == ("hsv-library", "1")
+    assert sha == hashlib.sha256(data).hexdigest() and int(size) == len(data)
+    fields = json.loads(key_json)
+    assert fields[0] == "hsv_record_probe"
+    assert fields[1] == generate_source(fn) and "hsv_record_probe" in fields[1]
+    assert fields[2] == options.compiler and fields[4] == " ".join(options.flags)
+    assert fields[5:] == [platform.machine(), platform.system(), ca.__version__]

@@ -57,3 +57,39 @@ def test_compare_allocation_cli(capsys, tmp_path):
     assert metrics_keys <= set(runs["qp"]) and metrics_keys <= set(runs["closed-form"])
     for f in ("comparison.json", "open_loop.json", "open_loop.png", "closed_loop.png"):
         assert (tmp_path / f).stat().st_size > 0
+
+
+def test_compare_allocation_text_report_shows_the_documents_numbers(capsys, tmp_path):
+    """The printed tables are the written document's numbers: each run's row (in the document's order), the
+    OSQP cross-check of the QP run, and each open-loop condition, read back from comparison.json."""
+    import re
+
+    out = tmp_path / "cmp"
+    assert main(["compare-allocation", "--out", str(out), "--duration", "20", "--quiet"]) == 0
+    text = capsys.readouterr().out.splitlines()
+    doc = json.loads((out / "comparison.json").read_text())
+    number = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?|nan|inf"
+    rows = [line.split() for line in text if line.startswith("  ") and line.split()[0] in ("closed-form", "qp")]
+    assert [r[0] for r in rows] == [m["allocator"] for m in doc["runs"]]
+    keys = ("max_abs_V_error_mps", "rms_V_error_mps", "max_abs_gamma_error_deg", "rms_gamma_error_deg",
+            "max_abs_moment_error_Nm", "rms_moment_error_Nm", "saturated_elevator_time_s", "saturated_nozzle_time_s")
+    for row, m in zip(rows, doc["runs"]):
+        assert row[1] == m["status"]
+        shown = [float(v) for v in row[2:]]
+        assert len(shown) == len(keys)
+        for value, key in zip(shown, keys):
+            tolerance = dict(abs=0.051) if key.endswith("_time_s") else dict(rel=6e-3, abs=1e-300)  # 0.1 s; 3-4 digits
+            assert value == pytest.approx(m[key], **tolerance), key
+    qp = next(m for m in doc["runs"] if m["allocator"] == "qp")["osqp_cross_check"]
+    line = next(t for t in text if "OSQP on the QP run's" in t)
+    problems, d_delta_e, d_phi, fallbacks = re.findall(number, line.split("run's", 1)[1])
+    assert int(problems) == qp["problems"] > 0 and int(fallbacks) == qp["osqp_fallbacks"]
+    assert float(d_delta_e) == pytest.approx(qp["max_abs_delta_e_difference_rad"], rel=6e-3, abs=1e-300)
+    assert float(d_phi) == pytest.approx(qp["max_abs_phi_difference_rad"], rel=6e-3, abs=1e-300)
+    conditions = [t for t in text if t.startswith("  h = ")]
+    assert len(conditions) == len(doc["open_loop_summary"]) > 0
+    for t, c in zip(conditions, doc["open_loop_summary"]):
+        h_km, qbar_kPa, cf_pct, qp_pct = (float(v) for v in re.findall(number, t))
+        assert h_km == round(c["altitude_m"] / 1e3) and qbar_kPa == pytest.approx(c["dynamic_pressure_Pa"] / 1e3, abs=0.051)
+        assert cf_pct == pytest.approx(100 * c["reachable_fraction_closed_form"], abs=0.051)
+        assert qp_pct == pytest.approx(100 * c["reachable_fraction_qp"], abs=0.051)

@@ -186,3 +186,28 @@ def test_the_divergence_message_replays_from_the_failing_intervals_start():
         messages.add(run.diverged)
     (message,) = messages
     assert message.startswith("simulation stopped at t = 68.6930 s (step 68693): alpha = 0.60094 ")
+
+
+def test_a_last_partial_log_interval_runs_only_its_own_steps(nominal_trim, library):
+    """7 steps logged every 5: intervals of 5 and 2 steps, the same flight as 7 single-step intervals.
+
+    The buffers hold 10 steps of inputs, so a driver that ran the last interval whole would read defined
+    memory and fly 3 steps too many (its step counter ``k`` would say 10)."""
+    point = nominal_trim
+    ctrl = build_controller()
+    X0 = np.r_[point.x, ctrl.initial_state(point.x, point.u, 0.0, point.V, 0.0)]
+    W = np.tile(np.r_[point.V + 50.0, 0.01, 0.0, np.ones(5)], (10, 1))
+    W[:, 3] += 0.02 * np.arange(10)  # every step's input differs
+    stats = {n: X0.size + i for i, n in enumerate(STAT_NAMES)}
+    finals = {}
+    for log_every in (5, 1, 7):
+        Z = np.zeros(library.n_Z)
+        Z[:X0.size] = X0
+        Z[stats["alive"]], Z[stats["n_end"]], Z[stats["bad_step"]] = 1.0, 7.0, -1.0
+        Z_hist, samples = np.zeros((7, library.n_Z)), np.zeros((7, library.n_sample + library.n_w))
+        intervals = library.run(Z, 0, 7, log_every, W, None, Z_hist, samples)
+        assert intervals == -(-7 // log_every)
+        assert Z[stats["k"]] == 7.0 and Z[stats["n"]] == 7.0
+        assert np.array_equal(Z_hist[intervals - 1], Z)
+        finals[log_every] = Z
+    assert np.array_equal(finals[5], finals[1]) and np.array_equal(finals[7], finals[1])
