@@ -28,17 +28,31 @@ def case2_trim():
 
 
 SLOW_TESTS = Path(__file__).with_name("slow_tests.txt")
+COMPILER_TESTS = Path(__file__).with_name("compiler_tests.txt")
+
+
+def _listed(path: Path) -> set:
+    lines = path.read_text().splitlines()
+    return {line.strip() for line in lines if line.strip() and not line.startswith("#")}
 
 
 def slow_test_names() -> set:
     """``file::function`` of the tests measured slow (tests/slow_tests.txt)."""
-    lines = SLOW_TESTS.read_text().splitlines()
-    return {line.strip() for line in lines if line.strip() and not line.startswith("#")}
+    return _listed(SLOW_TESTS)
+
+
+def compiler_test_names() -> set:
+    """``file::function`` of the tests measured to fail without a C compiler (tests/compiler_tests.txt)."""
+    return _listed(COMPILER_TESTS)
 
 
 def pytest_collection_modifyitems(config, items):
-    """Mark the measured slow tests, so that ``-m "not slow"`` selects the fast subset."""
-    slow = slow_test_names()
+    """Mark the measured slow tests (``-m "not slow"`` selects the fast subset) and those that need a C
+    compiler (``-m "not needs_compiler"`` is what a machine without one can run)."""
+    slow, compiler = slow_test_names(), compiler_test_names()
     for item in items:
-        if f"{item.location[0]}::{item.originalname}" in slow:
+        name = f"{item.location[0]}::{item.originalname}"
+        if name in slow:
             item.add_marker(pytest.mark.slow)
+        if name in compiler:
+            item.add_marker(pytest.mark.needs_compiler)

@@ -338,15 +338,16 @@ def test_a_study_with_a_sixth_uncertain_parameter_flies_campaigns_of_64_corners_
     assert manifest["study_sha256"] == study.sha256 and Study.from_text(manifest["study"]) == study
 
 
-def test_the_slow_list_names_only_tests_that_exist():
-    """tests/slow_tests.txt must not name a renamed or deleted test (it would silently join the fast subset)."""
+def test_the_slow_and_compiler_lists_name_only_tests_that_exist():
+    """tests/slow_tests.txt and tests/compiler_tests.txt must not name a renamed or deleted test (it would
+    silently join the fast subset, or the subset a machine without a compiler runs)."""
     import ast
     from pathlib import Path
 
-    from .conftest import slow_test_names
+    from .conftest import compiler_test_names, slow_test_names
     root = Path(__file__).resolve().parents[1]
     defined: dict = {}
-    for name in sorted(slow_test_names()):
+    for name in sorted(slow_test_names() | compiler_test_names()):
         path, function = name.split("::")
         if path not in defined:
             tree = ast.parse((root / path).read_text())
