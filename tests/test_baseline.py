@@ -45,3 +45,19 @@ def test_baseline_tracks_the_nominal_scenario():
     # beyond rel 1e-4 is a change in the baseline, the plant or the integration (the bound above alone allowed 3x).
     assert m["max_abs_gamma_error_deg"] == pytest.approx(0.0174353, rel=1e-4)
     assert m["max_abs_V_error_mps"] == pytest.approx(0.540137, rel=1e-4)
+
+
+def test_the_built_baseline_carries_the_settings_vehicle_and_aero_it_was_built_for(point):
+    """The Controller's fields are the objects passed in (a field mix-up would hand the vehicle to whatever
+    reads the settings, e.g. the period dt)."""
+    from hsv_casadi.control.controller import ControllerSettings
+    from hsv_casadi.core.params import AeroCoefficients, VehicleParams
+
+    settings = ControllerSettings(dt=0.005)
+    params = dataclasses.replace(VehicleParams(), elevator_limit=0.3)
+    aero = AeroCoefficients()
+    ctrl = build_baseline(point.x, point.u, settings, params=params, aero=aero)
+    assert ctrl.kind == "baseline"
+    assert ctrl.settings == settings and ctrl.params == params and ctrl.aero == aero
+    assert type(ctrl.settings) is ControllerSettings and type(ctrl.params) is VehicleParams
+    assert ctrl.settings.dt == 0.005 and ctrl.params.elevator_limit == 0.3
