@@ -299,3 +299,22 @@ def test_run_size_guard_applies_to_campaigns(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--allow-long" in err[0]
     assert not out.exists()
+
+
+def test_the_local_dask_cluster_has_the_workers_asked_for(tiny, tmp_path, monkeypatch):
+    """``--workers 1`` is a one-worker cluster, not Dask's default of one per core (2 on the CI machine)."""
+    distributed = pytest.importorskip("distributed")
+    real, sizes = distributed.LocalCluster, []
+
+    def counted(*args, **kwargs):
+        cluster = real(*args, **kwargs)
+        sizes.append(len(cluster.workers))
+        return cluster
+
+    monkeypatch.setattr(distributed, "LocalCluster", counted)
+    out = tmp_path / "dask1"
+    assert main(["montecarlo", *TINY, "--executor", "dask", "--workers", "1", "--out", str(out)]) == 0
+    assert sizes == [1]
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["workers"] == 1 and len({v["worker"] for v in timing["per_run"].values()}) == 1
+    assert _bytes(out / "campaign.npz") == _bytes(tiny.path)

@@ -673,14 +673,16 @@ def _drop_pyc(rel: str) -> None:
             f.unlink(missing_ok=True)
 
 
-def run_candidate(c, cmap, extra=()) -> dict:
+def run_candidate(c, cmap, extra=(), timeout_factor: float = 3.0) -> dict:
     tests = list(extra) + [t for t in tests_for(c, cmap) if t.split("::")[0] not in extra]
     if not tests:
         return {"status": "survived", "detail": "no test executes this line", "seconds": 0.0, "tests": 0}
     base = sum(cmap["durations"].get(t, 1.0) for t in tests)  # a file given whole (--add-tests): 1 s
-    # 3x the tests' own measured time (at least 60 s), plus 30 s for the interpreter start and the
-    # collection, which the per-test times of the map do not contain
-    timeout = max(60.0, 3 * base) + 30.0
+    # timeout_factor x the tests' own measured time (at least 60 s), plus 30 s for the interpreter start
+    # and the collection, which the per-test times of the map do not contain.  A mutant that changes the
+    # generated C recompiles it (not in the map's warm times), and a shared machine runs slower than the
+    # map's: a timeout counts as killed but is reported apart ("timeout" in its detail) for a rerun.
+    timeout = max(60.0, timeout_factor * base) + 30.0
     path = ROOT / c.file
     original = path.read_text()
     try:
@@ -824,7 +826,7 @@ def main_drawn(args, ids) -> int:
                 break
             if LINE_MAP.parent.exists() and _map_stamp() != stamp:  # a map pass finished meanwhile
                 cmap, stamp = _load_map(), _map_stamp()
-            r = run_candidate(c, cmap, tuple(args.add_tests or ()))
+            r = run_candidate(c, cmap, tuple(args.add_tests or ()), args.timeout_factor)
             r.update(file=c.file, line=c.line, col=c.col, old=c.old, new=c.new, op=c.op)
             results[c.id] = r
             tmp = report.with_suffix(".tmp")
@@ -891,12 +893,17 @@ def main(argv=None) -> int:
     ap.add_argument("--add-tests", nargs="+", metavar="TEST_FILE",
                     help="drawn mutants: run these test files first, besides the map's tests (tests written "
                          "after the map was built, e.g. to rerun the survivors)")
+    ap.add_argument("--timeout-factor", type=float, default=3.0,
+                    help="drawn mutants: timeout = max(60, factor x the tests' mapped time) + 30 s (default 3)")
     ap.add_argument("--max-minutes", type=float, default=0.0, help="drawn mutants: stop starting new ones after this")
     args = ap.parse_args(argv)
     if args.coverage_map is not None:
         import shlex
         return build_coverage_map(shlex.split(args.coverage_map), args.map_name)
 
+    if not (args.timeout_factor >= 1):
+        print(f"mutate: error: --timeout-factor must be >= 1, got {args.timeout_factor:g}", file=sys.stderr)
+        return 2
     ids = [i for group in args.only for i in group.split(",") if i]
     if args.sample or args.list_candidates or (ids and all(i.startswith("gen-") for i in ids)):
         return main_drawn(args, ids)
