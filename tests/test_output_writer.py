@@ -391,3 +391,30 @@ def test_the_working_folder_is_never_moved_away(previous_run, capsys, monkeypatc
     assert Path.cwd().stat().st_ino == inode == previous_run.stat().st_ino
     assert (previous_run / "notes.txt").read_text() == "kept\n" and not (previous_run / "controls.png").exists()
     assert not stages(previous_run.parent)
+
+
+def test_an_owned_file_that_cannot_be_read_is_not_replaced(tmp_path, monkeypatch):
+    """An owned file whose bytes cannot be read (no read permission for this user) cannot be shown unchanged:
+    adding a file of that name to the output is refused and the file is kept, in a folder replacement too."""
+    import hsv_casadi.core.output_folder as of
+    from hsv_casadi.core.output_file import OutputTargetError
+    out = tmp_path / "out"
+    stage = of.open_output(out, command="test")
+    (stage.path / "a.txt").write_text("first")
+    stage.commit()
+    of.write_owned_file(out, "a.txt", "second")  # owned and unchanged: replaced, manifest updated
+    assert (out / "a.txt").read_text() == "second"
+    real = of.sha256_file
+
+    def unreadable(path):
+        if Path(path).name == "a.txt":
+            raise PermissionError(13, "Permission denied", str(path))
+        return real(path)
+
+    monkeypatch.setattr(of, "sha256_file", unreadable)
+    with pytest.raises(OutputTargetError, match="a file hsv did not write"):
+        of.write_owned_file(out, "a.txt", "third")
+    with pytest.raises(OutputTargetError, match=r"were edited since \(a.txt\)"):
+        of.open_output(out, command="test")
+    monkeypatch.setattr(of, "sha256_file", real)
+    assert (out / "a.txt").read_text() == "second"

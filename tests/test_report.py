@@ -228,3 +228,18 @@ def test_the_example_report_in_docs_is_self_contained():
     self_contained(text)
     assert "paper-case2" in text and text.count("<svg ") == 4
     assert (docs / "paper-case2.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_run_saved_into_a_new_campaign_folder_is_read_back_whole(tmp_path):
+    """``save_run`` makes the folder it writes into (``runs/``) and writes a file ``load_run`` returns unchanged."""
+    spec = mc.CampaignSpec(runs=2, seed=4, duration=2.0)
+    out = tmp_path / "new" / "campaign"
+    rid = spec.run_ids()[1]
+    result = _fake_result(spec, rid, np.random.default_rng(3))
+    path = mc.save_run(out, spec, result)
+    assert path == mc.run_path(out, rid) == out / "runs" / f"{rid}.json" and path.is_file()
+    back = mc.load_run(out, spec, rid)
+    assert back["record"]["id"] == rid and back["record"]["metrics"] == result["metrics"]
+    for k, v in result["envelopes"].items():
+        assert np.array_equal(back["envelopes"][k], v), k
+    assert mc.load_run(out, spec, spec.run_ids()[0]) is None  # the other run was never saved

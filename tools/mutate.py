@@ -662,6 +662,11 @@ def tests_for(c, cmap) -> list:
                 for ts in lines.get(py, {}).values():
                     tests.update(ts)
     d = cmap["durations"]
+    # A module- or class-scoped fixture runs inside the first test that asks for it, so its lines are
+    # credited to that test alone; the file's other tests check what it built (an exported library, a
+    # campaign).  Run every test of each file a selected test is in.
+    files = {t.split("::")[0] for t in tests}
+    tests.update(t for t in d if t.split("::")[0] in files)
     return sorted(tests, key=lambda t: (d.get(t, 0.0), t))
 
 
