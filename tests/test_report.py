@@ -243,3 +243,26 @@ def test_a_run_saved_into_a_new_campaign_folder_is_read_back_whole(tmp_path):
     for k, v in result["envelopes"].items():
         assert np.array_equal(back["envelopes"][k], v), k
     assert mc.load_run(out, spec, spec.run_ids()[0]) is None  # the other run was never saved
+
+
+def test_the_campaign_summary_lists_its_thresholds_and_failing_runs_from_the_aggregates(tmp_path):
+    """format_summary's threshold line and failing-run list, checked against the stored aggregates: 25 synthetic
+    runs, a gamma threshold most of them fail, the default of at most 20 listed and the rest counted."""
+    spec = mc.CampaignSpec(runs=25, seed=1, duration=2.0)
+    rng = np.random.default_rng(5)
+    for rid in spec.run_ids():
+        mc.save_run(tmp_path, spec, _fake_result(spec, rid, rng))
+    limit = 0.02
+    campaign = mc.load_campaign(mc.build_campaign_file(tmp_path, spec, {"max_abs_gamma_error_deg": limit}))
+    failing = campaign.aggregates["failing_runs"]
+    gammas = {r["id"]: r["metrics"][0]["max_abs_gamma_error_deg"] for r in campaign.records}
+    assert [f["id"] for f in failing] == [i for i in spec.run_ids() if gammas[i] > limit]  # recomputed here
+    assert 20 < len(failing) < 25  # some pass: the list is a selection
+    lines = mc.format_summary(campaign).splitlines()
+    assert "  thresholds: max_abs_gamma_error_deg <= 0.02" in lines
+    assert f"  failing runs: {len(failing)} of 25" in lines
+    listed = [ln.split()[0] for ln in lines if ln.startswith("    seed-")]
+    assert listed == [f["id"] for f in failing[:20]]
+    assert f"    ... and {len(failing) - 20} more (all are in the aggregate JSON, --json)" in lines
+    assert [ln.split()[0] for ln in mc.format_summary(campaign, max_failing=3).splitlines()
+            if ln.startswith("    seed-")] == [f["id"] for f in failing[:3]]
