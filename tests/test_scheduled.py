@@ -143,24 +143,33 @@ def test_exported_l1_scheduled_builds_warning_free_and_matches_python(tmp_path):
 
 
 def test_l1_scheduled_with_every_part_off_is_the_paper_controller():
-    off = ScheduleSettings(gain_schedule=False, gamma_feedforward=False, flight_path_omega_c=1.2, gain_factor=1.0)
+    off = ScheduleSettings(gain_schedule=False, gamma_feedforward=False, flight_path_omega_c=1.2, gain_factor=1.0,
+                           velocity_schedule=False)
     a = _short("l1-scheduled", seed=2, duration=120.0, kind_settings=off)
     b = _short("l1", seed=2, duration=120.0)
     for k in ("max_abs_gamma_error_deg", "max_abs_V_error_mps", "rms_gamma_error_deg", "delta_e_max_deg"):
         assert a[k] == b[k]
 
 
-def test_l1_check_scheduled_passes_on_the_cruise_and_fails_where_the_velocity_gain_leaves_its_bounds(capsys):
+def test_l1_check_scheduled_passes_on_the_cruise_and_where_the_velocity_gain_left_its_bounds(capsys):
     assert main(["l1-check", "--controller", "l1-scheduled", "--V-min", "4590", "--V-max", "4600",
                  "--h-min", "30000", "--h-max", "40000"]) == 0
     out = capsys.readouterr().out
     assert "6 trims" in out and "FAIL" not in out and "flight path (18)" in out
+    # 5250 m/s / 50 km: the unscheduled velocity loop's input gain is 0.49, outside [5, 100]; scheduled it is
+    # 27.7 (measured 27.74), the value at the paper's trim.
     assert main(["l1-check", "--controller", "l1-scheduled", "--V-min", "5250", "--V-max", "5250",
-                 "--h-min", "50000", "--h-max", "50000", "--json"]) == 1
+                 "--h-min", "50000", "--h-max", "50000", "--json"]) == 0
     import json
     summary = json.loads(capsys.readouterr().out)
-    assert not summary["passed"] and summary["checks"]["velocity omega in omega_hat bounds"]["margin"] < 0
+    assert summary["passed"] and summary["checks"]["velocity omega in omega_hat bounds"]["value"] == \
+        pytest.approx(27.73, rel=2e-3)
     assert summary["checks"]["flight path (18) at eps_CL = 1.255: ||G_gamma|| L_chi"]["margin"] > 0
+    off = ScheduleSettings(velocity_schedule=False)
+    from hsv_casadi.control.scheduled_check import scheduled_check, summarize
+    old = summarize(scheduled_check(schedule=off, speeds=[5250.0], altitudes=[50000.0]))
+    assert not old["passed"] and old["checks"]["velocity omega in omega_hat bounds"]["value"] == \
+        pytest.approx(0.4898, rel=1e-3)
 
 
 def test_campaign_spec_carries_start_and_timescale_into_runs_and_reproduce_commands():

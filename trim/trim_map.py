@@ -9,7 +9,7 @@ from typing import Callable, Iterable, Optional, Sequence
 
 import numpy as np
 
-from hsv_casadi.core.errors import TrimInfeasibleError
+from hsv_casadi.core.errors import InputRangeError, TrimInfeasibleError
 from hsv_casadi.core.figures import pyplot, save_figure
 from hsv_casadi.core.output_folder import new_file, write_file
 from hsv_casadi.core.params import AeroCoefficients, VehicleParams
@@ -188,3 +188,33 @@ def plot_trim_map(tmap: TrimMap, out_dir) -> Path:
     fig.suptitle(f"Trim map at γ = {math.degrees(tmap.gamma):g}°, κ = {tmap.kappa:g}  "
                  f"({int(np.sum(tmap.status == 0))}/{tmap.status.size} points trimmed)")
     return save_figure(fig, Path(out_dir) / "trim_map.png", dpi=120)
+
+
+def read_trim_map_points(path) -> dict:
+    """The trimmable points of a trim map written by :meth:`TrimMap.save` (``trim_map.json`` or its folder).
+
+    Returns
+    -------
+    dict
+        ``points`` (list of (V [m/s], h [m]) with status "trimmed"), ``gamma`` (rad) and ``kappa``.
+
+    Raises
+    ------
+    InputRangeError
+        One line naming the file: missing, not a trim map, or without a trimmable point.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / "trim_map.json"
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+        V, h, status = doc["V"], doc["h"], doc["status"]
+        points = [(float(V[j]), float(h[i])) for i in range(len(h)) for j in range(len(V)) if status[i][j] == 0]
+        gamma, kappa = float(doc["gamma"]), float(doc["kappa"])
+    except OSError as err:
+        raise InputRangeError(f"--grid {path}: cannot read the trim map ({err.strerror or err})") from None
+    except (ValueError, KeyError, TypeError, IndexError) as err:
+        raise InputRangeError(f"--grid {path}: not a trim map of hsv trim-map (trim_map.json: {err!r})") from None
+    if not points:
+        raise InputRangeError(f"--grid {path}: the trim map has no trimmable point")
+    return {"points": points, "gamma": gamma, "kappa": kappa}

@@ -230,7 +230,7 @@ def cmd_simulate(args) -> int:
 
 #: ``hsv l1-check`` flags that a controller's check takes as keyword arguments: (flag, args attribute).
 CHECK_FLAGS = (("--L-chi", "L_chi"), ("--V-min", "V_min"), ("--V-max", "V_max"), ("--h-min", "h_min"),
-               ("--h-max", "h_max"), ("--plot", "plot"))
+               ("--h-max", "h_max"), ("--grid", "grid"), ("--corners", "corners"), ("--plot", "plot"))
 
 
 def cmd_l1_check(args) -> int:
@@ -499,6 +499,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--h-min", type=float, help="l1-scheduled grid, m (default 28000)")
     p.add_argument("--h-max", type=float, help="l1-scheduled grid, m (default 60000; the "
                    "throttle limit ends each column)")
+    p.add_argument("--grid", metavar="TRIM_MAP", help="l1-scheduled: check the trimmable points of a trim map "
+                   "(trim_map.json of hsv trim-map, or its folder) instead of the V-h grid, with every Table 1 corner")
+    p.add_argument("--corners", action="store_true", default=None, help="l1-scheduled: also check every Table 1 "
+                   "corner (the uncertain vehicle trimmed at it) at every point of the V-h grid")
     p.add_argument("--plot", metavar="FILE.png", help="l1-scheduled: also draw the scheduled quantities over q_bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)

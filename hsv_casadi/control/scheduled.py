@@ -1,4 +1,4 @@
-"""A scheduled L1 design beyond the paper: the paper's three loops, the flight-path gain scheduled with q_bar.
+"""A scheduled L1 design beyond the paper: the paper's three loops, the flight-path gain and the velocity input scheduled.
 
 Why (docs/FIDELITY.md, "Beyond the paper: l1-scheduled"): the flight-path loop's real input gain,
 omega_gamma = (d gamma_dot / d alpha) / b_gamma = Z_alpha / b_gamma, is almost exactly proportional
@@ -16,8 +16,14 @@ effective bandwidth C_gamma(s) = k omega D F / (1 + k omega D F).  Two changes r
   dynamics gamma_dot = A_m (gamma - r) (k_g b = -A_m); the paper's r = gamma_r lags it by 1/0.24 s
   and sets a 4.8 % floor on the peak error.
 
-Everything else (predictors, adaptation laws, projection bounds, D(s), the pitch and velocity loops,
-the allocation) is the paper's, as in :mod:`hsv_casadi.controller`.
+* **velocity-loop input schedule**: the velocity loop commands the throttle that gives, at the measured
+  q_bar and on either branch of the thrust fit (5), the thrust acceleration its output would give at
+  the paper's trim (:mod:`hsv_casadi.control.velocity_schedule`, from the same grid trims), so that its
+  real input gain stays at the paper's-trim value 27.7 inside its omega_hat set [5, 100] (unscheduled:
+  0.49 at 5250 m/s / 50 km, 113 at 24 km).
+
+Everything else (predictors, adaptation laws, projection bounds, D(s), the pitch loop, the allocation)
+is the paper's, as in :mod:`hsv_casadi.controller`.
 """
 from __future__ import annotations
 
@@ -38,10 +44,11 @@ from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED, AeroCoeffici
 from hsv_casadi.core.params import sourced as _f
 from trim import trim
 
-from .controller import (Controller, ControllerSettings, _l1_init_function, actuate, adapt_and_assemble, front_end,
-                         memoized_controller)
+from .controller import (Controller, ControllerSettings, _integrator_direction, _l1_init_function, actuate,
+                         adapt_and_assemble, front_end, memoized_controller)
 from .design import D_gamma
 from .loop import loop_step
+from .velocity_schedule import VelocitySchedule, build_velocity_schedule
 
 DESIGN_V = NOMINAL_SPEED  # m/s, the paper's trim (Section 4.1): where the schedule equals the paper's gain
 DESIGN_H = NOMINAL_ALTITUDE  # m
@@ -63,6 +70,8 @@ class ScheduleSettings:
     gain_factor: float = _f(1.4, "-", "k_gamma at the design trim over the paper's k_gamma = 12 (16.8): faster lift-"
                             "disturbance rejection; x1.5 with omega_c,gamma = 1.2 diverges (docs/FIDELITY.md)")
     max_gain_scale: float = _f(20.0, "-", "upper clip of the gain scale (reached only below q_bar ~ 7 kPa)")
+    velocity_schedule: bool = _f(True, "-", "the velocity loop commands the design-trim-equivalent throttle: beta_c = "
+                                 "C_T^-1(G_0 u / (g(q_bar) q_bar)), so that its input gain stays 27.7 (docs/FIDELITY.md)")
 
     def __post_init__(self) -> None:
         for name in ("schedule_speed", "h_step", "max_gain_scale", "gain_factor", "flight_path_omega_c"):
@@ -122,9 +131,29 @@ def flight_path_schedule(settings: ScheduleSettings = ScheduleSettings(), params
     return _flight_path_schedule(settings, params, aero, float(b_gamma))
 
 
+@dataclass(frozen=True, eq=False)
+class GridTrims:
+    """The nominal level trims both schedules are built from, ordered by increasing q_bar.
+
+    Attributes
+    ----------
+    h, qbar, alpha, beta : ndarray
+        Altitude (m), dynamic pressure (Pa), trim alpha (rad) and throttle.
+    Z_alpha, V_beta : ndarray
+        d gamma_dot / d alpha (1/s) and d V_dot / d beta (m/s^2) of the exact Jacobian.
+    """
+
+    h: np.ndarray
+    qbar: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    Z_alpha: np.ndarray
+    V_beta: np.ndarray
+
+
 @lru_cache(maxsize=8)
-def _flight_path_schedule(settings: ScheduleSettings, params: VehicleParams, aero: AeroCoefficients,
-                          b_gamma: float) -> FlightPathSchedule:
+def grid_trims(settings: ScheduleSettings, params: VehicleParams, aero: AeroCoefficients) -> GridTrims:
+    """Nominal level trims at ``settings.schedule_speed`` from ``h_min`` up to the throttle limit (cached)."""
     model = vehicle_model(params, aero)  # the nominal vehicle: every multiplier 1
     jac = jacobian_function(model)
     V = float(settings.schedule_speed)
@@ -135,11 +164,19 @@ def _flight_path_schedule(settings: ScheduleSettings, params: VehicleParams, aer
         except TrimInfeasibleError:
             break  # the throttle limit: nothing above is trimmable either
         A = np.array(jac(p.x, p.u, np.ones(model.n_parameters))[0])
-        rows.append((float(h), p.dynamic_pressure, p.alpha, A[3, 2]))
+        rows.append((float(h), p.dynamic_pressure, p.alpha, p.beta, A[3, 2], A[0, 5]))
     if len(rows) < 4:
         raise InputRangeError(f"only {len(rows)} trimmable grid points at V = {V:g} m/s from h = {settings.h_min:g} m; "
                               "the schedule needs >= 4")
-    h, qbar, alpha, Za = (np.array(c)[::-1] for c in zip(*rows))  # increasing q_bar
+    return GridTrims(*(np.array(c)[::-1] for c in zip(*rows)))
+
+
+@lru_cache(maxsize=8)
+def _flight_path_schedule(settings: ScheduleSettings, params: VehicleParams, aero: AeroCoefficients,
+                          b_gamma: float) -> FlightPathSchedule:
+    grid = grid_trims(settings, params, aero)
+    V = float(settings.schedule_speed)
+    h, qbar, alpha, Za = grid.h, grid.qbar, grid.alpha, grid.Z_alpha
     g = Za * V / qbar
     log_q = np.log(qbar)
     spline = ca.interpolant("flight_path_g", "bspline", [log_q], g)
@@ -154,6 +191,30 @@ def _flight_path_schedule(settings: ScheduleSettings, params: VehicleParams, aer
     scale = ca.fmin(ca.fmax(omega_design / ca.fmax(omega_expr, 1e-9), 1.0 / clip), clip)
     gain_scale = ca.Function("flight_path_gain_scale", [Vs, qs], [scale], ["V", "qbar"], ["gain_scale"])
     return FlightPathSchedule(settings, V, h, qbar, alpha, Za, g, omega, gain_scale, omega_design)
+
+
+def velocity_schedule(settings: ScheduleSettings = ScheduleSettings(), params: VehicleParams = VehicleParams(),
+                      aero: AeroCoefficients = AeroCoefficients(), b_V: float = 0.3) -> VelocitySchedule:
+    """The velocity loop's throttle map (:mod:`hsv_casadi.control.velocity_schedule`) from the grid trims (cached).
+
+    Parameters
+    ----------
+    settings : ScheduleSettings
+        Grid speed and altitudes (shared with the flight-path schedule).
+    params, aero :
+        Nominal vehicle.
+    b_V : float
+        b_V of eq. (28) (0.3).
+    """
+    return _velocity_schedule(settings, params, aero, float(b_V))
+
+
+@lru_cache(maxsize=8)
+def _velocity_schedule(settings: ScheduleSettings, params: VehicleParams, aero: AeroCoefficients,
+                       b_V: float) -> VelocitySchedule:
+    grid = grid_trims(settings, params, aero)
+    design = trim(DESIGN_V, DESIGN_H, 0.0, 0.0, params=params, aero=aero)
+    return build_velocity_schedule(grid.qbar, grid.V_beta, grid.beta, design.dynamic_pressure, design.beta, b_V, aero)
 
 
 def build_scheduled_controller(settings: ControllerSettings = ControllerSettings(),
@@ -203,32 +264,57 @@ def _construct_scheduled(settings: ControllerSettings, params: VehicleParams, ae
     k_scale = (sched.gain_scale(V, qbar) if schedule.gain_schedule else 1.0) * schedule.gain_factor
     A_m_gamma = settings.flight_path.A_m[0][0]
     r_gamma = fe.gamma_r + (fe.gamma_r_dot / abs(A_m_gamma) if schedule.gamma_feedforward else 0.0)
-    beta_c_raw = loops["velocity"].command(s["velocity"])
+    vsched = velocity_schedule(schedule, params, aero, settings.velocity.b[0])
+    u_V = loops["velocity"].command(s["velocity"])
+    beta_c_raw = vsched.throttle(qbar, u_V) if schedule.velocity_schedule else u_V
     theta_c = loops["flight_path"].command(s["flight_path"], k_scale)
     delta_M_c = loops["pitch"].command(s["pitch"])
     act = actuate(fe, beta_c_raw, delta_M_c, settings, params, aero)
+    # With the schedule the velocity loop's laws see the applied throttle in its own units (the map's inverse).
+    velocity_input = (lambda beta: vsched.loop_input(qbar, beta)) if schedule.velocity_schedule else None
     step, flat = adapt_and_assemble(fe, layout, loops, act, beta_c_raw, theta_c, delta_M_c, r_gamma, settings, params,
-                                    "l1_scheduled_controller_step")
+                                    "l1_scheduled_controller_step", velocity_input)
     ctrl = Controller(settings, params, aero, step, flat, loops, kind="l1-scheduled")
-    object.__setattr__(ctrl, "init", _scheduled_init(ctrl, sched, schedule))
+    object.__setattr__(ctrl, "init", _scheduled_init(ctrl, sched, vsched, schedule))
     object.__setattr__(ctrl, "schedule", sched)
+    object.__setattr__(ctrl, "velocity_schedule", vsched)
     return ctrl
 
 
-def _scheduled_init(ctrl: Controller, sched: FlightPathSchedule, schedule: ScheduleSettings) -> ca.Function:
-    """The paper controller's init with the flight-path D(s) state rescaled for the scheduled gain at x0."""
+def _scheduled_init(ctrl: Controller, sched: FlightPathSchedule, vsched: VelocitySchedule,
+                    schedule: ScheduleSettings) -> ca.Function:
+    """The paper controller's init with the flight-path D(s) state rescaled for the scheduled gain at x0, and
+    (with the velocity schedule) the velocity loop's omega_hat, sigma_hat and D(s) state in its own units."""
     base = _l1_init_function(ctrl)
     x0, u0 = ca.SX.sym("x0", 7), ca.SX.sym("u0", 3)
     kappa0, V0, gamma0 = ca.SX.sym("kappa0"), ca.SX.sym("V0"), ca.SX.sym("gamma0")
     c0 = base(x0, u0, kappa0, V0, gamma0)
     qbar = dynamic_pressure(x0[0], x0[1], ctrl.params)
     k_scale = (sched.gain_scale(x0[0], qbar) if schedule.gain_schedule else 1.0) * schedule.gain_factor
-    z = ctrl.layout["flight_path.z"]
-    c0 = ca.vertcat(c0[:z.start], c0[z] / k_scale, c0[z.stop:])  # first theta_c = the trim theta
-    return ca.Function("l1_scheduled_controller_init", [x0, u0, kappa0, V0, gamma0], [c0],
+    parts = {k: c0[ctrl.layout[k]] for k in ("flight_path.z", "velocity.omega", "velocity.sigma", "velocity.z")}
+    parts["flight_path.z"] = parts["flight_path.z"] / k_scale  # first theta_c = the trim theta
+    if schedule.velocity_schedule:
+        # The base holds (eta - omega_beta beta0) and z for the output beta0; in the loop's units the trim
+        # input is u0 = loop_input(beta0) and the input gain omega_beta d beta / d u (27.7 on the grid).
+        beta0 = u0[0]
+        u_trim = vsched.loop_input(qbar, beta0)
+        omega_beta = c0[ctrl.layout["velocity.omega"]]
+        eta = parts["velocity.sigma"] + omega_beta * beta0
+        omega = omega_beta / ca.jacobian(u_trim, u0)[0]  # d beta / d u: the map's slope on beta0's branch
+        A_D, _, C_D = ctrl.loops["velocity"].D_realization
+        v = _integrator_direction(A_D)
+        k = ctrl.settings.velocity.feedback_gain
+        parts.update({"velocity.omega": omega, "velocity.sigma": eta - omega * u_trim,
+                      "velocity.z": ca.DM(v) * (u_trim / float(-k * (C_D @ v).item()))})
+    out = c0
+    for name, value in parts.items():
+        sl = ctrl.layout[name]
+        out = ca.vertcat(out[:sl.start], value, out[sl.stop:])
+    return ca.Function("l1_scheduled_controller_init", [x0, u0, kappa0, V0, gamma0], [out],
                        ["x0", "u0", "kappa0", "V0", "gamma0"], ["c0"])
 
 
-def ablation(gain_schedule: bool, gamma_feedforward: bool) -> ScheduleSettings:
+def ablation(gain_schedule: bool, gamma_feedforward: bool, velocity_schedule: bool = True) -> ScheduleSettings:
     """Schedule settings with only the named parts on (for the measured effect of each part)."""
-    return dataclasses.replace(ScheduleSettings(), gain_schedule=gain_schedule, gamma_feedforward=gamma_feedforward)
+    return dataclasses.replace(ScheduleSettings(), gain_schedule=gain_schedule, gamma_feedforward=gamma_feedforward,
+                               velocity_schedule=velocity_schedule)

@@ -18,26 +18,26 @@ bound's width (negative: outside).  The check fails (exit 1) if any margin is <=
 """
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
-from pathlib import Path
-
 from hsv_casadi.core.effectiveness import dynamic_pressure
 from hsv_casadi.core.errors import InputRangeError, TrimInfeasibleError
-from hsv_casadi.core.figures import pyplot, save_figure
 from hsv_casadi.core.l1_norm import l1_norm
 from hsv_casadi.core.linearize import jacobian_function
 from hsv_casadi.core.lti import tf_to_minimal_ss
 from hsv_casadi.core.model import vehicle_model
-from hsv_casadi.core.params import NOMINAL_SPEED, AeroCoefficients, VehicleParams
-from hsv_casadi.core.uncertain import UNCERTAIN_PARAMETERS
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams
+from hsv_casadi.core.uncertain import PAPER_PARAMETERS, UNCERTAIN_PARAMETERS, parameter_bounds
 from trim import trim
+from trim.trim_map import read_trim_map_points
 
 from .controller import ControllerSettings
-from .design import K_GAMMA, OMEGA_C_THETA, C_filter
+from .design import OMEGA_C_THETA, C_filter
 from .l1_check import l1_condition
 from .scheduled import ScheduleSettings, build_scheduled_controller
 
@@ -57,6 +57,11 @@ class CheckRow:
     value: float
     limit: str
     margin: float
+    corner: Optional[int] = None  # index of the Table 1 corner (itertools.product order), None: nominal
+
+
+#: The name of a row that records a Table 1 corner without a level trim at a point (not a check).
+UNTRIMMED_CORNER = "corner without a level trim (skipped)"
 
 
 def _bound_margin(value: float, lo: float, hi: float) -> float:
@@ -75,8 +80,9 @@ def _gamma_condition(k: float, omega: float, design, pitch) -> float:
 
 def scheduled_check(settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
                     aero: AeroCoefficients = AeroCoefficients(), schedule: ScheduleSettings = ScheduleSettings(),
-                    speeds=CHECK_SPEEDS, altitudes=CHECK_ALTITUDES) -> list:
-    """All :class:`CheckRow` over the trimmable part of ``speeds`` x ``altitudes``.
+                    speeds=CHECK_SPEEDS, altitudes=CHECK_ALTITUDES, points=None, corners: bool = False,
+                    kappa: float = 0.0) -> list:
+    """All :class:`CheckRow` over the trimmable part of ``speeds`` x ``altitudes`` (or of ``points``).
 
     Parameters
     ----------
@@ -84,129 +90,168 @@ def scheduled_check(settings: ControllerSettings = ControllerSettings(), params:
         The l1-scheduled controller checked.
     speeds, altitudes : sequence of float
         Grid, m/s and m; each speed's column stops at its first untrimmable altitude.
+    points : sequence of (V, h), optional
+        Check exactly these points instead of the grid (e.g. a trim map's trimmable points); an untrimmable
+        one is skipped.
+    corners : bool
+        Also check every corner of the Table 1 box at every point: the uncertain vehicle trimmed at the
+        corner, its exact Jacobian giving the real input gains (a corner without a level trim at a point is
+        outside that vehicle's envelope and skipped; see :func:`summarize`).
+    kappa : float
+        Nozzle share of the trims (a trim map's kappa).
     """
     ctrl = build_scheduled_controller(settings, params, aero, schedule)
-    sched = ctrl.schedule
-    model = vehicle_model(params, aero)  # the nominal vehicle: every multiplier 1
-    jac = jacobian_function(model)
-    fp, vel, pitch = ctrl.settings.flight_path, ctrl.settings.velocity, ctrl.settings.pitch  # D_gamma as scheduled
-    A_p = np.array(pitch.A_m)
-    pitch_g = l1_condition(e1=A_p[1, 0], e2=A_p[1, 1], k=pitch.feedback_gain, omega_c=OMEGA_C_THETA).g_norm
-    L_theta, L_gamma = max(map(abs, pitch.bounds.chi)), max(map(abs, fp.bounds.chi))
-    eps_lift = UNCERTAIN_PARAMETERS["eps_CL_alpha"].bounds
+    ev = _Evaluator(ctrl, schedule, params, aero, kappa)
+    box = list(itertools.product(*parameter_bounds(PAPER_PARAMETERS))) if corners else []
+    grid = [(float(V), [float(h) for h in altitudes]) for V in speeds] if points is None else \
+        [(float(V), [float(h)]) for V, h in points]
     rows = []
-    for V in speeds:
-        for h in altitudes:
+    for V, column in grid:
+        for h in column:
             try:
-                p = trim(float(V), float(h), 0.0, 0.0, params=params, aero=aero)
+                p = trim(V, h, 0.0, kappa, params=params, aero=aero)
             except TrimInfeasibleError:
-                break
-            qbar = float(dynamic_pressure(V, h, params))
-            A = np.array(jac(p.x, p.u, np.ones(model.n_parameters))[0])
-            k_scale = float(sched.gain_scale(V, qbar)) if schedule.gain_schedule else 1.0
-            k = fp.feedback_gain * k_scale * schedule.gain_factor
-            at = dict(V=float(V), h=float(h), qbar=qbar)
-            rows.append(CheckRow("pitch (18): ||G_theta|| L_chi", **at, value=pitch_g * L_theta, limit="< 1",
-                                 margin=1.0 - pitch_g * L_theta))
-            for eps in eps_lift:
-                omega = eps * A[3, 2] / fp.b[0]
+                if points is None:
+                    break  # the throttle limit ends the column
+                continue
+            rows += ev.nominal_rows(V, h, p)
+            for k, corner in enumerate(box):
                 try:
-                    prod = _gamma_condition(k, omega, fp, pitch) * L_gamma
-                except InputRangeError:
-                    prod = math.inf  # C_gamma unstable
-                rows.append(CheckRow(f"flight path (18) at eps_CL = {eps:g}: ||G_gamma|| L_chi", **at, value=prod,
-                                     limit="< 1", margin=1.0 - prod))
-                rows.append(CheckRow(f"flight path omega at eps_CL = {eps:g} in omega_hat bounds", **at, value=omega,
-                                     limit=f"[{fp.bounds.omega[0]:g}, {fp.bounds.omega[1]:g}]",
-                                     margin=_bound_margin(omega, *fp.bounds.omega)))
-            omega_V = A[0, 5] / vel.b[0]
-            rows.append(CheckRow("velocity omega in omega_hat bounds", **at, value=omega_V,
-                                 limit=f"[{vel.bounds.omega[0]:g}, {vel.bounds.omega[1]:g}]",
-                                 margin=_bound_margin(omega_V, *vel.bounds.omega)))
-            c0 = np.asarray(ctrl.init(p.x, p.u, 0.0, V, 0.0)).ravel()
-            for name, design in (("pitch", pitch), ("flight_path", fp), ("velocity", vel)):
-                for label in ("omega", "sigma"):
-                    value = float(c0[ctrl.layout[f"{name}.{label}"]][0])
-                    lo, hi = getattr(design.bounds, label)
-                    rows.append(CheckRow(f"{name} initial {label}_hat in bounds", **at, value=value,
-                                         limit=f"[{lo:g}, {hi:g}]", margin=_bound_margin(value, lo, hi)))
-    if not rows:
+                    pc = trim(V, h, 0.0, kappa, params=params, aero=aero, uncertainty=corner,
+                              initial_guess=p.unknowns)
+                except TrimInfeasibleError:
+                    rows.append(CheckRow(UNTRIMMED_CORNER, V, h, ev.qbar(V, h), math.nan, "-", math.inf, k))
+                    continue
+                rows += ev.corner_rows(V, h, pc, np.asarray(corner, float), k)
+    if not any(r.name != UNTRIMMED_CORNER for r in rows):
         raise InputRangeError("no trimmable point on the check grid")
     return rows
 
 
+class _Evaluator:
+    """The per-trim checks of one controller (its loops, schedules and bounds)."""
+
+    def __init__(self, ctrl, schedule: ScheduleSettings, params: VehicleParams, aero: AeroCoefficients,
+                 kappa: float):
+        self.ctrl, self.schedule, self.params, self.kappa = ctrl, schedule, params, float(kappa)
+        self.model = vehicle_model(params, aero)  # multipliers are an input: the nominal and the corners
+        self.jac = jacobian_function(self.model)
+        self.fp, self.vel, self.pitch = ctrl.settings.flight_path, ctrl.settings.velocity, ctrl.settings.pitch
+        A_p = np.array(self.pitch.A_m)
+        self.pitch_g = l1_condition(e1=A_p[1, 0], e2=A_p[1, 1], k=self.pitch.feedback_gain,
+                                    omega_c=OMEGA_C_THETA).g_norm
+        self.L_theta, self.L_gamma = max(map(abs, self.pitch.bounds.chi)), max(map(abs, self.fp.bounds.chi))
+
+    def qbar(self, V: float, h: float) -> float:
+        return float(dynamic_pressure(V, h, self.params))
+
+    def velocity_omega(self, V_beta: float, qbar: float, beta: float) -> float:
+        """The velocity loop's real input gain in its own units at a trim with dV_dot/dbeta ``V_beta``."""
+        omega = V_beta / self.vel.b[0]
+        if self.schedule.velocity_schedule:
+            omega /= float(self.ctrl.velocity_schedule.input_slope(qbar, beta))
+        return omega
+
+    def _k_gamma(self, V: float, qbar: float) -> float:
+        k_scale = float(self.ctrl.schedule.gain_scale(V, qbar)) if self.schedule.gain_schedule else 1.0
+        return self.fp.feedback_gain * k_scale * self.schedule.gain_factor
+
+    def _gamma_rows(self, label: str, at: dict, k: float, omega: float, corner) -> list:
+        fp = self.fp
+        try:
+            prod = _gamma_condition(k, omega, fp, self.pitch) * self.L_gamma
+        except InputRangeError:
+            prod = math.inf  # C_gamma unstable
+        return [CheckRow(f"flight path (18) {label}: ||G_gamma|| L_chi", **at, value=prod, limit="< 1",
+                         margin=1.0 - prod, corner=corner),
+                CheckRow(f"flight path omega {label} in omega_hat bounds", **at, value=omega,
+                         limit=f"[{fp.bounds.omega[0]:g}, {fp.bounds.omega[1]:g}]",
+                         margin=_bound_margin(omega, *fp.bounds.omega), corner=corner)]
+
+    def _estimate_rows(self, label: str, at: dict, p, corner) -> list:
+        ctrl, rows = self.ctrl, []
+        c0 = np.asarray(ctrl.init(p.x, p.u, self.kappa, at["V"], 0.0)).ravel()
+        for name, design in (("pitch", self.pitch), ("flight_path", self.fp), ("velocity", self.vel)):
+            for est in ("omega", "sigma"):
+                value = float(c0[ctrl.layout[f"{name}.{est}"]][0])
+                lo, hi = getattr(design.bounds, est)
+                rows.append(CheckRow(f"{name} initial {est}_hat{label} in bounds", **at, value=value,
+                                     limit=f"[{lo:g}, {hi:g}]", margin=_bound_margin(value, lo, hi), corner=corner))
+        return rows
+
+    def _velocity_row(self, label: str, at: dict, A: np.ndarray, beta: float, corner) -> CheckRow:
+        omega_V = self.velocity_omega(A[0, 5], at["qbar"], beta)
+        lo, hi = self.vel.bounds.omega
+        return CheckRow(f"velocity omega{label} in omega_hat bounds", **at, value=omega_V, limit=f"[{lo:g}, {hi:g}]",
+                        margin=_bound_margin(omega_V, lo, hi), corner=corner)
+
+    def nominal_rows(self, V: float, h: float, p) -> list:
+        """The nominal trim's rows, the flight-path loop at both eps_CL extremes of its Jacobian."""
+        qbar = self.qbar(V, h)
+        A = np.array(self.jac(p.x, p.u, np.ones(self.model.n_parameters))[0])
+        at = dict(V=V, h=h, qbar=qbar)
+        k = self._k_gamma(V, qbar)
+        rows = [CheckRow("pitch (18): ||G_theta|| L_chi", **at, value=self.pitch_g * self.L_theta, limit="< 1",
+                         margin=1.0 - self.pitch_g * self.L_theta)]
+        for eps in UNCERTAIN_PARAMETERS["eps_CL_alpha"].bounds:
+            rows += self._gamma_rows(f"at eps_CL = {eps:g}", at, k, eps * A[3, 2] / self.fp.b[0], None)
+        rows.append(self._velocity_row("", at, A, p.beta, None))
+        return rows + self._estimate_rows("", at, p, None)
+
+    def corner_rows(self, V: float, h: float, p, corner: np.ndarray, index: int) -> list:
+        """Rows of the uncertain vehicle trimmed at one Table 1 corner (its own Jacobian)."""
+        qbar = self.qbar(V, h)
+        A = np.array(self.jac(p.x, p.u, corner)[0])
+        at = dict(V=V, h=h, qbar=qbar)
+        rows = self._gamma_rows("at the Table 1 corners", at, self._k_gamma(V, qbar), A[3, 2] / self.fp.b[0], index)
+        rows.append(self._velocity_row(" at the Table 1 corners", at, A, p.beta, index))
+        return rows + self._estimate_rows(" at the Table 1 corners", at, p, index)
+
+
 def summarize(rows: list) -> dict:
-    """Per check name, the smallest margin and where it occurs; ``passed`` if every margin is > 0."""
+    """Per check name, the smallest margin and where it occurs; ``passed`` if every margin is > 0.
+
+    Untrimmable corners (no level trim of that uncertain vehicle at a point) are counted, not checked.
+    """
     out = {}
-    for r in rows:
+    checked = [r for r in rows if r.name != UNTRIMMED_CORNER]
+    for r in checked:
         cur = out.get(r.name)
         if cur is None or r.margin < cur["margin"]:
             out[r.name] = {"margin": r.margin, "value": r.value, "limit": r.limit, "V_mps": r.V, "h_m": r.h,
-                           "qbar_Pa": r.qbar}
-    return {"checks": out, "points": len({(r.V, r.h) for r in rows}), "passed": all(r.margin > 0 for r in rows),
-            "smallest": min(out.items(), key=lambda kv: kv[1]["margin"])[0]}
-
-
-def plot_schedule(path, settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
-                  aero: AeroCoefficients = AeroCoefficients(), schedule: ScheduleSettings = ScheduleSettings()):
-    """Figure of the scheduled quantities over q_bar (the trims of the grid as dots); returns the path.
-
-    Parameters
-    ----------
-    path : path
-        PNG file to write.
-    settings, params, aero, schedule :
-        The l1-scheduled controller plotted.
-    """
-    plt = pyplot()
-    ctrl = build_scheduled_controller(settings, params, aero, schedule)
-    sc = ctrl.schedule
-    q = np.geomspace(5e3, 6e5, 400)
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
-    for V in (NOMINAL_SPEED, 4840.0, 5090.0):
-        ax[1].loglog(q / 1e3, [float(sc.omega(V, x)) for x in q], label=f"V = {V:.0f} m/s")
-        ax[2].loglog(q / 1e3, [K_GAMMA * schedule.gain_factor * float(sc.gain_scale(V, x)) for x in q],
-                     label=f"V = {V:.0f} m/s")
-    ax[0].semilogx(q / 1e3, [float(sc.omega(sc.V, x)) * sc.V * fp_b(ctrl) / x * 1e3 for x in q], "C0-")
-    ax[0].semilogx(sc.qbar / 1e3, sc.g * 1e3, "ko", ms=3, label=f"trims at {sc.V:.0f} m/s")
-    ax[1].loglog(sc.qbar / 1e3, sc.Z_alpha / fp_b(ctrl), "ko", ms=3, label="trims: Z_alpha / b_gamma")
-    ax[0].set(xlabel="q_bar [kPa]", ylabel="g = Z_alpha V / q_bar [1e-3 m/(Pa s^2)]", title="B-spline in log q_bar")
-    ax[1].set(xlabel="q_bar [kPa]", ylabel="omega_gamma = Z_alpha / b_gamma", title="real input gain of the gamma loop")
-    ax[2].set(xlabel="q_bar [kPa]", ylabel="k_gamma", title="scheduled k_gamma (paper: 12)")
-    for a in ax:
-        a.grid(True, which="both", alpha=0.3)
-        a.legend(fontsize=7)
-    fig.tight_layout()
-    return save_figure(fig, Path(path))
-
-
-def fp_b(ctrl) -> float:
-    """b_gamma of the controller's flight-path loop.
-
-    Parameters
-    ----------
-    ctrl : Controller
-        An l1-scheduled controller.
-    """
-    return float(ctrl.settings.flight_path.b[0])
+                           "qbar_Pa": r.qbar, "corner": r.corner}
+    smallest = min(out.items(), key=lambda kv: kv[1]["margin"])
+    return {"checks": out, "points": len({(r.V, r.h) for r in checked}), "passed": all(r.margin > 0 for r in checked),
+            "smallest": smallest[0], "smallest_margin": smallest[1]["margin"],
+            "smallest_at": {k: smallest[1][k] for k in ("V_mps", "h_m", "qbar_Pa", "corner")},
+            "corner_trims": sum(1 for r in checked if r.corner is not None and r.name.startswith("velocity omega")),
+            "untrimmable_corners": sum(1 for r in rows if r.name == UNTRIMMED_CORNER)}
 
 
 #: Grid spacing of :func:`envelope_check`, m/s and m.
 ENVELOPE_SPEED_STEP, ENVELOPE_ALTITUDE_STEP = 250.0, 2000.0
+#: Default corners of :func:`envelope_check`'s V-h grid, m/s and m.
+DEFAULT_BOX = {"V_min": 4500.0, "V_max": 5250.0, "h_min": 28000.0, "h_max": 60000.0}
 
 
-def envelope_check(V_min: float = 4500.0, V_max: float = 5250.0, h_min: float = 28000.0, h_max: float = 60000.0,
-                   plot=None, settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
+def envelope_check(V_min: Optional[float] = None, V_max: Optional[float] = None, h_min: Optional[float] = None,
+                   h_max: Optional[float] = None, grid=None, corners: Optional[bool] = None, plot=None,
+                   settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
                    aero: AeroCoefficients = AeroCoefficients(), kind_settings=None) -> dict:
     """``hsv l1-check`` for ``l1-scheduled``: (18) and the projection bounds at every trim of a V-h grid.
 
     Parameters
     ----------
-    V_min, V_max, h_min, h_max : float
-        Grid corners, m/s and m (steps :data:`ENVELOPE_SPEED_STEP`, :data:`ENVELOPE_ALTITUDE_STEP`; the
-        throttle limit ends each speed's column).
+    V_min, V_max, h_min, h_max : float, optional
+        Grid corners, m/s and m (default :data:`DEFAULT_BOX`, steps :data:`ENVELOPE_SPEED_STEP`,
+        :data:`ENVELOPE_ALTITUDE_STEP`; the throttle limit ends each speed's column).
+    grid : path, optional
+        A trim map (``trim_map.json`` of ``hsv trim-map``, or its folder): check its trimmable points instead
+        of the V-h grid, with every Table 1 corner.
+    corners : bool, optional
+        Also check every Table 1 corner at every point (always with ``grid``).
     plot : path, optional
-        Also draw the scheduled quantities over q_bar to this PNG.
+        Also draw the schedules over q_bar to this PNG.
     settings, params, aero, kind_settings :
         The controller checked (``kind_settings``: its :class:`ScheduleSettings`, default the shipped one).
 
@@ -215,22 +260,50 @@ def envelope_check(V_min: float = 4500.0, V_max: float = 5250.0, h_min: float = 
     dict
         ``document`` (the :func:`summarize` summary), ``lines`` (the text report) and ``passed``.
     """
-    for lo, hi, name in ((V_min, V_max, "V"), (h_min, h_max, "h")):
-        if not (0 < lo <= hi):
-            raise InputRangeError(f"--{name}-min/--{name}-max: need 0 < min <= max, got [{lo:g}, {hi:g}]")
+    box = {k: v for k, v in dict(V_min=V_min, V_max=V_max, h_min=h_min, h_max=h_max).items() if v is not None}
     schedule = kind_settings or ScheduleSettings()
-    speeds = np.arange(V_min, V_max + 1e-6, ENVELOPE_SPEED_STEP)
-    altitudes = np.arange(h_min, h_max + 1e-6, ENVELOPE_ALTITUDE_STEP)
-    summary = summarize(scheduled_check(settings, params, aero, schedule, speeds=speeds, altitudes=altitudes))
+    if grid is not None:
+        if box:
+            raise InputRangeError(f"--grid and {', '.join('--' + k.replace('_', '-') for k in box)}: the trim map "
+                                  "is the grid; give one of them")
+        tmap = read_trim_map_points(grid)
+        if tmap["gamma"] != 0.0:
+            raise InputRangeError(f"--grid {grid}: the map is trimmed at gamma = {tmap['gamma']:g} rad; the check's "
+                                  "trims are level (make it with hsv trim-map --gamma-deg 0)")
+        rows = scheduled_check(settings, params, aero, schedule, points=tmap["points"], corners=True,
+                               kappa=tmap["kappa"])
+        where = f"{len(tmap['points'])} trimmable points of the trim map {grid}"
+    else:
+        box = {**DEFAULT_BOX, **box}
+        for name in ("V", "h"):
+            lo, hi = box[f"{name}_min"], box[f"{name}_max"]
+            if not (0 < lo <= hi):
+                raise InputRangeError(f"--{name}-min/--{name}-max: need 0 < min <= max, got [{lo:g}, {hi:g}]")
+        speeds = np.arange(box["V_min"], box["V_max"] + 1e-6, ENVELOPE_SPEED_STEP)
+        altitudes = np.arange(box["h_min"], box["h_max"] + 1e-6, ENVELOPE_ALTITUDE_STEP)
+        rows = scheduled_check(settings, params, aero, schedule, speeds=speeds, altitudes=altitudes,
+                               corners=bool(corners))
+        where = f"V {box['V_min']:g}-{box['V_max']:g} m/s, h {box['h_min']:g}-{box['h_max']:g} m"
+    summary = summarize(rows)
     if plot:
+        from .schedule_figure import plot_schedule  # noqa: PLC0415 - matplotlib only when a figure is asked for
         summary["figure"] = str(plot_schedule(plot, settings, params, aero, schedule))
-    lines = [f"l1-scheduled: condition (18) and projection bounds at {summary['points']} trims "
-             f"(V {V_min:g}-{V_max:g} m/s, h {h_min:g}-{h_max:g} m, both eps_CL extremes)"]
+    with_corners = grid is not None or bool(corners)
+    lines = [f"l1-scheduled: condition (18) and projection bounds at {summary['points']} trims ({where}, both "
+             f"eps_CL extremes" + (f", {summary['corner_trims']} Table 1 corner trims" if with_corners else "") + ")"]
     for name, c in sorted(summary["checks"].items(), key=lambda kv: kv[1]["margin"]):
-        lines.append(f"  {'ok  ' if c['margin'] > 0 else 'FAIL'} {name:<58} smallest margin {c['margin']:+.3f} "
-                     f"(value {c['value']:.4g}, {c['limit']}) at V = {c['V_mps']:.0f} m/s, h = {c['h_m']:.0f} m, "
-                     f"q_bar = {c['qbar_Pa'] / 1e3:.1f} kPa")
-    lines.append(f"  smallest margin: {summary['smallest']} -> {'holds' if summary['passed'] else 'FAILS'}")
+        lines.append(f"  {'ok  ' if c['margin'] > 0 else 'FAIL'} {name:<66} smallest margin {c['margin']:+.3f} "
+                     f"(value {c['value']:.4g}, {c['limit']}) at {_where(c)}")
+    if summary["untrimmable_corners"]:
+        lines.append(f"  skipped: {summary['untrimmable_corners']} corner trims without a level trim of that "
+                     "uncertain vehicle (outside its envelope)")
+    lines.append(f"  smallest margin {summary['smallest_margin']:+.3f}: {summary['smallest']} at "
+                 f"{_where(summary['checks'][summary['smallest']])} -> {'holds' if summary['passed'] else 'FAILS'}")
     if "figure" in summary:
         lines.append(f"wrote {summary['figure']}")
     return {"document": summary, "lines": lines, "passed": summary["passed"]}
+
+
+def _where(c: dict) -> str:
+    corner = "" if c["corner"] is None else f", corner {c['corner']}"
+    return f"V = {c['V_mps']:.0f} m/s, h = {c['h_m']:.0f} m, q_bar = {c['qbar_Pa'] / 1e3:.1f} kPa{corner}"
