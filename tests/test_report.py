@@ -266,3 +266,26 @@ def test_the_campaign_summary_lists_its_thresholds_and_failing_runs_from_the_agg
     assert f"    ... and {len(failing) - 20} more (all are in the aggregate JSON, --json)" in lines
     assert [ln.split()[0] for ln in mc.format_summary(campaign, max_failing=3).splitlines()
             if ln.startswith("    seed-")] == [f["id"] for f in failing[:3]]
+
+
+@pytest.mark.parametrize("corners", [True, False])
+def test_the_campaign_report_has_a_percentile_row_per_group_recomputed_from_the_records(tmp_path, corners,
+                                                                                          monkeypatch):
+    """With corners the report shows the random runs, the corners and all runs apart; without corners only the
+    random runs (the 'all' group would repeat them).  n and max recomputed here from the stored records."""
+    spec = mc.CampaignSpec(runs=4, seed=2, duration=2.0, corners=corners)
+    rng = np.random.default_rng(11)
+    for rid in spec.run_ids():
+        mc.save_run(tmp_path, spec, _fake_result(spec, rid, rng))
+    campaign = mc.load_campaign(mc.build_campaign_file(tmp_path, spec))
+    name = "max_abs_gamma_error_deg"
+    values = {r["id"]: r["metrics"][0][name] for r in campaign.records}
+    members = {"random": [v for k, v in values.items() if k.startswith("seed-")],
+               "corners": [v for k, v in values.items() if k.startswith("corner-")], "all": list(values.values())}
+    expected = ["random", "corners", "all"] if corners else ["random"]
+    monkeypatch.setattr(rp, "_campaign_figures", lambda c: [])  # the figures are not under test here
+    rows = [r for r in rp._campaign_context(tmp_path)["percentiles"] if r["name"] == name]
+    assert [r["group"] for r in rows] == expected
+    for r in rows:
+        assert r["n"] == len(members[r["group"]]) == {"random": 4, "corners": 32, "all": 36}[r["group"]]
+        assert r["cells"][3] == format(max(members[r["group"]]), ".4g")
