@@ -81,3 +81,20 @@ def test_the_flag_reaches_the_benchmark_and_is_range_checked(monkeypatch, capsys
     assert seen["acceptance_rounds"] == 3
     assert main(["bench", "--acceptance-rounds", "21", "--out", str(tmp_path / "c.json")]) == 2
     assert "--acceptance-rounds = 21" in capsys.readouterr().err
+
+
+def test_the_whole_process_time_is_the_best_of_the_asked_repeats_of_hsv_simulate_after_one_warm_run(monkeypatch):
+    """whole_process_s: one warm-up run of the command, then best_process over exactly ``repeats`` runs of the
+    same command in the same bytecode environment (processes stubbed: nothing is timed)."""
+    warm, timed = [], []
+    monkeypatch.setattr(acceptance.subprocess, "run", lambda cmd, **kw: warm.append((cmd, kw["env"])))
+
+    def best_process(cmd, repeats, env=None):
+        timed.append((cmd, repeats, env))
+        return {"wall_time_s": 1.25, "cpu_time_s": 1.0}
+
+    monkeypatch.setattr(acceptance, "best_process", best_process)
+    assert acceptance.whole_process_s(5) == 1.25
+    cmd, env = acceptance.simulate_command(nominal=True), acceptance.bytecode_env()
+    assert warm == [(cmd, env)] and timed == [(cmd, 5, env)]
+    assert "--nominal" in cmd and "--no-plots" in cmd and "PYTHONDONTWRITEBYTECODE" not in env
