@@ -309,7 +309,7 @@ def test_load_round_trip_redraws_the_figures(reference, tmp_path, capsys):
 
 
 def test_errors_are_clear(tmp_path, reference, monkeypatch):
-    with pytest.raises(mc.CampaignError, match="unknown scenario 'paper-case9'; valid names: paper-case1"):
+    with pytest.raises(mc.CampaignError, match="unknown scenario 'paper-case9'; valid names: envelope-sweep, paper-case1, paper-case2"):
         mc.CampaignSpec(scenario="paper-case9")
     with pytest.raises(mc.CampaignError, match="campaign is empty"):
         mc.CampaignSpec(runs=0)

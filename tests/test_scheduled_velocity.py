@@ -1,4 +1,4 @@
-"""The velocity loop's schedule of l1-scheduled (control/velocity_schedule.py) and the envelope check's grid options."""
+"""The velocity loop's and the flight-path input's schedules of l1-scheduled and the envelope check's grid options."""
 import json
 
 import casadi as ca
@@ -75,18 +75,22 @@ def test_throttle_map_is_the_identity_at_the_paper_trim_and_inverts_on_both_bran
     assert vs.omega_design == pytest.approx(8.3199455 / B_V, rel=1e-3)  # dV_dot/dbeta at the paper's trim, 8.320
 
 
-@pytest.mark.parametrize("V,h", [(5250.0, 50000.0), (4840.0, 26000.0)])
+@pytest.mark.parametrize("V,h", [(5250.0, 50000.0), (4840.0, 26000.0), (5400.0, 24000.0)])
 def test_the_step_commands_the_trim_throttle_and_stays_at_rest_off_the_design_trim(ctrl, V, h):
     """At rest on a trim where u != beta (rich branch, high q_bar): the first command is the trim throttle and
-    the velocity loop's predictor, estimates and D(s) state do not move (a wrong q_bar or swapped map
-    arguments in the step, or the laws fed beta instead of u, would move them)."""
+    the velocity and flight-path loops' predictors, estimates and D(s) states do not move (a wrong q_bar or
+    swapped map arguments in the step, or laws fed beta or theta_c instead of the loop's input, would move
+    them).  At 5400 m/s / 24 km the flight-path gain Z_alpha / b_gamma (6.3) lies outside omega_hat's set
+    [0.1, 5]: initial_state (which refuses an estimate outside its set) passes only in the loop's units."""
     p = trim(V, h, 0.0, 0.2)
     c0 = ctrl.initial_state(p.x, p.u, 0.2, V, 0.0)
-    c1, u, _ = ctrl.step(c0, p.x, V, 0.0, 0.2)
+    c1, u, aux = ctrl.step(c0, p.x, V, 0.0, 0.2)
     assert float(u[0]) == pytest.approx(p.beta, rel=1e-9)
-    sl = ctrl.layout["velocity"]
-    moved = np.abs(np.asarray(c1).ravel()[sl] - c0[sl])
-    assert moved.max() < 1e-9  # measured 0 to 4e-15
+    assert float(aux[4]) == pytest.approx(p.alpha, rel=1e-9)  # theta_c: the trim pitch
+    for loop in ("velocity", "flight_path"):
+        sl = ctrl.layout[loop]
+        moved = np.abs(np.asarray(c1).ravel()[sl] - c0[sl])
+        assert moved.max() < 1e-9, loop  # measured 0 to 4e-15
 
 
 def test_velocity_schedule_off_keeps_the_papers_velocity_loop(ctrl):

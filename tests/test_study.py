@@ -32,7 +32,7 @@ def test_shipped_studies_are_the_paper_scenarios_as_written_before_they_were_fil
     case1 = Scenario("paper-case1", "Section 4.2: constant allocation settings",
                      tuple(KappaSchedule(k) for k in (0.0, 0.3, 0.6, 1.0)))
     case2 = Scenario("paper-case2", "Section 4.3: mode transitions", (KappaSchedule(0.2, (280.0, 550.0), (0.6, -0.3)),))
-    assert list(SCENARIOS) == ["paper-case1", "paper-case2"]
+    assert list(SCENARIOS) == ["envelope-sweep", "paper-case1", "paper-case2"]  # envelope-sweep: beyond the paper
     assert SCENARIOS["paper-case1"] == case1 and SCENARIOS["paper-case2"] == case2
     assert case2.duration == 800.0 and case2.altitude == 33528.0 and case2.reference.V0 == 4590.28
     assert Study.from_scenario("paper-case2") == Study(case2, SimulationOptions())

@@ -245,13 +245,14 @@ def assemble(fe: FrontEnd, layout: "Layout", nxt: dict, act: dict, beta_c_raw, t
 
 def adapt_and_assemble(fe: FrontEnd, layout: "Layout", loops: dict, act: dict, beta_c_raw, theta_c, delta_M_c,
                        r_gamma, settings: ControllerSettings, params: VehicleParams, name: str,
-                       velocity_input=None) -> tuple:
+                       velocity_input=None, flight_path_input=None) -> tuple:
     """The three L1 loops' adaptation steps and the step Function; ``(step, flat layout)``.
 
     Shared by the paper's controller and ``l1-scheduled``, which differ only in the flight-path
     reference ``r_gamma`` (``gamma_r``, or with the feedforward), in the loops' commands and in the
     velocity loop's input: ``velocity_input`` maps a throttle to the loop's own units (None: the loop
-    commands beta itself, the paper's).  ``flat`` holds the controller's slices plus every loop's own as
+    commands beta itself, the paper's); ``flight_path_input`` likewise maps theta_c for the flight-path
+    loop's laws and predictor (None: theta_c itself).  ``flat`` holds the controller's slices plus every loop's own as
     ``"pitch.omega"`` etc.
     """
     s, x = fe.parts, fe.x
@@ -262,7 +263,8 @@ def adapt_and_assemble(fe: FrontEnd, layout: "Layout", loops: dict, act: dict, b
     beta_in = act["beta_c"] if applied else beta_c_raw
     nxt["velocity"], _ = loops["velocity"].step(s["velocity"], V - fe.V_r, v_ref,
                                                 beta_in if velocity_input is None else velocity_input(beta_in))
-    nxt["flight_path"], _ = loops["flight_path"].step(s["flight_path"], gamma, r_gamma, theta_c)
+    nxt["flight_path"], _ = loops["flight_path"].step(s["flight_path"], gamma, r_gamma,
+                                                      theta_c if flight_path_input is None else flight_path_input(theta_c))
     nxt["pitch"], _ = loops["pitch"].step(s["pitch"], ca.vertcat(alpha + gamma, q), theta_c,
                                           act["allocated"] / params.pitch_inertia if applied else delta_M_c)
     estimates = []

@@ -16,6 +16,9 @@ effective bandwidth C_gamma(s) = k omega D F / (1 + k omega D F).  Two changes r
   dynamics gamma_dot = A_m (gamma - r) (k_g b = -A_m); the paper's r = gamma_r lags it by 1/0.24 s
   and sets a 4.8 % floor on the peak error.
 
+* **flight-path input in the loop's units**: the flight-path loop's adaptation laws and predictor see
+  theta_c over the gain scale, so that the input gain they estimate is omega_gamma(V0, q_bar0) (times
+  eps_CL) everywhere, inside its omega_hat set [0.1, 5] (seeing theta_c it is 7.95 at 5400 m/s / 24 km);
 * **velocity-loop input schedule**: the velocity loop commands the throttle that gives, at the measured
   q_bar and on either branch of the thrust fit (5), the thrust acceleration its output would give at
   the paper's trim (:mod:`hsv_casadi.control.velocity_schedule`, from the same grid trims), so that its
@@ -70,6 +73,8 @@ class ScheduleSettings:
     gain_factor: float = _f(1.4, "-", "k_gamma at the design trim over the paper's k_gamma = 12 (16.8): faster lift-"
                             "disturbance rejection; x1.5 with omega_c,gamma = 1.2 diverges (docs/FIDELITY.md)")
     max_gain_scale: float = _f(20.0, "-", "upper clip of the gain scale (reached only below q_bar ~ 7 kPa)")
+    flight_path_input_schedule: bool = _f(True, "-", "the flight-path loop's laws see theta_c / (k_gamma scale), so that its "
+                                          "input gain stays omega_gamma(V0, q_bar0) inside its omega_hat set (docs/FIDELITY.md)")
     velocity_schedule: bool = _f(True, "-", "the velocity loop commands the design-trim-equivalent throttle: beta_c = "
                                  "C_T^-1(G_0 u / (g(q_bar) q_bar)), so that its input gain stays 27.7 (docs/FIDELITY.md)")
 
@@ -261,7 +266,8 @@ def _construct_scheduled(settings: ControllerSettings, params: VehicleParams, ae
     s, x = fe.parts, fe.x
     V, h = x[0], x[1]
     qbar = dynamic_pressure(V, h, params)  # the allocation's measured q_bar (nominal density model)
-    k_scale = (sched.gain_scale(V, qbar) if schedule.gain_schedule else 1.0) * schedule.gain_factor
+    g_scale = sched.gain_scale(V, qbar) if schedule.gain_schedule else 1.0
+    k_scale = g_scale * schedule.gain_factor
     A_m_gamma = settings.flight_path.A_m[0][0]
     r_gamma = fe.gamma_r + (fe.gamma_r_dot / abs(A_m_gamma) if schedule.gamma_feedforward else 0.0)
     vsched = velocity_schedule(schedule, params, aero, settings.velocity.b[0])
@@ -273,7 +279,8 @@ def _construct_scheduled(settings: ControllerSettings, params: VehicleParams, ae
     # With the schedule the velocity loop's laws see the applied throttle in its own units (the map's inverse).
     velocity_input = (lambda beta: vsched.loop_input(qbar, beta)) if schedule.velocity_schedule else None
     step, flat = adapt_and_assemble(fe, layout, loops, act, beta_c_raw, theta_c, delta_M_c, r_gamma, settings, params,
-                                    "l1_scheduled_controller_step", velocity_input)
+                                    "l1_scheduled_controller_step", velocity_input,
+                                    (lambda theta: theta / g_scale) if normalized_flight_path_input(schedule) else None)
     ctrl = Controller(settings, params, aero, step, flat, loops, kind="l1-scheduled")
     object.__setattr__(ctrl, "init", _scheduled_init(ctrl, sched, vsched, schedule))
     object.__setattr__(ctrl, "schedule", sched)
@@ -293,6 +300,10 @@ def _scheduled_init(ctrl: Controller, sched: FlightPathSchedule, vsched: Velocit
     k_scale = (sched.gain_scale(x0[0], qbar) if schedule.gain_schedule else 1.0) * schedule.gain_factor
     parts = {k: c0[ctrl.layout[k]] for k in ("flight_path.z", "velocity.omega", "velocity.sigma", "velocity.z")}
     parts["flight_path.z"] = parts["flight_path.z"] / k_scale  # first theta_c = the trim theta
+    if normalized_flight_path_input(schedule):
+        # the laws see theta_c / scale: the input gain in those units is omega_gamma scale; sigma_hat is unchanged
+        # (omega scale * theta0 / scale), as is the D(s) state (in the loop's output units already)
+        parts["flight_path.omega"] = c0[ctrl.layout["flight_path.omega"]] * sched.gain_scale(x0[0], qbar)
     if schedule.velocity_schedule:
         # The base holds (eta - omega_beta beta0) and z for the output beta0; in the loop's units the trim
         # input is u0 = loop_input(beta0) and the input gain omega_beta d beta / d u (27.7 on the grid).
@@ -314,7 +325,13 @@ def _scheduled_init(ctrl: Controller, sched: FlightPathSchedule, vsched: Velocit
                        ["x0", "u0", "kappa0", "V0", "gamma0"], ["c0"])
 
 
-def ablation(gain_schedule: bool, gamma_feedforward: bool, velocity_schedule: bool = True) -> ScheduleSettings:
+def normalized_flight_path_input(schedule: ScheduleSettings) -> bool:
+    """Whether the flight-path loop's laws see theta_c over the gain scale (only with the gain schedule on)."""
+    return schedule.flight_path_input_schedule and schedule.gain_schedule
+
+
+def ablation(gain_schedule: bool, gamma_feedforward: bool, velocity_schedule: bool = True,
+             flight_path_input_schedule: bool = True) -> ScheduleSettings:
     """Schedule settings with only the named parts on (for the measured effect of each part)."""
     return dataclasses.replace(ScheduleSettings(), gain_schedule=gain_schedule, gamma_feedforward=gamma_feedforward,
-                               velocity_schedule=velocity_schedule)
+                               velocity_schedule=velocity_schedule, flight_path_input_schedule=flight_path_input_schedule)

@@ -9,9 +9,13 @@ extremes of the lift slope (which sets the flight-path loop's real input gain):
   H_gamma = b / (s - A_m,gamma) and C_gamma = k omega F_theta D / (1 + k omega F_theta D), where k is the
   scheduled gain at the point, omega the real input gain Z_alpha / b (times eps_CL) and F_theta (22)
   the pitch loop's desired dynamics; C_gamma must also be stable;
-* projection bounds: the real input gains of the flight-path and velocity loops lie inside the
-  omega_hat bounds, and the controller's initial estimates at the trim (omega_hat, sigma_hat of
-  every loop) inside theirs.
+* projection bounds: the real input gains of the flight-path and velocity loops, in the units their
+  adaptation laws see (theta_c over the gain scale; the velocity loop's design-trim-equivalent
+  throttle), lie inside the omega_hat bounds, and the controller's initial estimates at the trim
+  (omega_hat, sigma_hat of every loop) inside theirs.
+
+With ``corners`` every check is repeated on the uncertain vehicle trimmed at each Table 1 corner (its own
+exact Jacobian); the points may also come from a trim map (``hsv l1-check --grid``).
 
 Margins: 1 - product for (18); for a bound, the distance of the value to the nearer end over the
 bound's width (negative: outside).  The check fails (exit 1) if any margin is <= 0.
@@ -39,7 +43,7 @@ from trim.trim_map import read_trim_map_points
 from .controller import ControllerSettings
 from .design import OMEGA_C_THETA, C_filter
 from .l1_check import l1_condition
-from .scheduled import ScheduleSettings, build_scheduled_controller
+from .scheduled import ScheduleSettings, build_scheduled_controller, normalized_flight_path_input
 
 # The envelope paper-case2 flies (4590 -> 5090 m/s, 33.5 -> ~50 km) with a margin; hsv l1-check widens it on request.
 CHECK_SPEEDS = tuple(np.arange(4500.0, 5250.1, 250.0))  # m/s
@@ -157,11 +161,14 @@ class _Evaluator:
         return self.fp.feedback_gain * k_scale * self.schedule.gain_factor
 
     def _gamma_rows(self, label: str, at: dict, k: float, omega: float, corner) -> list:
+        """(18) with the real gain ``omega`` (loop gain k omega) and omega in the units the laws see."""
         fp = self.fp
         try:
             prod = _gamma_condition(k, omega, fp, self.pitch) * self.L_gamma
         except InputRangeError:
             prod = math.inf  # C_gamma unstable
+        if normalized_flight_path_input(self.schedule):
+            omega *= float(self.ctrl.schedule.gain_scale(at["V"], at["qbar"]))
         return [CheckRow(f"flight path (18) {label}: ||G_gamma|| L_chi", **at, value=prod, limit="< 1",
                          margin=1.0 - prod, corner=corner),
                 CheckRow(f"flight path omega {label} in omega_hat bounds", **at, value=omega,

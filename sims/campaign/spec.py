@@ -200,7 +200,9 @@ class CampaignSpec:
             base = _shipped_options(self.scenario)
             common = dict(controller=dataclasses.replace(base.controller, allocator=self.allocator),
                           controller_kind=self.controller_kind, backend=self.backend,
-                          params=base.params.replace(**dict(self.vehicle)), start=self.start)
+                          params=base.params.replace(**dict(self.vehicle)), start=self.start,
+                          # another kind than the study's flies its own defaults (as a study file's [controller] kind)
+                          kind_settings=base.kind_settings if self.controller_kind == base.controller_kind else None)
             if self.uncertainty_timescale is not None:
                 common["uncertainty"] = dataclasses.replace(base.uncertainty,
                                                             correlation_time=float(self.uncertainty_timescale))
