@@ -62,3 +62,38 @@ def test_a_campaign_of_the_shipped_sweep_with_another_controller_drops_the_study
     assert other.controller_kind == "l1" and other.kind_settings is None and other.seed == 3
     own = CampaignSpec(scenario="envelope-sweep", runs=1).options("seed", 3)
     assert own.controller_kind == "l1-scheduled" and own.kind_settings == ScheduleSettings()
+
+
+def test_exported_c_of_the_sweep_builds_warning_free_matches_python_and_carries_both_new_schedules(study, tmp_path):
+    """The final design's export-c flies the sweep (5250 m/s, 50 km, far from the design trim) like Python,
+    and each of the velocity and flight-path input schedules alone changes that flight by far more than
+    the comparison's tolerance (an export that dropped either would fail)."""
+    import subprocess
+
+    from hsv_casadi.cli import main
+    from hsv_casadi.control.scheduled import ablation
+    from hsv_casadi.core.model import STATE_NAMES
+    from tests.ctools import largest_relative_difference, require
+
+    require("gcc", "make")
+    assert main(["export-c", "--scenario", "envelope-sweep", "--out", str(tmp_path)]) == 0
+    res = subprocess.run(["make", "-C", str(tmp_path), "CC=gcc", "CFLAGS=-std=c99 -Wall -Wextra -Werror -O2"],
+                         capture_output=True, text=True)
+    assert res.returncode == 0 and "warning" not in (res.stdout + res.stderr).lower(), res.stdout + res.stderr
+    run = subprocess.run([str(tmp_path / "hsv_example")], capture_output=True, text=True, check=True)
+    csv = np.genfromtxt(run.stdout.splitlines(), delimiter=",", names=True)
+
+    def fly(**kw):
+        return simulate_scenario(study.scenario, dataclasses.replace(study.options, nominal=True, **kw),
+                                 progress=False).runs[0].history
+
+    py = fly()
+    assert len(csv) == len(py["t"]) == 19000
+    assert largest_relative_difference(csv, py, STATE_NAMES + ("beta_c", "delta_e", "phi")) <= 1e-12  # measured 0
+    assert csv["V"][-1] == pytest.approx(5250.0, abs=2.0) and csv["h"][-1] == pytest.approx(50000.0, abs=300.0)
+    no_velocity = fly(kind_settings=ablation(True, True, velocity_schedule=False))
+    no_flight_path = fly(kind_settings=ablation(True, True, flight_path_input_schedule=False))
+    # measured: without the velocity schedule max |dV| 0.214 m/s (without the flight-path input one 0.0013);
+    # without the flight-path input schedule max |d gamma| 4.9e-6 rad (without the velocity one 2.4e-7)
+    assert np.max(np.abs(csv["V"] - no_velocity["V"])) > 0.05
+    assert np.max(np.abs(csv["gamma"] - no_flight_path["gamma"])) > 1.2e-6

@@ -435,3 +435,28 @@ def test_a_multiplier_parameter_reaches_the_plant_model(case2_trim, exports, j):
     for i, name in enumerate(("V", "h", "alpha", "gamma", "q")):
         assert res[name][-1] == pytest.approx(x[i], rel=1e-10, abs=1e-13), name
     assert max(abs(res[n][-1] - nominal[i]) for i, n in enumerate(("V", "alpha", "gamma", "q"))) > 1e-8
+
+
+def test_closed_loop_of_the_scheduled_design_builds_strictly_and_flies_the_envelope_sweep_like_python(tmp_path,
+                                                                                                     monkeypatch):
+    """l1-scheduled with every schedule on (the study's defaults), compiled with -Wextra -Werror: the FMU
+    flies the whole sweep (5250 m/s, 50 km) bit for bit like hsv simulate at its 20-Hz samples."""
+    from hsv_casadi.export import fmu
+    from sims.study import Study
+    from tests.ctools import largest_relative_difference
+
+    monkeypatch.setattr(fmu, "CFLAGS", fmu.CFLAGS + ("-Wextra", "-Werror"))
+    study = Study.from_scenario("envelope-sweep")
+    options = dataclasses.replace(study.options, nominal=True)
+    assert options.controller_kind == "l1-scheduled"
+    export_fmus(tmp_path, study.scenario, options)
+    duration = study.scenario.duration
+    res = _simulate(tmp_path / "hsv_closed_loop.fmu", input=fmpy.read_csv(str(tmp_path / "envelope-sweep_inputs.csv")),
+                    stop_time=duration, output_interval=0.05)
+    sim = simulate_scenario(study.scenario, options, progress=False)
+    hist = sim.runs[0].history
+    idx = np.round(hist["t"] / 0.05).astype(int)
+    names = ("V", "h", "gamma", "alpha", "q", "delta_e", "phi", "beta_c")
+    assert largest_relative_difference({n: res[n][idx] for n in names}, hist, names) <= 1e-12  # measured 0
+    assert res["V"][-1] == pytest.approx(5250.0, abs=2.0) and res["h"][-1] == pytest.approx(50000.0, abs=300.0)
+    assert res["max_abs_V_error"][-1] == pytest.approx(sim.metrics[0]["max_abs_V_error_mps"], rel=1e-12)
