@@ -1,0 +1,51 @@
+"""``hsv l1-check --controller l1-scheduled --plot``: the schedule figure draws the schedules and the trims they fit."""
+import numpy as np
+import pytest
+
+import hsv_casadi.control.schedule_figure as sf
+from hsv_casadi.control.scheduled import ScheduleSettings, build_scheduled_controller, grid_trims
+from hsv_casadi.core.effectiveness import thrust_coefficient_slope
+from hsv_casadi.core.params import AeroCoefficients, VehicleParams
+
+
+@pytest.fixture(scope="module")
+def figure():
+    captured = []
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(sf, "save_figure", lambda fig, path: captured.append(fig) or path)
+        sf.plot_schedule("unused.png")
+    return np.array(captured[0].axes).reshape(2, 3)
+
+
+def _xy(line):
+    return np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
+
+
+def test_the_velocity_panels_show_the_grid_trims_and_the_constant_scheduled_gain(figure):
+    ctrl = build_scheduled_controller()
+    vs, grid = ctrl.velocity_schedule, grid_trims(ScheduleSettings(), VehicleParams(), AeroCoefficients())
+    slope = np.array([float(thrust_coefficient_slope(b, AeroCoefficients())) for b in grid.beta])
+    g_trims = grid.V_beta / (grid.qbar * slope)  # g_V of each grid trim, from its definition
+    q_dots, g_dots = _xy(figure[1, 0].get_lines()[1])
+    np.testing.assert_allclose(q_dots, grid.qbar / 1e3, rtol=1e-15)
+    np.testing.assert_allclose(g_dots, g_trims * 1e3, rtol=1e-12)
+    q_curve, g_curve = _xy(figure[1, 0].get_lines()[0])
+    assert q_curve.min() <= q_dots.min() and q_curve.max() >= q_dots.max()  # the fit drawn over every trim
+    # the B-spline through the trims: the sampled curve, interpolated in log q_bar, meets each dot (measured 5.9e-5)
+    np.testing.assert_allclose(np.interp(np.log(q_dots), np.log(q_curve), g_curve), g_dots, rtol=5e-4)
+    # in the loop's own units the input gain is G0 / b_V on both thrust branches and at every trim (27.73)
+    design = vs.omega_design
+    assert design == pytest.approx(27.7347, abs=1e-4)
+    for line in figure[1, 2].get_lines()[:3]:
+        np.testing.assert_allclose(_xy(line)[1], design, rtol=1e-12)  # measured spread 5e-16
+    lo, hi = ctrl.settings.velocity.bounds.omega
+    assert [float(_xy(ln)[1][0]) for ln in figure[1, 1].get_lines()[3:]] == [lo, hi] == [5.0, 100.0]
+
+
+def test_the_flight_path_panel_shows_its_grid_trims(figure):
+    sc = build_scheduled_controller().schedule
+    q_dots, g_dots = _xy(figure[0, 0].get_lines()[1])
+    np.testing.assert_allclose(q_dots, sc.qbar / 1e3, rtol=1e-15)
+    np.testing.assert_allclose(g_dots, sc.g * 1e3, rtol=1e-15)
+    q_curve, g_curve = _xy(figure[0, 0].get_lines()[0])  # the fit through them (measured 1.2e-4 off, 400 samples)
+    np.testing.assert_allclose(np.interp(np.log(q_dots), np.log(q_curve), g_curve), g_dots, rtol=5e-4)
