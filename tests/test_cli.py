@@ -28,6 +28,21 @@ def test_trim_table_is_readable(capsys):
     assert code == 0 and "alpha" in out and "deg" in out and "kappa = 0.5" in out
 
 
+def test_trim_table_values_start_in_one_column_and_equal_the_json(capsys):
+    """The names padded to the longest one: every value starts two columns after it; alpha, beta as --json."""
+    _, out, _ = run(capsys, "trim", "--kappa", "0.5", "--gamma-deg", "1")
+    rows = [ln[2:] for ln in out.splitlines()[1:]]
+    names = [r.split("  ")[0] for r in rows]
+    column = max(map(len, names)) + 2
+    # a value starts at the column (a positive number after its sign space, one later)
+    assert all(r[:column].rstrip() == n and r[column:column + 2].strip() for r, n in zip(rows, names))
+    values = {n: r[column:].split()[0] for r, n in zip(rows, names)}
+    _, js, _ = run(capsys, "trim", "--kappa", "0.5", "--gamma-deg", "1", "--json")
+    d = json.loads(js)
+    assert float(values["alpha"]) == pytest.approx(d["alpha"], rel=1e-6)
+    assert float(values["beta (throttle)"]) == pytest.approx(d["beta"], rel=1e-5)
+
+
 def test_fixed_nozzle_flag(capsys):
     code, out, _ = run(capsys, "trim", "--fix-nozzle", "0.01", "--json")
     assert code == 0 and json.loads(out)["phi"] == 0.01
