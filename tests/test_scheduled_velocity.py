@@ -137,3 +137,18 @@ def test_summary_of_untrimmable_corners_is_a_count_not_a_failure():
     rows = scheduled_check(speeds=[4500.0], altitudes=[46000.0], corners=True)  # nominal beta 0.96: near the limit
     s = summarize(rows)
     assert s["untrimmable_corners"] > 0 and s["corner_trims"] + s["untrimmable_corners"] == 32
+
+
+def test_flight_path_gain_at_a_table_1_corner_equals_an_independent_jacobian(ctrl):
+    """The corner row's flight-path omega: d gamma_dot / d alpha of the uncertain vehicle trimmed at the corner, by
+    casadi.jacobian of the whole model (eq. (1)), over b_gamma, in the laws' units (times the gain scale)."""
+    V, h, corner = 5250.0, 48000.0, (1.255, 1.12, 0.85, 0.475, 0.925)  # corner 24, as above
+    p = trim(V, h, 0.0, 0.0, uncertainty=corner)
+    x = ca.SX.sym("x", len(p.x))
+    gamma_dot = vehicle_model().dynamics(x, ca.DM(p.u), ca.DM(np.asarray(corner, float)))[3]
+    dgamma_dot_dalpha = float(ca.Function("J", [x], [ca.jacobian(gamma_dot, x)[2]])(ca.DM(p.x)))
+    q = float(dynamic_pressure(V, h, ctrl.params))
+    expected = dgamma_dot_dalpha / float(ctrl.settings.flight_path.b[0]) * float(ctrl.schedule.gain_scale(V, q))
+    rows = [r for r in scheduled_check(speeds=[V], altitudes=[h], corners=True)
+            if r.name == "flight path omega at the Table 1 corners in omega_hat bounds" and r.corner == 24]
+    assert len(rows) == 1 and rows[0].value == pytest.approx(expected, rel=1e-9)
