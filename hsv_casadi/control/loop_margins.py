@@ -96,17 +96,66 @@ class LoopMargins:
         return d
 
 
-def frequency_response(A, B, C, D, omega, dt: Optional[float] = None) -> np.ndarray:
-    """L at s = j omega (``dt`` None) or z = exp(j omega dt), for a SISO ``(A, B, C, D)``."""
-    A, B, C = np.atleast_2d(A), np.reshape(B, (-1, 1)), np.reshape(C, (1, -1))
-    omega = np.atleast_1d(np.asarray(omega, float))
-    s = 1j * omega if dt is None else np.exp(1j * omega * dt)
-    n = A.shape[0]
+def response_function(A, B, C, D, dt: Optional[float] = None):
+    """``omega -> L`` of a SISO ``(A, B, C, D)`` at s = j omega (``dt`` None) or z = exp(j omega dt).
+
+    Each frequency solves M x = B with M = sI - A, or for a sampled loop M = (z - 1) I - (A - I)
+    with z - 1 = expm1(j omega dt) (its poles crowd z = 1: this keeps their distance to 1 to
+    relative precision).  A margin search evaluates L on thousands of frequencies of one loop, so A
+    is reduced once to its complex Schur form and a frequency costs a triangular back-substitution
+    (n^2) rather than a dense solve (n^3).  The orthogonal reduction blurs the exact structure of A
+    (the integrators' neutral, defective poles at z = 1), so the Schur solution takes two steps of
+    iterative refinement on M itself, and where the last still moves L by more than
+    :data:`_CONVERGED` (the lowest frequencies, near that cluster) the frequency is solved densely.
+    """
+    from scipy.linalg import schur  # noqa: PLC0415 - margins only
+
+    A = np.atleast_2d(np.asarray(A, float))
+    n = A.shape[0] if A.size else 0
+    d = complex(np.asarray(D).item())
     if n == 0:
-        return np.full(omega.shape, complex(np.asarray(D).item()))
-    M = s[:, None, None] * np.eye(n)[None] - A[None]
-    X = np.linalg.solve(M, np.broadcast_to(B, (omega.size, n, 1)).astype(complex))
-    return (C @ X)[:, 0, 0] + complex(np.asarray(D).item())
+        return lambda omega: np.full(np.atleast_1d(np.asarray(omega, float)).shape, d)
+    b = np.reshape(np.asarray(B, float), (-1,)).astype(complex)
+    c = np.reshape(np.asarray(C, float), (-1,))
+    F = (A if dt is None else A - np.eye(n)).astype(complex)  # M = sigma I - F
+    T, Q = schur(F, output="complex")
+    Qh, c, abs_c = Q.conj().T, c.astype(complex), np.abs(c)  # one dtype: mixed products skip BLAS
+
+    def schur_solve(sigma, R):  # (sigma I - F) X = R, one column per frequency
+        Y = Qh @ R
+        for k in range(n - 1, -1, -1):
+            Y[k] = (Y[k] + T[k, k + 1:] @ Y[k + 1:]) / (sigma - T[k, k])
+        return Q @ Y
+
+    def L(omega) -> np.ndarray:
+        omega = np.atleast_1d(np.asarray(omega, float))
+        sigma = 1j * omega if dt is None else np.expm1(1j * omega * dt)
+        X = schur_solve(sigma, np.repeat(b[:, None], sigma.size, axis=1))
+        for _ in range(_REFINEMENTS):
+            step = schur_solve(sigma, b[:, None] - (sigma * X - F @ X))
+            X += step
+        out = c @ X
+        # Against the size of the terms of c x (not |L|, which cancels to round-off at high frequency).
+        dense = ~(np.abs(c @ step) <= _CONVERGED * (abs_c @ np.abs(X)))
+        if dense.any():
+            M = sigma[dense, None, None] * np.eye(n)[None] - F[None]
+            out[dense] = np.linalg.solve(M, np.broadcast_to(b[:, None], (int(dense.sum()), n, 1)))[..., 0] @ c
+        return out + d
+
+    return L
+
+
+#: Refinement steps of :func:`response_function` (measured on the l1 loops: the first moves L by up
+#: to 1e-6, the second by <= 1e-11 above 1e-4 rad/s), and the change of L by the last, relative to the size of the terms
+#: of C x, above which a frequency is solved densely (after the step the error is about that change
+#: times the step's contraction).
+_REFINEMENTS = 2
+_CONVERGED = 1e-9
+
+
+def frequency_response(A, B, C, D, omega, dt: Optional[float] = None) -> np.ndarray:
+    """L at s = j omega (``dt`` None) or z = exp(j omega dt), for a SISO ``(A, B, C, D)`` (:func:`response_function`)."""
+    return response_function(A, B, C, D, dt)(omega)
 
 
 def _unstable(poles: np.ndarray, dt: Optional[float]) -> np.ndarray:
@@ -178,7 +227,7 @@ def loop_margins(A, B, C, D=0.0, dt: Optional[float] = None) -> LoopMargins:
 
     A = np.atleast_2d(np.asarray(A, float))
     A = A if A.size else np.zeros((0, 0))
-    L = lambda w: frequency_response(A, B, C, D, w, dt)  # noqa: E731
+    L = response_function(A, B, C, D, dt)
     open_unstable = int(np.sum(_unstable(np.linalg.eigvals(A), dt))) if A.size else 0
     stable = is_stable(closed_loop_poles(A, B, C, D), dt)
     nan = float("nan")
