@@ -44,6 +44,19 @@ def add_force_flag(p: argparse.ArgumentParser) -> None:
                         "an earlier output; files hsv did not write are never overwritten")
 
 
+def add_grid_flags(p: argparse.ArgumentParser, what: str) -> None:
+    """``--V-min/--V-max/--h-min/--h-max``: corners of the envelope grid (defaults and steps: control/envelope_grid.py)."""
+    from hsv_casadi.control.envelope_grid import (ENVELOPE_ALTITUDE_STEP, ENVELOPE_H_MAX, ENVELOPE_H_MIN,  # noqa: PLC0415
+                                                  ENVELOPE_SPEED_STEP, ENVELOPE_V_MAX, ENVELOPE_V_MIN)
+
+    for flag, default, unit, step in (("--V-min", ENVELOPE_V_MIN, "m/s", ENVELOPE_SPEED_STEP),
+                                      ("--V-max", ENVELOPE_V_MAX, "m/s", ENVELOPE_SPEED_STEP),
+                                      ("--h-min", ENVELOPE_H_MIN, "m", ENVELOPE_ALTITUDE_STEP),
+                                      ("--h-max", ENVELOPE_H_MAX, "m", ENVELOPE_ALTITUDE_STEP)):
+        p.add_argument(flag, type=float, help=f"{what}, {unit} (default {default:g}; step {step:g} {unit}"
+                       + ("; the throttle limit ends each column)" if flag == "--h-max" else ")"))
+
+
 def add_run_flags(p: argparse.ArgumentParser, from_study: bool = True) -> None:
     """Flags of every command that flies the closed loop: the controller, the start and the uncertainty's time scale."""
     add_choice(p, "--controller", controller_names(), from_study)

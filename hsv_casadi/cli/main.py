@@ -24,7 +24,7 @@ from hsv_casadi.core.validation import SUBSTEPS_RANGE, check_flight_condition, c
 from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
 from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, check_duration_flag, check_grid_size,
                      check_run_size, check_seed)
-from .flags import add_choice, add_export_folder_flags, add_force_flag, add_run_flags, add_vehicle_flags
+from .flags import add_choice, add_export_folder_flags, add_force_flag, add_grid_flags, add_run_flags, add_vehicle_flags
 from .margins import add_margins_parser
 from .montecarlo import add_montecarlo_parser
 from .study_cmd import add_study_parser
@@ -494,11 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(18) (default); l1-scheduled: (18) of the pitch and flight-path loops and the projection "
                         "bounds at every trim of a V-h grid; a controller without a check is refused (exit 2); "
                         "exit 1 if the check fails")
-    p.add_argument("--V-min", type=float, help="l1-scheduled grid, m/s (default 4500)")
-    p.add_argument("--V-max", type=float, help="l1-scheduled grid, m/s (default 5250)")
-    p.add_argument("--h-min", type=float, help="l1-scheduled grid, m (default 28000)")
-    p.add_argument("--h-max", type=float, help="l1-scheduled grid, m (default 60000; the "
-                   "throttle limit ends each column)")
+    add_grid_flags(p, "l1-scheduled grid")
     p.add_argument("--plot", metavar="FILE.png", help="l1-scheduled: also draw the scheduled quantities over q_bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)

@@ -10,9 +10,10 @@ from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
 from hsv_casadi.core.registry import controller_names, unknown_name_message
 
 from hsv_casadi.core.output_folder import open_output
+from hsv_casadi.control.envelope_grid import MAX_ENVELOPE_POINTS
 
 from .boundary import EXIT_CHECK_FAILED, EXIT_OK
-from .flags import add_force_flag
+from .flags import add_force_flag, add_grid_flags
 from .study_args import add_study_flags, study_from_args
 
 #: ``--loop`` and ``--break-at`` choices, written out so that listing them imports no controller
@@ -27,14 +28,16 @@ def add_margins_parser(sub) -> None:
     add_study_flags(p, "the controller analysed (its kind, settings and vehicle)")
     p.add_argument("--controller", choices=controller_names(), default=None,
                    help="the controller (default: the study's)")
-    p.add_argument("--V", type=float, default=NOMINAL_SPEED, help=f"trim speed, m/s (default {NOMINAL_SPEED})")
-    p.add_argument("--h", type=float, default=NOMINAL_ALTITUDE, help=f"trim altitude, m (default {NOMINAL_ALTITUDE:g})")
+    p.add_argument("--V", type=float, default=None, help=f"trim speed, m/s (default {NOMINAL_SPEED})")
+    p.add_argument("--h", type=float, default=None, help=f"trim altitude, m (default {NOMINAL_ALTITUDE:g})")
     p.add_argument("--gamma-deg", type=float, default=0.0, help="trim flight-path angle, deg (default 0)")
     p.add_argument("--kappa", type=float, default=0.0, help="nozzle share of the control moment, [0, 1] (default 0)")
     p.add_argument("--design-V", type=float, default=None,
-                   help="baseline: speed of the trim its gains are designed at, m/s (default: --V)")
+                   help="baseline: speed of the trim its gains are designed at, m/s (default: --V; with --grid "
+                        f"{NOMINAL_SPEED}, the fixed gains flown over the envelope)")
     p.add_argument("--design-h", type=float, default=None,
-                   help="baseline: altitude of the trim its gains are designed at, m (default: --h)")
+                   help="baseline: altitude of the trim its gains are designed at, m (default: --h; with --grid "
+                        f"{NOMINAL_ALTITUDE:g})")
     p.add_argument("--loop", action="append", metavar="NAME",
                    help=f"a loop to analyse ({', '.join(LOOP_NAMES)}); may be repeated (default: every loop)")
     p.add_argument("--break-at", action="append", metavar="SIGNAL",
@@ -43,11 +46,24 @@ def add_margins_parser(sub) -> None:
                    help="where the adaptive estimates rest: 'trim' (the controller's own initial state; an "
                         "estimate outside its projection's inner set is reported, not linearized) or 'projected' "
                         "(held on the projection's edge, as in flight; noted)")
+    p.add_argument("--grid", action="store_true",
+                   help="the margins at every level trim of the V-h grid of --V-min/--V-max/--h-min/--h-max (the "
+                        f"l1-check grid; at most {MAX_ENVELOPE_POINTS} points) instead of one trim: a summary "
+                        "table; --out writes margins_grid.json, margins_grid.csv and margins_grid.png (a heat map "
+                        "of each margin over V and h per loop, untrimmable points masked)")
+    add_grid_flags(p, "--grid")
+    p.add_argument("--workers", type=int, default=None,
+                   help="--grid: processes sharing the points (default: the cores available, at most 2)")
     p.add_argument("--out", metavar="DIR", help="also write margins.json, bode.png and nichols.png (margins "
                    "marked) in this folder")
     add_force_flag(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=cmd_margins)
+
+
+#: The flags that only ``--grid`` reads: (flag, args attribute).
+GRID_FLAGS = (("--V-min", "V_min"), ("--V-max", "V_max"), ("--h-min", "h_min"), ("--h-max", "h_max"),
+              ("--workers", "workers"))
 
 
 def _selected_loops(args) -> tuple:
@@ -72,6 +88,13 @@ def _fmt(v: float, spec: str) -> str:
 
 def cmd_margins(args) -> int:
     loops = _selected_loops(args)
+    grid_flags = [f for f, a in GRID_FLAGS if getattr(args, a) is not None]
+    if args.grid:
+        from .margins_grid import cmd_margins_grid  # noqa: PLC0415
+
+        return cmd_margins_grid(args, loops)
+    if grid_flags:
+        raise UsageError(f"{', '.join(grid_flags)}: grid flags, given without --grid")
     names = ["margins.json", "bode.png", "nichols.png"]
     with (open_output(args.out, names, args.force, "margins") if args.out is not None else nullcontext()) as stage:
         results, document, header = _analyse(args, loops)
@@ -120,6 +143,8 @@ def _analyse(args, loops: tuple) -> tuple:
     study = study_from_args(args)
     o = study.options
     parameters = o.uncertainty.parameters
+    args.V = NOMINAL_SPEED if args.V is None else args.V
+    args.h = NOMINAL_ALTITUDE if args.h is None else args.h
     point = trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa, params=o.params, aero=o.aero,
                  parameters=parameters)
     design = None

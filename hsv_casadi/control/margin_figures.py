@@ -81,3 +81,64 @@ def plot_margins(loops, out, title: str = "") -> dict:
     fig.tight_layout()
     nfig.tight_layout()
     return {"bode": save_figure(fig, out / "bode.png"), "nichols": save_figure(nfig, out / "nichols.png")}
+
+
+#: The margins :func:`plot_margin_grid` draws, one row each: (quantity, label, colour map).
+GRID_PANELS = (("gain_margin_db", "GM [dB]", "viridis"), ("phase_margin_deg", "PM [deg]", "viridis"),
+               ("disk_margin", r"disk margin $\alpha$", "viridis"), ("delay_margin", "time-delay margin [s]", "viridis"))
+
+
+def plot_margin_grid(grid, path, title: str = "") -> Path:
+    """Heat maps of each margin (rows) of each loop (columns) over (V, h); returns the path.
+
+    A cell is one trim of the grid.  Masked: no trim (grey, hatched ``//``), the loop unstable closed
+    (red, ``xx``), not representable there (light grey, ``..``), and no crossover, an infinite margin
+    (white, ``++``).  Each row shares one colour scale.
+    """
+    from matplotlib.patches import Patch  # noqa: PLC0415
+
+    plt = pyplot()
+    rows, cols = len(GRID_PANELS), len(grid.loops)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.9 * cols + 1.2, 2.5 * rows + 1.0), sharex=True, sharey=True,
+                             squeeze=False, constrained_layout=True)
+    V, h = grid.V, grid.h / 1e3
+    dV = (V[1] - V[0]) if V.size > 1 else 250.0
+    dh = (h[1] - h[0]) if h.size > 1 else 2.0
+    edges_V = np.r_[V - dV / 2, V[-1] + dV / 2]
+    edges_h = np.r_[h - dh / 2, h[-1] + dh / 2]
+    trimmed = grid.trim_status == "trimmed"
+    masks = (("no trim", ~trimmed, "0.55", "//"),
+             ("unstable closed", None, "tab:red", "xx"),
+             ("not representable", None, "0.85", ".."),
+             ("no crossover (inf)", None, "white", "++"))
+    letter = iter("abcdefghijklmnopqrstuvwxyz")
+    for r, (q, label, cmap) in enumerate(GRID_PANELS):
+        data = [np.asarray(grid.values[n][q], float) for n in grid.loops]
+        finite = np.concatenate([d[np.isfinite(d)] for d in data])
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        hi = hi if hi > lo else lo + 1.0
+        for c, name in enumerate(grid.loops):
+            ax = axes[r, c]
+            st = grid.status[name]
+            z = np.ma.masked_invalid(data[c])
+            mesh = ax.pcolormesh(edges_V, edges_h, z, cmap=cmap, vmin=lo, vmax=hi, shading="flat")
+            cells = {"no trim": ~trimmed, "unstable closed": trimmed & (st == "unstable"),
+                     "not representable": trimmed & (st != "ok") & (st != "unstable"),
+                     "no crossover (inf)": trimmed & (st == "ok") & np.isinf(data[c])}
+            for mask_name, _, color, hatch in masks:
+                sel = cells[mask_name]
+                for i, j in zip(*np.nonzero(sel)):
+                    ax.add_patch(plt.Rectangle((edges_V[j], edges_h[i]), dV, dh, facecolor=color, edgecolor="0.3",
+                                               hatch=hatch, lw=0.0))
+            ax.set_title(f"({next(letter)}) {name}: {label}", loc="left", fontsize=8)
+            if r == rows - 1:
+                ax.set_xlabel(r"$V$ [m/s]")
+            if c == 0:
+                ax.set_ylabel(r"$h$ [km]")
+            ax.tick_params(labelsize=7)
+        fig.colorbar(mesh, ax=list(axes[r]), label=label, shrink=0.9, pad=0.01)
+    handles = [Patch(facecolor=color, edgecolor="0.3", hatch=hatch, label=name) for name, _, color, hatch in masks]
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return save_figure(fig, Path(path))

@@ -38,12 +38,13 @@ from trim import trim
 
 from .controller import ControllerSettings
 from .design import K_GAMMA, OMEGA_C_THETA, C_filter
+from .envelope_grid import (ENVELOPE_ALTITUDE_STEP, ENVELOPE_H_MAX, ENVELOPE_H_MIN, ENVELOPE_SPEED_STEP,  # noqa: F401
+                            ENVELOPE_V_MAX, ENVELOPE_V_MIN, grid_axes)
 from .l1_check import l1_condition
 from .scheduled import ScheduleSettings, build_scheduled_controller
 
-# The envelope paper-case2 flies (4590 -> 5090 m/s, 33.5 -> ~50 km) with a margin; hsv l1-check widens it on request.
-CHECK_SPEEDS = tuple(np.arange(4500.0, 5250.1, 250.0))  # m/s
-CHECK_ALTITUDES = tuple(np.arange(28000.0, 60000.1, 2000.0))  # m; the throttle limit ends each column
+# The default envelope grid (control/envelope_grid.py); hsv l1-check widens it on request.
+CHECK_SPEEDS, CHECK_ALTITUDES = (tuple(a) for a in grid_axes())  # m/s, m; the throttle limit ends each column
 
 
 @dataclass(frozen=True)
@@ -191,11 +192,8 @@ def fp_b(ctrl) -> float:
     return float(ctrl.settings.flight_path.b[0])
 
 
-#: Grid spacing of :func:`envelope_check`, m/s and m.
-ENVELOPE_SPEED_STEP, ENVELOPE_ALTITUDE_STEP = 250.0, 2000.0
-
-
-def envelope_check(V_min: float = 4500.0, V_max: float = 5250.0, h_min: float = 28000.0, h_max: float = 60000.0,
+def envelope_check(V_min: float = ENVELOPE_V_MIN, V_max: float = ENVELOPE_V_MAX, h_min: float = ENVELOPE_H_MIN,
+                   h_max: float = ENVELOPE_H_MAX,
                    plot=None, settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
                    aero: AeroCoefficients = AeroCoefficients(), kind_settings=None) -> dict:
     """``hsv l1-check`` for ``l1-scheduled``: (18) and the projection bounds at every trim of a V-h grid.
@@ -215,12 +213,8 @@ def envelope_check(V_min: float = 4500.0, V_max: float = 5250.0, h_min: float = 
     dict
         ``document`` (the :func:`summarize` summary), ``lines`` (the text report) and ``passed``.
     """
-    for lo, hi, name in ((V_min, V_max, "V"), (h_min, h_max, "h")):
-        if not (0 < lo <= hi):
-            raise InputRangeError(f"--{name}-min/--{name}-max: need 0 < min <= max, got [{lo:g}, {hi:g}]")
+    speeds, altitudes = grid_axes(V_min, V_max, h_min, h_max)
     schedule = kind_settings or ScheduleSettings()
-    speeds = np.arange(V_min, V_max + 1e-6, ENVELOPE_SPEED_STEP)
-    altitudes = np.arange(h_min, h_max + 1e-6, ENVELOPE_ALTITUDE_STEP)
     summary = summarize(scheduled_check(settings, params, aero, schedule, speeds=speeds, altitudes=altitudes))
     if plot:
         summary["figure"] = str(plot_schedule(plot, settings, params, aero, schedule))
