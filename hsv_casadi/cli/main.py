@@ -230,7 +230,7 @@ def cmd_simulate(args) -> int:
 
 #: ``hsv l1-check`` flags that a controller's check takes as keyword arguments: (flag, args attribute).
 CHECK_FLAGS = (("--L-chi", "L_chi"), ("--V-min", "V_min"), ("--V-max", "V_max"), ("--h-min", "h_min"),
-               ("--h-max", "h_max"), ("--plot", "plot"))
+               ("--h-max", "h_max"), ("--grid", "grid"), ("--corners", "corners"), ("--plot", "plot"))
 
 
 def cmd_l1_check(args) -> int:
@@ -494,7 +494,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "(18) (default); l1-scheduled: (18) of the pitch and flight-path loops and the projection "
                         "bounds at every trim of a V-h grid; a controller without a check is refused (exit 2); "
                         "exit 1 if the check fails")
-    add_grid_flags(p, "l1-scheduled grid")
+    add_grid_flags(p, "l1-scheduled V-h grid")
+    p.add_argument("--grid", metavar="TRIM_MAP", help="l1-scheduled: check the trimmable points of a trim map "
+                   "(trim_map.json of hsv trim-map, or its folder) instead of the V-h grid of --V-min/--V-max/--h-min/--h-max, "
+                   "with every Table 1 corner (here --grid takes a file; hsv margins --grid is a switch over the "
+                   "V-h grid)")
+    p.add_argument("--corners", action="store_true", default=None, help="l1-scheduled: also check every Table 1 "
+                   "corner (the uncertain vehicle trimmed at it) at every point of the V-h grid")
     p.add_argument("--plot", metavar="FILE.png", help="l1-scheduled: also draw the scheduled quantities over q_bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_l1_check)
