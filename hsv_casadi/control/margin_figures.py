@@ -93,7 +93,8 @@ def plot_margin_grid(grid, path, title: str = "") -> Path:
 
     A cell is one trim of the grid.  Masked: no trim (grey, hatched ``//``), the loop unstable closed
     (red, ``xx``), not representable there (light grey, ``..``), and no crossover, an infinite margin
-    (white, ``++``).  Each row shares one colour scale.
+    (white, ``++``).  Each panel has its own colour scale (the loops' margins differ by orders of
+    magnitude: one scale per row would flatten all but the largest).
     """
     from matplotlib.patches import Patch  # noqa: PLC0415
 
@@ -114,12 +115,12 @@ def plot_margin_grid(grid, path, title: str = "") -> Path:
     letter = iter("abcdefghijklmnopqrstuvwxyz")
     for r, (q, label, cmap) in enumerate(GRID_PANELS):
         data = [np.asarray(grid.values[n][q], float) for n in grid.loops]
-        finite = np.concatenate([d[np.isfinite(d)] for d in data])
-        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-        hi = hi if hi > lo else lo + 1.0
         for c, name in enumerate(grid.loops):
             ax = axes[r, c]
             st = grid.status[name]
+            finite = data[c][np.isfinite(data[c])]
+            lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+            hi = hi if hi > lo else lo + max(abs(lo) * 1e-3, 1e-9)
             z = np.ma.masked_invalid(data[c])
             mesh = ax.pcolormesh(edges_V, edges_h, z, cmap=cmap, vmin=lo, vmax=hi, shading="flat")
             cells = {"no trim": ~trimmed, "unstable closed": trimmed & (st == "unstable"),
@@ -136,7 +137,8 @@ def plot_margin_grid(grid, path, title: str = "") -> Path:
             if c == 0:
                 ax.set_ylabel(r"$h$ [km]")
             ax.tick_params(labelsize=7)
-        fig.colorbar(mesh, ax=list(axes[r]), label=label, shrink=0.9, pad=0.01)
+            if finite.size:
+                fig.colorbar(mesh, ax=ax, pad=0.02).ax.tick_params(labelsize=6)
     handles = [Patch(facecolor=color, edgecolor="0.3", hatch=hatch, label=name) for name, _, color, hatch in masks]
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8)
     if title:

@@ -27,7 +27,7 @@ from trim import trim
 
 #: The margins kept per loop and point (:meth:`LoopMargins.to_dict` keys), in table order.
 GRID_QUANTITIES = ("gain_margin_db", "phase_margin_deg", "disk_margin", "gain_crossover", "delay_margin",
-                   "delay_periods")
+                   "delay_periods", "delay_periods_checked")
 
 
 @dataclass(frozen=True)
@@ -47,23 +47,28 @@ class MarginGrid:
     settings: dict
 
     def to_document(self) -> dict:
-        """JSON-ready (non-finite numbers as None, infinities as the strings ``"inf"``/``"-inf"``)."""
-        def num(v):
-            v = float(v)
-            return v if math.isfinite(v) else (None if math.isnan(v) else ("inf" if v > 0 else "-inf"))
-
+        """JSON-ready, each number as in the single-point ``margins.json`` (an infinite margin
+        ``Infinity``, a crossover there is none of ``NaN``); a loop without margins (unstable closed,
+        not representable) has None for each."""
         points = []
         for i, h in enumerate(self.h):
             for j, V in enumerate(self.V):
                 point = {"V": float(V), "h": float(h), "trim": str(self.trim_status[i, j])}
                 if point["trim"] == "trimmed":
-                    point["loops"] = {name: {"status": str(self.status[name][i, j]),
-                                             **{q: num(self.values[name][q][i, j]) for q in GRID_QUANTITIES}}
-                                      for name in self.loops}
+                    point["loops"] = {name: self._loop_document(name, i, j) for name in self.loops}
                 points.append(point)
         return {"controller": self.controller, "V": self.V.tolist(), "h": self.h.tolist(),
                 "loops": [{"loop": n, "break_at": self.break_at[n]} for n in self.loops], **self.settings,
                 "trimmed_points": int(np.sum(self.trim_status == "trimmed")), "points": points}
+
+    def _loop_document(self, name: str, i: int, j: int) -> dict:
+        status = str(self.status[name][i, j])
+        doc = {"status": status, **{q: float(self.values[name][q][i, j]) if status == "ok" else None
+                                    for q in GRID_QUANTITIES}}
+        periods = doc["delay_periods"]
+        doc["delay_periods"] = None if periods is None or math.isnan(periods) else int(periods)  # None: no crossover
+        doc["delay_periods_checked"] = None if status != "ok" else bool(doc["delay_periods_checked"])
+        return doc
 
     def to_csv(self) -> str:
         """One row per point and loop (an untrimmable point: one row, loop empty, status its trim reason)."""
