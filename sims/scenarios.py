@@ -35,6 +35,7 @@ from hsv_casadi.core.validation import SUBSTEPS_RANGE, check_log_interval, check
 from trim import memoized_trim, trim
 
 from .closed_loop import RunResult, run_closed_loop
+from .step_metrics import reference_step_metrics
 from .scenario_files import SCENARIOS, KappaSchedule, Scenario  # noqa: F401 - the scenario types, re-exported
 from .exogenous import RunInputs
 from .uncertainty import UncertaintySettings, corners, sample_uncertainty, sample_uncertainty_batch
@@ -289,6 +290,7 @@ def run_metrics(run: RunResult, schedule: KappaSchedule, scenario: Scenario, opt
         "allocator": options.allocator,
         **paper_readings(run, scenario),
         "samples": run.steps, "wall_time_s": run.wall_time_s,
+        "reference_steps": reference_step_metrics(run.history, ref, scenario.duration),
     }
 
 

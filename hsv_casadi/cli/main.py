@@ -220,6 +220,9 @@ def cmd_simulate(args) -> int:
         print(f"  {m['label']:<36} {m['max_abs_V_error_mps']:>14.4g} {m['max_abs_gamma_error_deg']:>14.4g} "
               f"{m['gamma_error_pct_of_step']:>9.3g} {m['rms_V_error_mps']:>8.3g} {m['rms_gamma_error_deg']:>10.3g} "
               f"{sat:>19} {m['wall_time_s']:>7.2f}")
+    from sims.step_metrics import summary_lines  # noqa: PLC0415
+    for line in summary_lines(result.metrics):
+        print(line)
     for m in result.metrics:
         if m["status"] != "ok":
             print(f"  DIVERGED ({m['label']}): {m['diverged']}")
