@@ -15,7 +15,16 @@ from hsv_casadi.core.units import to_deg
 DEG_PER_RAD = float(to_deg(1.0))  # plotting scale factor
 
 
-def _panels(plt, result, spec, title):
+#: ``gid`` of the lines that mark a limit (not a run) on a panel.
+LIMIT_GID = "limit"
+
+
+def _panels(plt, result, spec, title, limits=None):
+    """One panel per ``(key, scale, ylabel, tag)`` of ``spec``; ``limits[key]``: ``(lo, hi)`` drawn dashed (SI).
+
+    A limit within one span of the runs' range is in view; one further out leaves the axis to the
+    runs (their detail would flatten) and is drawn off-view; the values are in the panel's title.
+    """
     n = len(spec)
     cols = 2 if n > 3 else 1
     rows = math.ceil(n / cols)
@@ -24,6 +33,18 @@ def _panels(plt, result, spec, title):
     for ax, (key, scale, ylabel, tag) in zip(axes.flat, spec):
         for sched, run in zip(result.schedules, result.runs):
             ax.plot(run.history["t"], run.history[key] * scale, lw=1.2, label=sched.label)
+        bounds = (limits or {}).get(key, ())
+        view = ax.get_ylim()
+        for k, value in enumerate(bounds):
+            ax.axhline(value * scale, color="C3", ls="--", lw=0.9, gid=LIMIT_GID,
+                       label="limit" if k == 0 else "_nolegend_")
+        if bounds:
+            span = view[1] - view[0]
+            near = [v * scale for v in bounds if view[0] - span <= v * scale <= view[1] + span]
+            lo, hi = min([view[0], *near]), max([view[1], *near])
+            pad = 0.04 * (hi - lo) if near else 0.0  # a limit in view off the frame
+            ax.set_ylim(lo - pad, hi + pad)
+            tag += f"  (limits {', '.join(f'{v * scale:g}' for v in bounds)})"
         ax.set_ylabel(ylabel)
         ax.set_title(tag, loc="left", fontsize=10)
         ax.grid(alpha=0.3)
@@ -34,6 +55,15 @@ def _panels(plt, result, spec, title):
     axes.flat[0].legend(fontsize=8, loc="best")
     fig.suptitle(title)
     return fig
+
+
+def _multiplier_label(name: str) -> str:
+    """Mathtext of a multiplier's name: ``eps_CM_delta_e`` -> ``$\\varepsilon_{\\mathrm{CM},\\delta_e}$``."""
+    if not name.startswith("eps_"):
+        return name
+    first, _, second = name[4:].partition("_")
+    second = {"alpha": r"\alpha", "delta_e": r"\delta_e"}.get(second, second)
+    return rf"$\varepsilon_{{\mathrm{{{first}}}{',' + second if second else ''}}}$"
 
 
 def scenario_figures(result) -> dict:
@@ -52,13 +82,13 @@ def scenario_figures(result) -> dict:
     h = result.runs[0].history
     fig, axes = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True, constrained_layout=True)
     axes[0].plot(h["t"], h["V_c"], "k--", lw=0.8, label="command")
-    axes[0].plot(h["t"], h["V_r"], lw=1.4, label="reference V_r (38)")
-    axes[0].set_ylabel("V [m/s]")
+    axes[0].plot(h["t"], h["V_r"], lw=1.4, label=r"reference $V_r$ (38)")
+    axes[0].set_ylabel(r"$V$ [m/s]")
     axes[1].plot(h["t"], h["gamma_c"] * DEG_PER_RAD, "k--", lw=0.8, label="command")
-    axes[1].plot(h["t"], h["gamma_r"] * DEG_PER_RAD, lw=1.4, label="reference γ_r (39)")
-    axes[1].set_ylabel("γ [deg]")
+    axes[1].plot(h["t"], h["gamma_r"] * DEG_PER_RAD, lw=1.4, label=r"reference $\gamma_r$ (39)")
+    axes[1].set_ylabel(r"$\gamma$ [deg]")
     axes[1].set_xlabel("time [s]")
-    for ax, t in zip(axes, ("(a) V_r", "(b) γ_r")):
+    for ax, t in zip(axes, (r"(a) $V_r$", r"(b) $\gamma_r$")):
         ax.set_title(t, loc="left", fontsize=10)
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
@@ -66,16 +96,21 @@ def scenario_figures(result) -> dict:
     figs["references"] = fig
 
     figs["tracking_errors"] = _panels(plt, result, [
-        ("V_error", 1.0, "V − V_r [m/s]", "(a) velocity tracking error"),
-        ("gamma_error", DEG_PER_RAD, "γ − γ_r [deg]", "(b) flight-path tracking error")],
+        ("V_error", 1.0, r"$V - V_r$ [m/s]", "(a) velocity tracking error"),
+        ("gamma_error", DEG_PER_RAD, r"$\gamma - \gamma_r$ [deg]", "(b) flight-path tracking error")],
         f"{name}: tracking errors, {tag} (cf. Figures 4 and 6)")
+    p = result.options.params
     figs["controls"] = _panels(plt, result, [
-        ("beta_c", 1.0, "β_c [-]", "(a) throttle command"), ("delta_e", DEG_PER_RAD, "δ_e [deg]", "(b) elevator"),
-        ("phi", DEG_PER_RAD, "φ [deg]", "(c) nozzle"), ("kappa_f", 1.0, "κ filtered [-]", "(d) allocation share (36)")],
-        f"{name}: control inputs, {tag} (cf. Figures 5 and 7a-b)")
+        ("beta_c", 1.0, r"$\beta_c$ [-]", "(a) throttle command"),
+        ("delta_e", DEG_PER_RAD, r"$\delta_e$ [deg]", "(b) elevator"),
+        ("phi", DEG_PER_RAD, r"$\phi$ [deg]", "(c) nozzle"),
+        ("kappa_f", 1.0, r"$\kappa_f$ (filtered) [-]", "(d) allocation share (36)")],
+        f"{name}: control inputs, {tag} (cf. Figures 5 and 7a-b; dashed: limits)",
+        limits={"beta_c": (p.throttle_min, p.throttle_max), "delta_e": (-p.elevator_limit, p.elevator_limit),
+                "phi": (-p.nozzle_limit, p.nozzle_limit)})
     figs["states"] = _panels(plt, result, [
-        ("q", DEG_PER_RAD, "q [deg/s]", "(c) pitch rate"), ("alpha", DEG_PER_RAD, "α [deg]", "(d) angle of attack"),
-        ("dynamic_pressure", 1e-3, "q̄ [kPa]", "(e) dynamic pressure"), ("h", 1e-3, "h [km]", "(f) altitude")],
+        ("q", DEG_PER_RAD, r"$q$ [deg/s]", "(a) pitch rate"), ("alpha", DEG_PER_RAD, r"$\alpha$ [deg]", "(b) angle of attack"),
+        ("dynamic_pressure", 1e-3, r"$\bar{q}$ [kPa]", "(c) dynamic pressure"), ("h", 1e-3, r"$h$ [km]", "(d) altitude")],
         f"{name}: vehicle states, {tag} (cf. Figure 7c-f)")
 
     settings = result.options.uncertainty  # the run's parameter set and bounds (Table 1 for the paper's five)
@@ -86,7 +121,8 @@ def scenario_figures(result) -> dict:
         ax.plot(result.uncertainty_t, result.uncertainty[:, j], lw=1.0, label="realization")
         ax.axhline(lo, color="r", ls=":", lw=0.8, label="3σ bound")
         ax.axhline(hi, color="r", ls=":", lw=0.8)
-        ax.set_ylabel(name_u.replace("eps_", "ε ") + " [-]", fontsize=8)
+        ax.set_ylabel(_multiplier_label(name_u) + " [-]", fontsize=8)
+        ax.set_title(f"({chr(ord('a') + j)})", loc="left", fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
     axes[0].legend(fontsize=7, loc="upper right")

@@ -28,12 +28,10 @@ from hsv_casadi.core.errors import ResultsError
 from hsv_casadi.core.output_folder import write_owned_file
 
 from .campaign.aggregate import printable
-from .campaign.spec import EFFECTORS, SCALAR_FIELDS, CampaignError
+from .campaign.spec import EFFECTORS, PAPER_GAMMA_PCT, SCALAR_FIELDS, CampaignError
 from .results import is_campaign_folder, is_run_folder, read_histories, read_metrics
 
 REPORT_FILE = "report.html"
-#: The paper's reading of the flight-path tracking (Section 4): within 3.5 % of the reference step.
-PAPER_GAMMA_PCT = 3.5
 #: Worst runs listed by the campaign report.
 N_WORST = 10
 #: Points per plotted line (min/max pairs of equal buckets: every peak kept); keeps the page small.

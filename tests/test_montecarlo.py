@@ -293,7 +293,7 @@ def test_load_round_trip_redraws_the_figures(reference, tmp_path, capsys):
 
     figs = mc.campaign_figures(loaded)
     ax_V, ax_g = figs["envelope"].axes
-    assert ax_V.get_ylabel() == "|V − V_r| [m/s]" and ax_g.get_ylabel() == "|γ − γ_r| [deg]"
+    assert ax_V.get_ylabel() == "$|V - V_r|$ [m/s]" and ax_g.get_ylabel() == r"$|\gamma - \gamma_r|$ [deg]"
     assert ax_g.get_xlabel() == "time [s]"
     labels = [t.get_text() for t in ax_V.get_legend().get_texts()]
     assert labels == ["random realizations: 5–95 % (4 runs)", "random realizations: median",
@@ -302,7 +302,10 @@ def test_load_round_trip_redraws_the_figures(reference, tmp_path, capsys):
     np.testing.assert_allclose(median_corners, np.median(loaded.abs_gamma_error_deg[loaded.is_corner], axis=0),
                                rtol=1e-6)
     hist = figs["error_histograms"].axes
-    assert [a.get_xlabel() for a in hist] == ["max |γ − γ_r| [deg]", "max |V − V_r| [m/s]"]
+    assert [a.get_xlabel() for a in hist] == [r"max $|\gamma - \gamma_r|$ [deg]", "max $|V - V_r|$ [m/s]"]
+    # the paper's 3.5 % of the largest gamma step (1.1 deg in paper-case2): 0.0385 deg
+    (claim,) = [ln for ln in ax_g.get_lines() if ln.get_label().startswith("paper: 3.5 %")]
+    assert claim.get_ydata()[0] == pytest.approx(0.035 * 1.1)
     assert [t.get_text() for t in hist[0].get_legend().get_texts()] == ["random realizations (4)",
                                                                         "Table 1 corners (32)"]
     assert sum(p.get_height() for p in hist[0].patches) == 36

@@ -10,6 +10,7 @@ from hsv_casadi.cli import main
 from hsv_casadi.control.controller import ControllerSettings, build_controller
 from sims import SCENARIOS, SimulationDiverged, SimulationOptions, run_closed_loop, scenario_figures, simulate_scenario
 from sims.closed_loop import EXOGENOUS_NAMES
+from sims.plots import LIMIT_GID
 
 
 @pytest.fixture(scope="module")
@@ -103,10 +104,18 @@ def test_figures_have_units_one_line_per_run_and_a_legend():
         axes = [a for a in figs[name].axes if a.get_visible()]
         for ax in axes:
             assert "[" in ax.get_ylabel() and ax.get_xlabel() in ("", "time [s]")
-            assert len(ax.get_lines()) == 4  # one per kappa
+            assert len([ln for ln in ax.get_lines() if ln.get_gid() != LIMIT_GID]) == 4  # one per kappa
         legend = axes[0].get_legend()
-        assert legend is not None and [t.get_text() for t in legend.get_texts()] == [
+        assert legend is not None and [t.get_text() for t in legend.get_texts()][:4] == [
             "κ = 0", "κ = 0.3", "κ = 0.6", "κ = 1"]
+        assert [a.get_title(loc="left")[:3] for a in axes] == ["(a)", "(b)", "(c)", "(d)"][:len(axes)]
+    p = res.options.params
+    limits = {a.get_title(loc="left")[:3]: sorted(ln.get_ydata()[0] for ln in a.get_lines() if ln.get_gid() == LIMIT_GID)
+              for a in figs["controls"].axes}
+    assert limits["(a)"] == [p.throttle_min, p.throttle_max]
+    assert limits["(b)"] == pytest.approx([-20.0, 20.0]) and limits["(c)"] == pytest.approx([-15.0, 15.0])
+    assert limits["(d)"] == []
+    assert figs["controls"].axes[1].get_title(loc="left") == "(b) elevator  (limits -20, 20)"
 
 
 def test_nan_stops_the_simulation_and_says_where(nominal_trim):

@@ -9,7 +9,7 @@ import numpy as np
 from hsv_casadi.core.figures import save_figure
 from hsv_casadi.core.output_folder import make_folder
 
-from .spec import ENVELOPE_WINDOW_S
+from .spec import ENVELOPE_WINDOW_S, PAPER_GAMMA_PCT
 from .storage import Campaign
 
 
@@ -43,8 +43,8 @@ def campaign_figures(campaign: Campaign) -> dict:
     t = np.asarray(campaign.t, dtype=float)
     te = np.r_[t, t[-1] + ENVELOPE_WINDOW_S] if t.size else t
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True, constrained_layout=True)
-    panels = ((campaign.abs_V_error_mps, "|V − V_r| [m/s]", "(a) velocity tracking error"),
-              (campaign.abs_gamma_error_deg, "|γ − γ_r| [deg]", "(b) flight-path tracking error"))
+    panels = ((campaign.abs_V_error_mps, r"$|V - V_r|$ [m/s]", "(a) velocity tracking error"),
+              (campaign.abs_gamma_error_deg, r"$|\gamma - \gamma_r|$ [deg]", "(b) flight-path tracking error"))
     colors = ("C0", "C1")
     for ax, (env, ylabel, tag) in zip(axes, panels):
         for (label, mask, n_all), color in zip(_groups(campaign), colors):
@@ -66,6 +66,11 @@ def campaign_figures(campaign: Campaign) -> dict:
             if np.isfinite(top) and top > 0:
                 ax.set_ylim(bottom=max(ax.get_ylim()[0], 1e-5 * top))  # converged corners reach 1e-10
         ax.grid(alpha=0.3)
+    largest = max((abs(x) for x in spec.scenario_object().reference.gamma_step_sizes), default=0.0)
+    if largest > 0:  # the paper's claim, read as gamma_error_pct_of_step reads it
+        axes[1].axhline(PAPER_GAMMA_PCT / 100 * math.degrees(largest), color="C3", ls="--", lw=1.0,
+                        label=f"paper: {PAPER_GAMMA_PCT:g} % of the largest step ({math.degrees(largest):g}°)")
+        axes[1].legend(fontsize=7, loc="upper left")
     axes[-1].set_xlabel("time [s]")
     if axes[0].get_legend_handles_labels()[0]:
         axes[0].legend(fontsize=7, loc="upper left", ncol=2)
@@ -73,8 +78,8 @@ def campaign_figures(campaign: Campaign) -> dict:
     figs["envelope"] = fig
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
-    for ax, (name, xlabel) in zip(axes, (("max_abs_gamma_error_deg", "max |γ − γ_r| [deg]"),
-                                         ("max_abs_V_error_mps", "max |V − V_r| [m/s]"))):
+    for ax, (name, xlabel) in zip(axes, (("max_abs_gamma_error_deg", r"max $|\gamma - \gamma_r|$ [deg]"),
+                                         ("max_abs_V_error_mps", r"max $|V - V_r|$ [m/s]"))):
         values = campaign.scalar(name)
         finite = values[np.isfinite(values)]
         if finite.size:

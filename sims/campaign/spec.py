@@ -23,6 +23,8 @@ from sims.study import Study
 N_CORNERS = n_corners(PAPER_PARAMETERS)
 #: Width of the envelope windows, s (the envelopes are the maxima over [k, k + 1) s of the 20 Hz history).
 ENVELOPE_WINDOW_S = 1.0
+#: The paper's reading of the flight-path tracking (Section 4): within 3.5 % of the reference step, %.
+PAPER_GAMMA_PCT = 3.5
 #: Names of the envelope arrays (units in the name).
 ENVELOPE_NAMES = ("abs_V_error_mps", "abs_gamma_error_deg")
 #: Per-run scalars summarized by percentiles (worst value over the scenario's kappa runs): name -> (unit,
