@@ -49,11 +49,12 @@ def add_grid_flags(p: argparse.ArgumentParser, what: str) -> None:
     from hsv_casadi.control.envelope_grid import (ENVELOPE_ALTITUDE_STEP, ENVELOPE_H_MAX, ENVELOPE_H_MIN,  # noqa: PLC0415
                                                   ENVELOPE_SPEED_STEP, ENVELOPE_V_MAX, ENVELOPE_V_MIN)
 
-    for flag, default, unit, step in (("--V-min", ENVELOPE_V_MIN, "m/s", ENVELOPE_SPEED_STEP),
-                                      ("--V-max", ENVELOPE_V_MAX, "m/s", ENVELOPE_SPEED_STEP),
-                                      ("--h-min", ENVELOPE_H_MIN, "m", ENVELOPE_ALTITUDE_STEP),
-                                      ("--h-max", ENVELOPE_H_MAX, "m", ENVELOPE_ALTITUDE_STEP)):
-        p.add_argument(flag, type=float, help=f"{what}, {unit} (default {default:g}; step {step:g} {unit}"
+    for flag, side, default, unit, step in (
+            ("--V-min", "lowest speed", ENVELOPE_V_MIN, "m/s", ENVELOPE_SPEED_STEP),
+            ("--V-max", "highest speed", ENVELOPE_V_MAX, "m/s", ENVELOPE_SPEED_STEP),
+            ("--h-min", "lowest altitude", ENVELOPE_H_MIN, "m", ENVELOPE_ALTITUDE_STEP),
+            ("--h-max", "highest altitude", ENVELOPE_H_MAX, "m", ENVELOPE_ALTITUDE_STEP)):
+        p.add_argument(flag, type=float, help=f"{what}: {side}, {unit} (default {default:g}; step {step:g} {unit}"
                        + ("; the throttle limit ends each column)" if flag == "--h-max" else ")"))
 
 
