@@ -187,3 +187,20 @@ def test_the_delay_margin_is_the_smallest_over_several_gain_crossovers():
     assert len(crossings) == 3 and max(taus) > 100 * min(taus)
     m = loop_margins(A, B, C, D)
     assert m.delay_margin == pytest.approx(min(taus), rel=1e-9)
+
+
+def test_a_loop_the_command_does_not_drive_gets_the_scans_margins_without_the_scan(nominal_trim, monkeypatch):
+    """The nozzle at kappa = 0: every C A^k B is an exact 0, and the shortcut equals the full frequency scan."""
+    from hsv_casadi.control import loop_margins as lm  # noqa: PLC0415
+
+    r = sampled_loop("l1", nominal_trim, "nozzle")
+    assert lm.is_zero_loop(r.A, r.B, r.C, 0.0)
+    short = loop_margins(r.A, r.B, r.C, 0.0, r.dt)
+    monkeypatch.setattr(lm, "is_zero_loop", lambda *a: False)
+    assert repr(loop_margins(r.A, r.B, r.C, 0.0, r.dt)) == repr(short)  # measured: identical, 0.2 s -> 2 ms
+    assert short.gain_margin == short.phase_margin == short.delay_margin == np.inf and short.disk_margin == 2.0
+    # one Markov parameter off zero (or a feedthrough) is a loop to scan
+    assert not lm.is_zero_loop(r.A, r.B, r.C, 1e-300)
+    C = np.array(r.C, float).reshape(-1).copy()
+    C[int(np.flatnonzero(np.reshape(r.B, -1))[0])] = 1e-30
+    assert not lm.is_zero_loop(r.A, r.B, C, 0.0)

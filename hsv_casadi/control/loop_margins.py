@@ -192,6 +192,24 @@ def delayed_loop_stable(A, B, C, D, periods: int) -> bool:
     return is_stable(np.linalg.eigvals(Ab), dt=1.0)
 
 
+def is_zero_loop(A, B, C, D) -> bool:
+    """L = 0 identically: D = 0 and every Markov parameter C A^k B (k < n) exactly 0.
+
+    The controller's command at a break it does not drive (the nozzle at kappa = 0) weights only
+    states the input never reaches, so the products are exact zeros, not round-off; the frequency
+    scan would evaluate 0 at 4000 frequencies (each by the dense solve, the Schur refinement having
+    nothing to converge against) to find no crossover.
+    """
+    if float(np.asarray(D).item()) != 0.0:
+        return False
+    v, c = np.reshape(np.asarray(B, float), (-1,)), np.reshape(np.asarray(C, float), (-1,))
+    for _ in range(max(np.atleast_2d(A).shape[0], 1)):
+        if c @ v != 0.0:
+            return False
+        v = A @ v
+    return True
+
+
 def _grid(A, dt: Optional[float]) -> np.ndarray:
     poles = np.linalg.eigvals(A) if A.size else np.zeros(0)
     if dt is None:
@@ -233,6 +251,9 @@ def loop_margins(A, B, C, D=0.0, dt: Optional[float] = None) -> LoopMargins:
     nan = float("nan")
     if not stable:
         return LoopMargins(nan, nan, nan, nan, nan, None, nan, nan, nan, False, False, open_unstable, dt)
+    if is_zero_loop(A, B, C, D):  # no crossover, |S - 1/2| = 1/2 everywhere: the scan's own answer, exactly
+        return LoopMargins(math.inf, math.inf, nan, nan, math.inf, None, 2.0, math.inf, 2 * math.atan(1.0), False,
+                           True, open_unstable, dt)
     w = _grid(A, dt)
     Lw = L(w)
     with np.errstate(divide="ignore"):
