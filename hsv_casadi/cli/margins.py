@@ -50,7 +50,8 @@ def add_margins_parser(sub) -> None:
                    help="a switch (takes no value, unlike l1-check --grid TRIM_MAP): the margins at every level "
                         "trim of the V-h grid of --V-min/--V-max/--h-min/--h-max (l1-check's default grid; at most "
                         f"{MAX_ENVELOPE_POINTS} points) instead of one trim: a summary table; --out writes "
-                        "margins_grid.json, margins_grid.csv and margins_grid.png (a heat map of each margin over V and h per loop, untrimmable points masked)")
+                        "margins_grid.json, margins_grid.csv and margins_grid.png (a heat map of each margin "
+                        "over V and h per loop, untrimmable points masked)")
     add_grid_flags(p, "--grid")
     p.add_argument("--workers", type=int, default=None,
                    help="--grid: processes sharing the points (default: the cores available, at most 2)")
