@@ -24,7 +24,7 @@ from hsv_casadi.core.validation import SUBSTEPS_RANGE, check_flight_condition, c
 from .boundary import EXIT_CHECK_FAILED, EXIT_OK, ArgumentParser, run_guarded
 from .guards import (MAX_BENCH_CAMPAIGN_RUNS, MAX_BENCH_REPEATS, check_count, check_duration_flag, check_grid_size,
                      check_run_size, check_seed)
-from .flags import add_choice, add_export_folder_flags, add_force_flag, add_run_flags, add_vehicle_flags
+from .flags import add_choice, add_export_folder_flags, add_force_flag, add_grid_flags, add_run_flags, add_vehicle_flags
 from .margins import add_margins_parser
 from .montecarlo import add_montecarlo_parser
 from .study_cmd import add_study_parser
@@ -220,6 +220,9 @@ def cmd_simulate(args) -> int:
         print(f"  {m['label']:<36} {m['max_abs_V_error_mps']:>14.4g} {m['max_abs_gamma_error_deg']:>14.4g} "
               f"{m['gamma_error_pct_of_step']:>9.3g} {m['rms_V_error_mps']:>8.3g} {m['rms_gamma_error_deg']:>10.3g} "
               f"{sat:>19} {m['wall_time_s']:>7.2f}")
+    from sims.step_metrics import summary_lines  # noqa: PLC0415
+    for line in summary_lines(result.metrics):
+        print(line)
     for m in result.metrics:
         if m["status"] != "ok":
             print(f"  DIVERGED ({m['label']}): {m['diverged']}")
@@ -494,13 +497,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "(18) (default); l1-scheduled: (18) of the pitch and flight-path loops and the projection "
                         "bounds at every trim of a V-h grid; a controller without a check is refused (exit 2); "
                         "exit 1 if the check fails")
-    p.add_argument("--V-min", type=float, help="l1-scheduled grid, m/s (default 4500)")
-    p.add_argument("--V-max", type=float, help="l1-scheduled grid, m/s (default 5250)")
-    p.add_argument("--h-min", type=float, help="l1-scheduled grid, m (default 28000)")
-    p.add_argument("--h-max", type=float, help="l1-scheduled grid, m (default 60000; the "
-                   "throttle limit ends each column)")
+    add_grid_flags(p, "l1-scheduled V-h grid")
     p.add_argument("--grid", metavar="TRIM_MAP", help="l1-scheduled: check the trimmable points of a trim map "
-                   "(trim_map.json of hsv trim-map, or its folder) instead of the V-h grid, with every Table 1 corner")
+                   "(trim_map.json of hsv trim-map, or its folder) instead of the V-h grid of --V-min/--V-max/--h-min/--h-max, "
+                   "with every Table 1 corner (here --grid takes a file; hsv margins --grid is a switch over the "
+                   "V-h grid)")
     p.add_argument("--corners", action="store_true", default=None, help="l1-scheduled: also check every Table 1 "
                    "corner (the uncertain vehicle trimmed at it) at every point of the V-h grid")
     p.add_argument("--plot", metavar="FILE.png", help="l1-scheduled: also draw the scheduled quantities over q_bar")

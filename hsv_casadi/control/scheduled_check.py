@@ -42,12 +42,13 @@ from trim.trim_map import read_trim_map_points
 
 from .controller import ControllerSettings
 from .design import OMEGA_C_THETA, C_filter
+from .envelope_grid import (ENVELOPE_ALTITUDE_STEP, ENVELOPE_H_MAX, ENVELOPE_H_MIN, ENVELOPE_SPEED_STEP,  # noqa: F401
+                            ENVELOPE_V_MAX, ENVELOPE_V_MIN, grid_axes)
 from .l1_check import l1_condition
 from .scheduled import ScheduleSettings, build_scheduled_controller, normalized_flight_path_input
 
-# The envelope paper-case2 flies (4590 -> 5090 m/s, 33.5 -> ~50 km) with a margin; hsv l1-check widens it on request.
-CHECK_SPEEDS = tuple(np.arange(4500.0, 5250.1, 250.0))  # m/s
-CHECK_ALTITUDES = tuple(np.arange(28000.0, 60000.1, 2000.0))  # m; the throttle limit ends each column
+# The default envelope grid (control/envelope_grid.py); hsv l1-check widens it on request.
+CHECK_SPEEDS, CHECK_ALTITUDES = (tuple(a) for a in grid_axes())  # m/s, m; the throttle limit ends each column
 
 
 @dataclass(frozen=True)
@@ -235,10 +236,8 @@ def summarize(rows: list) -> dict:
             "untrimmable_corners": sum(1 for r in rows if r.name == UNTRIMMED_CORNER)}
 
 
-#: Grid spacing of :func:`envelope_check`, m/s and m.
-ENVELOPE_SPEED_STEP, ENVELOPE_ALTITUDE_STEP = 250.0, 2000.0
-#: Default corners of :func:`envelope_check`'s V-h grid, m/s and m.
-DEFAULT_BOX = {"V_min": 4500.0, "V_max": 5250.0, "h_min": 28000.0, "h_max": 60000.0}
+#: Default corners of :func:`envelope_check`'s V-h grid, m/s and m (control/envelope_grid.py).
+DEFAULT_BOX = {"V_min": ENVELOPE_V_MIN, "V_max": ENVELOPE_V_MAX, "h_min": ENVELOPE_H_MIN, "h_max": ENVELOPE_H_MAX}
 
 
 def envelope_check(V_min: Optional[float] = None, V_max: Optional[float] = None, h_min: Optional[float] = None,
@@ -282,12 +281,7 @@ def envelope_check(V_min: Optional[float] = None, V_max: Optional[float] = None,
         where = f"{len(tmap['points'])} trimmable points of the trim map {grid}"
     else:
         box = {**DEFAULT_BOX, **box}
-        for name in ("V", "h"):
-            lo, hi = box[f"{name}_min"], box[f"{name}_max"]
-            if not (0 < lo <= hi):
-                raise InputRangeError(f"--{name}-min/--{name}-max: need 0 < min <= max, got [{lo:g}, {hi:g}]")
-        speeds = np.arange(box["V_min"], box["V_max"] + 1e-6, ENVELOPE_SPEED_STEP)
-        altitudes = np.arange(box["h_min"], box["h_max"] + 1e-6, ENVELOPE_ALTITUDE_STEP)
+        speeds, altitudes = grid_axes(box["V_min"], box["V_max"], box["h_min"], box["h_max"])
         rows = scheduled_check(settings, params, aero, schedule, speeds=speeds, altitudes=altitudes,
                                corners=bool(corners))
         where = f"V {box['V_min']:g}-{box['V_max']:g} m/s, h {box['h_min']:g}-{box['h_max']:g} m"
