@@ -125,7 +125,7 @@ def test_one_worker_campaign_matches_direct_simulation(reference):
     np.testing.assert_array_equal(c.t, np.arange(30.0))
     rec = c.records[c.ids.index("seed-00003")]
     direct = simulate_scenario(REF.scenario_object(), REF.options("seed", 3), progress=False)
-    expected = {k: v for k, v in direct.metrics[0].items() if k != "wall_time_s"}
+    expected = {k: v for k, v in direct.metrics[0].items() if k not in ("wall_time_s", "reference_steps")}
     assert rec["status"] == "ok" and rec["metrics"] == [json.loads(json.dumps(expected))]
     h = direct.runs[0].history
     assert c.abs_gamma_error_deg[2, 7] == np.float32((np.abs(h["gamma_error"][140:160]) * (180 / np.pi)).max())
@@ -249,6 +249,7 @@ def test_divergent_run_is_reported_with_its_seed_and_a_working_reproduce_command
     assert main(argv) == 0
     metrics = json.loads(capsys.readouterr().out)["runs"][0]
     metrics.pop("wall_time_s")
+    metrics.pop("reference_steps")  # in the run's own metrics.json only: campaign records keep their format
     assert recs["seed-00004"]["metrics"] == [metrics]
 
 

@@ -93,7 +93,7 @@ def run_one(spec: CampaignSpec, run_id: str) -> dict:
     ``diverged_at_s`` (divergence only: why, and the simulated time of the first bad step as
     carried by :class:`~sims.closed_loop.SimulationDiverged` or :class:`~sims.closed_loop.RunResult`),
     ``metrics`` (one dict per kappa run of the scenario, the names of ``metrics.json`` without
-    ``wall_time_s``; empty if the simulation raised), ``reproduce`` (an ``hsv simulate``
+    ``wall_time_s`` and ``reference_steps``; empty if the simulation raised), ``reproduce`` (an ``hsv simulate``
     command), then, outside the deterministic record, ``envelopes`` (:func:`error_envelopes`,
     the worst over kappa runs; NaN where nothing was simulated), ``multipliers`` (the mean, minimum and
     maximum of each multiplier of the run's realization, for the campaign table; absent if the simulation
@@ -127,7 +127,10 @@ def run_one(spec: CampaignSpec, run_id: str) -> dict:
         record.update(status="diverged", message=message, metrics=[])
         wall = []
     else:
-        metrics = [_jsonable({k: v for k, v in mt.items() if k != "wall_time_s"}) for mt in result.metrics]
+        # The record is deterministic (no wall time) and keeps the campaign file's format: the per-step
+        # response metrics stay in each run's metrics.json (its reproduce command writes them).
+        metrics = [_jsonable({k: v for k, v in mt.items() if k not in ("wall_time_s", "reference_steps")})
+                   for mt in result.metrics]
         # A run stopped early says so in its RunResult (when) and its metrics (why, kept up to the divergence).
         stopped = [(mt.get("label", ""), mt.get("diverged") or "diverged", run.diverged_at_s)
                    for mt, run in zip(metrics, result.runs) if mt.get("status", "ok") != "ok" or mt.get("diverged")]
