@@ -70,7 +70,8 @@ def reference_step_metrics(history: dict, reference, duration: float) -> list:
     list of dict
         ``channel``, ``unit``, ``t_step_s``, ``window_end_s``, ``step_size``, ``commanded``, the four
         :func:`step_info_of` numbers on the normalized response (``final_value`` as a fraction of the
-        step) and ``steady_state_error`` (SI); NaN where the window has no finite samples.
+        step) and ``steady_state_error`` (SI); NaN where the window has no finite samples or the run
+        diverged inside it (a non-finite sample).
     """
     t_all = np.asarray(history["t"], float)
     rows = []
@@ -85,11 +86,13 @@ def reference_step_metrics(history: dict, reference, duration: float) -> list:
             end = min((x for x in times if t0 < x < duration), default=duration)
             before = np.flatnonzero((t_all < t0) & np.isfinite(y_all))
             within = t_all <= end if end >= duration else t_all < end  # the next step's sample is its own
-            window = (t_all >= t0) & within & np.isfinite(y_all)
+            span = (t_all >= t0) & within
+            window = span & np.isfinite(y_all)
             commanded = float(step_sum(t0, initial, times, sizes))  # the command the step sets
             row = {"channel": channel, "unit": unit, "t_step_s": float(t0), "window_end_s": float(end),
                    "step_size": float(size), "commanded": commanded}
-            if before.size == 0 or not window.any():
+            # a run that diverged inside the window has no step response to measure (not one cut at the NaN)
+            if before.size == 0 or not window.any() or not np.isfinite(y_all[span]).all():
                 info = step_info_of(np.zeros(0), np.zeros(0))
                 row.update(info, steady_state_error=math.nan)
             else:

@@ -101,6 +101,8 @@ def test_the_default_grid_is_the_l1_check_grid():
     (["--workers", "2"], "--workers: grid flags, given without --grid"),
     (["--grid", "--V", "4600"], "--V: one trim's flags; --grid spans --V-min/--V-max/--h-min/--h-max"),
     (["--grid", "--workers", "0"], "workers"),
+    (["--grid", "--h-min", "90000", "--h-max", "92000"], "--grid: no level trim on the grid (V 4500-5250 m/s, h "
+     "90000-92000 m)"),
 ])
 def test_bad_grid_input_is_one_line_exit_2(capsys, argv, message):
     assert main(["margins", "--controller", "l1", *argv]) == 2

@@ -152,3 +152,13 @@ def test_flight_path_gain_at_a_table_1_corner_equals_an_independent_jacobian(ctr
     rows = [r for r in scheduled_check(speeds=[V], altitudes=[h], corners=True)
             if r.name == "flight path omega at the Table 1 corners in omega_hat bounds" and r.corner == 24]
     assert len(rows) == 1 and rows[0].value == pytest.approx(expected, rel=1e-9)
+
+
+def test_l1_check_refuses_a_grid_above_the_point_limit_before_any_trim(capsys):
+    from hsv_casadi.control.envelope_grid import MAX_ENVELOPE_POINTS
+
+    assert main(["l1-check", "--controller", "l1-scheduled", "--V-min", "1000", "--V-max", "10000", "--h-min", "2000",
+                 "--h-max", "100000", "--corners"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith(f"a grid of 37 x 50 = 1850 points (steps 250 m/s, 2000 m) is above the "
+                                             f"limit of {MAX_ENVELOPE_POINTS}")

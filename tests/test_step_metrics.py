@@ -88,6 +88,17 @@ def test_a_window_without_finite_samples_is_nan():
     assert math.isnan(row["rise_time_s"]) and math.isnan(row["steady_state_error"])
 
 
+def test_a_run_that_diverges_inside_a_window_gives_nan_not_the_response_up_to_the_nan():
+    ref = ReferenceScenario(V_step_times=(10.0,), V_step_sizes=(100.0,), gamma_step_times=(), gamma_step_sizes=())
+    t = np.arange(0.0, 100.0, 0.05)
+    V = ref.V0 + 100.0 * np.where(t >= 10, _first_order(np.maximum(t - 10, 0)), 0.0)
+    (settled,) = reference_step_metrics({"t": t, "V": V, "gamma": np.zeros_like(t)}, ref, 100.0)
+    assert settled["rise_time_s"] == pytest.approx(2.0 * math.log(9), abs=0.06)  # tau ln 9 at 50 ms samples
+    V[t >= 20] = np.nan  # diverged 10 s after the step
+    (row,) = reference_step_metrics({"t": t, "V": V, "gamma": np.zeros_like(t)}, ref, 100.0)
+    assert all(math.isnan(row[k]) for k in ("rise_time_s", "settling_time_s", "overshoot_pct", "steady_state_error"))
+
+
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     scenario = dataclasses.replace(SCENARIOS["paper-case2"], duration=400.0)

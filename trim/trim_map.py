@@ -209,7 +209,8 @@ def read_trim_map_points(path) -> dict:
     try:
         doc = json.loads(p.read_text(encoding="utf-8"))
         V, h, status = doc["V"], doc["h"], doc["status"]
-        points = [(float(V[j]), float(h[i])) for i in range(len(h)) for j in range(len(V)) if status[i][j] == 0]
+        trimmed = list(doc["status_names"]).index("trimmed")  # the file's own codes
+        points = [(float(V[j]), float(h[i])) for i in range(len(h)) for j in range(len(V)) if status[i][j] == trimmed]
         gamma, kappa = float(doc["gamma"]), float(doc["kappa"])
     except OSError as err:
         raise InputRangeError(f"--grid {path}: cannot read the trim map ({err.strerror or err})") from None

@@ -10,7 +10,7 @@ import numpy as np
 
 from hsv_casadi.control.envelope_grid import (ENVELOPE_H_MAX, ENVELOPE_H_MIN, ENVELOPE_V_MAX, ENVELOPE_V_MIN,
                                               MAX_ENVELOPE_POINTS, grid_axes)
-from hsv_casadi.core.errors import UsageError
+from hsv_casadi.core.errors import InputRangeError, UsageError
 from hsv_casadi.core.output_folder import open_output
 from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
 from hsv_casadi.core.registry import controller_entry
@@ -56,6 +56,10 @@ def cmd_margins_grid(args, loops: tuple) -> int:
         grid = margins_grid(kind, speeds, altitudes, loops, gamma, args.kappa, design=design,
                             estimates=args.estimates, workers=workers, settings=o.controller, params=o.params,
                             aero=o.aero, kind_settings=o.kind_settings, parameters=o.uncertainty.parameters)
+        if not np.any(grid.trim_status == "trimmed"):  # nothing measured: not a passed check
+            raise InputRangeError(f"--grid: no level trim on the grid (V {speeds[0]:g}-{speeds[-1]:g} m/s, h "
+                                  f"{altitudes[0]:g}-{altitudes[-1]:g} m): every point is beyond the throttle "
+                                  "limit or does not trim")
         document = grid.to_document()
         document["wall_time_s"] = time.perf_counter() - start
         document["workers"] = workers
@@ -91,7 +95,7 @@ def _span(a: np.ndarray, grid, spec: str) -> str:
         return "inf" if np.any(np.isinf(a)) else "-"
     i, j = np.unravel_index(np.argmin(np.where(finite, a, np.inf)), a.shape)
     return (f"{format(np.min(a[finite]), spec)}..{format(np.max(a[finite]), spec)}"
-            f"{'+inf' if np.any(np.isinf(a)) else ''} (min at {grid.V[j]:g}, {grid.h[i] / 1e3:g} km)")
+            f"{'+inf' if np.any(np.isinf(a)) else ''} (min at {grid.V[j]:g} m/s, {grid.h[i] / 1e3:g} km)")
 
 
 def _print_summary(grid, document: dict, dt: float) -> None:

@@ -8,6 +8,7 @@ import numpy as np
 
 from hsv_casadi.core.figures import pyplot, save_figure
 
+from .envelope_grid import ENVELOPE_ALTITUDE_STEP, ENVELOPE_SPEED_STEP
 from .loop_margins import frequency_response
 
 #: The files :func:`plot_margins` writes.
@@ -103,8 +104,8 @@ def plot_margin_grid(grid, path, title: str = "") -> Path:
     fig, axes = plt.subplots(rows, cols, figsize=(2.9 * cols + 1.2, 2.5 * rows + 1.0), sharex=True, sharey=True,
                              squeeze=False, constrained_layout=True)
     V, h = grid.V, grid.h / 1e3
-    dV = (V[1] - V[0]) if V.size > 1 else 250.0
-    dh = (h[1] - h[0]) if h.size > 1 else 2.0
+    dV = (V[1] - V[0]) if V.size > 1 else ENVELOPE_SPEED_STEP
+    dh = (h[1] - h[0]) if h.size > 1 else ENVELOPE_ALTITUDE_STEP / 1e3
     edges_V = np.r_[V - dV / 2, V[-1] + dV / 2]
     edges_h = np.r_[h - dh / 2, h[-1] + dh / 2]
     trimmed = grid.trim_status == "trimmed"

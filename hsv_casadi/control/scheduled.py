@@ -49,7 +49,7 @@ from trim import trim
 
 from .controller import (Controller, ControllerSettings, _integrator_direction, _l1_init_function, actuate,
                          adapt_and_assemble, front_end, memoized_controller)
-from .design import D_gamma
+from .design import B_V, D_gamma
 from .loop import loop_step
 from .velocity_schedule import VelocitySchedule, build_velocity_schedule
 
@@ -199,7 +199,7 @@ def _flight_path_schedule(settings: ScheduleSettings, params: VehicleParams, aer
 
 
 def velocity_schedule(settings: ScheduleSettings = ScheduleSettings(), params: VehicleParams = VehicleParams(),
-                      aero: AeroCoefficients = AeroCoefficients(), b_V: float = 0.3) -> VelocitySchedule:
+                      aero: AeroCoefficients = AeroCoefficients(), b_V: float = B_V) -> VelocitySchedule:
     """The velocity loop's throttle map (:mod:`hsv_casadi.control.velocity_schedule`) from the grid trims (cached).
 
     Parameters
@@ -209,7 +209,7 @@ def velocity_schedule(settings: ScheduleSettings = ScheduleSettings(), params: V
     params, aero :
         Nominal vehicle.
     b_V : float
-        b_V of eq. (28) (0.3).
+        b_V of eq. (27) (design.B_V, 0.3).
     """
     return _velocity_schedule(settings, params, aero, float(b_V))
 

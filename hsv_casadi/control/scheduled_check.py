@@ -43,7 +43,7 @@ from trim.trim_map import read_trim_map_points
 from .controller import ControllerSettings
 from .design import OMEGA_C_THETA, C_filter
 from .envelope_grid import (ENVELOPE_ALTITUDE_STEP, ENVELOPE_H_MAX, ENVELOPE_H_MIN, ENVELOPE_SPEED_STEP,  # noqa: F401
-                            ENVELOPE_V_MAX, ENVELOPE_V_MIN, grid_axes)
+                            ENVELOPE_V_MAX, ENVELOPE_V_MIN, MAX_ENVELOPE_POINTS, grid_axes)
 from .l1_check import l1_condition
 from .scheduled import ScheduleSettings, build_scheduled_controller, normalized_flight_path_input
 
@@ -281,7 +281,8 @@ def envelope_check(V_min: Optional[float] = None, V_max: Optional[float] = None,
         where = f"{len(tmap['points'])} trimmable points of the trim map {grid}"
     else:
         box = {**DEFAULT_BOX, **box}
-        speeds, altitudes = grid_axes(box["V_min"], box["V_max"], box["h_min"], box["h_max"])
+        speeds, altitudes = grid_axes(box["V_min"], box["V_max"], box["h_min"], box["h_max"],
+                                      max_points=MAX_ENVELOPE_POINTS)
         rows = scheduled_check(settings, params, aero, schedule, speeds=speeds, altitudes=altitudes,
                                corners=bool(corners))
         where = f"V {box['V_min']:g}-{box['V_max']:g} m/s, h {box['h_min']:g}-{box['h_max']:g} m"

@@ -79,7 +79,7 @@ def build_velocity_schedule(qbar, V_beta, beta, qbar_design: float, beta_design:
     qbar_design, beta_design : float
         q_bar (Pa) and throttle of the paper's trim, where u = beta.
     b_V : float
-        b_V of eq. (28) (0.3).
+        b_V of eq. (27) (design.B_V, 0.3).
     aero : AeroCoefficients
         The thrust fit (5).
     """
