@@ -54,7 +54,9 @@ def test_untrimmable_points_are_masked_and_an_unstable_loop_exits_1(tmp_path, ca
     by_h = {p["h"]: p for p in doc["points"]}
     assert by_h[48000.0]["trim"] != "trimmed" and "loops" not in by_h[48000.0]
     assert "throttle" in by_h[48000.0]["trim"]
-    assert by_h[42000.0]["loops"]["pitch"] == {"status": "unstable", **dict.fromkeys(
+    pitch = dict(by_h[42000.0]["loops"]["pitch"])
+    assert pitch.pop("notes")[0].startswith("closed loop unstable: pole z = ")
+    assert pitch == {"status": "unstable", **dict.fromkeys(
         ("gain_margin_db", "phase_margin_deg", "disk_margin", "gain_crossover", "delay_margin", "delay_periods",
          "delay_periods_checked"))}
     assert by_h[42000.0]["loops"]["elevator"]["status"] == "ok"
@@ -90,6 +92,19 @@ def test_the_default_grid_is_the_l1_check_grid():
     speeds, altitudes = grid_axes()
     assert tuple(speeds) == CHECK_SPEEDS and tuple(altitudes) == CHECK_ALTITUDES
     assert speeds.size * altitudes.size == 68 <= MAX_ENVELOPE_POINTS
+
+
+def test_a_grid_point_keeps_the_single_points_notes(capsys):
+    """An unstable-closed loop keeps its pole and time to double in the grid's JSON, as `hsv margins` prints it."""
+    code, grid = _grid_json(capsys, ["--controller", "l1", "--loop", "pitch", *_COLUMN])
+    assert code == 1  # unstable closed at a trimmed point
+    for point in grid["points"]:
+        assert main(["margins", "--controller", "l1", "--loop", "pitch", "--V", f"{point['V']:g}", "--h",
+                     f"{point['h']:g}", "--json"]) == 1
+        (single,) = json.loads(capsys.readouterr().out)["loops"]
+        assert point["loops"]["pitch"]["status"] == single["status"] == "unstable"
+        assert point["loops"]["pitch"]["notes"] == single["notes"]
+        assert single["notes"][0].startswith("closed loop unstable: pole z = ")
 
 
 @pytest.mark.parametrize("argv,message", [

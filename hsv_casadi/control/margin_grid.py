@@ -17,7 +17,7 @@ import csv
 import io
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
@@ -34,7 +34,8 @@ GRID_QUANTITIES = ("gain_margin_db", "phase_margin_deg", "disk_margin", "gain_cr
 class MarginGrid:
     """Margins on a V-h grid.  ``trim_status[i, j]`` is ``"trimmed"`` or the trim's failure reason at
     ``(h[i], V[j])``; ``status[loop][i, j]`` the loop's status (``""`` where there is no trim) and
-    ``values[loop][quantity][i, j]`` its numbers (NaN where it has none)."""
+    ``values[loop][quantity][i, j]`` its numbers (NaN where it has none); ``notes[loop][i, j]`` what the
+    single-point analysis notes there (an estimate held on its projection's edge, the unstable pole)."""
 
     controller: str
     V: np.ndarray
@@ -45,6 +46,7 @@ class MarginGrid:
     status: dict
     values: dict
     settings: dict
+    notes: dict = field(default_factory=dict)
 
     def to_document(self) -> dict:
         """JSON-ready, each number as in the single-point ``margins.json`` (an infinite margin
@@ -68,6 +70,7 @@ class MarginGrid:
         periods = doc["delay_periods"]
         doc["delay_periods"] = None if periods is None or math.isnan(periods) else int(periods)  # None: no crossover
         doc["delay_periods_checked"] = None if status != "ok" else bool(doc["delay_periods_checked"])
+        doc["notes"] = list(self.notes[name][i, j] or ()) if name in self.notes else []
         return doc
 
     def to_csv(self) -> str:
@@ -100,7 +103,8 @@ def _point(V: float, h: float, controller: str, loops: tuple, gamma: float, kapp
     rows = []
     for name in loops:
         r = sampled_loop(controller, point, name, design=design, estimates=estimates, **options)
-        rows.append({"status": r.status, "margins": None if r.margins is None else r.margins.to_dict()})
+        rows.append({"status": r.status, "margins": None if r.margins is None else r.margins.to_dict(),
+                     "notes": tuple(r.notes)})
     return "trimmed", rows
 
 
@@ -153,17 +157,20 @@ def margins_grid(controller: str, speeds, altitudes, loops: tuple, gamma: float 
     trim_status = np.array([r[0] for r in results], dtype=object).reshape(h.size, V.size)
     status = {n: np.full((h.size, V.size), "", dtype=object) for n in loops}
     values = {n: {q: np.full((h.size, V.size), np.nan) for q in GRID_QUANTITIES} for n in loops}
+    notes = {n: np.empty((h.size, V.size), dtype=object) for n in loops}  # None where there is no trim
     for k, (_, rows) in enumerate(results):
         i, j = divmod(k, V.size)
         for name, row in zip(loops, rows or ()):
             status[name][i, j] = row["status"]
+            notes[name][i, j] = row["notes"]
             m = row["margins"]
             for q in GRID_QUANTITIES:
                 if m is not None and m.get(q) is not None:
                     values[name][q][i, j] = float(m[q])
     return MarginGrid(controller, V, h, tuple(loops), {n: LOOPS[n].break_at for n in loops}, trim_status, status,
                       values, {"gamma": float(gamma), "kappa": float(kappa), "estimates": estimates,
-                               "design": None if design is None else {"V": float(design.V), "h": float(design.h)}})
+                               "design": None if design is None else {"V": float(design.V), "h": float(design.h)}},
+                      notes)
 
 
 def _forked(job: dict, index: list, workers: int) -> list:
