@@ -199,3 +199,17 @@ def test_a_short_time_scale_is_flown_not_reported_as_divergence(tmp_path, capsys
     assert code == 0, err
     import json
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["runs"][0]["status"] == "ok"
+
+
+@pytest.mark.parametrize("values", [np.ones(5), np.ones((3, 4)), np.ones((0, 5)), np.ones((2, 5, 1))])
+def test_clipped_fraction_refuses_samples_of_the_wrong_shape(values):
+    with pytest.raises(InputRangeError, match=r"values must have shape \(n, 5\) with n >= 1, got "):
+        clipped_fraction(values)
+
+
+def test_clipped_fraction_counts_the_samples_on_either_bound_per_multiplier():
+    s = UncertaintySettings()
+    lo, hi = np.asarray(s.lower, float), np.asarray(s.upper, float)
+    v = np.tile((lo + hi) / 2, (4, 1))
+    v[0, 0], v[1, 0], v[2, 3] = lo[0], hi[0], hi[3]  # two of four on a bound in column 0, one in column 3
+    np.testing.assert_array_equal(clipped_fraction(v, s), [0.5, 0.0, 0.0, 0.25, 0.0])
