@@ -73,6 +73,23 @@ def test_modal_labels_follow_participation():
     assert by["engine"].natural_frequency == pytest.approx(20.0)
 
 
+def test_a_real_slow_pair_names_the_pole_of_most_altitude_the_height_mode():
+    """No oscillation among the slow poles (an overdamped phugoid): the one with the largest share of h is
+    the height mode, whatever the order, the other the phugoid."""
+    for lam_V, lam_h in ((-0.01, -0.001), (-0.001, -0.01), (0.002, -0.03)):
+        A = np.zeros((7, 7))
+        A[2:5:2, 2:5:2] = [[-1.0, 1.0], [-2.0, -1.0]]  # alpha, q: the short period
+        A[5:, 5:] = [[0, 1], [-400, -28]]  # engine
+        A[0, 0], A[1, 1], A[3, 3] = lam_V, lam_h, -0.5
+        A[1, 0] = 0.1  # h driven by V: the h pole's eigenvector is h alone, V's leans on h a little
+        _, modes = modal_analysis(A)
+        assert sorted(m.name for m in modes) == ["engine", "height", "phugoid", "phugoid", "short_period"]
+        (height,) = [m for m in modes if m.name == "height"]
+        assert height.eigenvalue == pytest.approx(lam_h, abs=1e-12) and height.participation["h"] == pytest.approx(1.0)
+        phugoid = sorted(m.eigenvalue.real for m in modes if m.name == "phugoid")  # V's pole and gamma's, both real
+        assert phugoid == pytest.approx(sorted((lam_V, -0.5)), abs=1e-12)
+
+
 def test_save_formats_round_trip(tmp_path, nominal_trim):
     lin = linearize_trim(nominal_trim)
     lin.save(tmp_path / "lin.npz")
