@@ -98,3 +98,14 @@ def test_the_whole_process_time_is_the_best_of_the_asked_repeats_of_hsv_simulate
     cmd, env = acceptance.simulate_command(nominal=True), acceptance.bytecode_env()
     assert warm == [(cmd, env)] and timed == [(cmd, 5, env)]
     assert "--nominal" in cmd and "--no-plots" in cmd and "PYTHONDONTWRITEBYTECODE" not in env
+
+
+def test_the_campaign_time_is_time_campaigns_wall_time_for_the_asked_runs_and_workers(monkeypatch):
+    calls = []
+
+    def time_campaign(runs, workers):
+        calls.append((runs, workers))
+        return {"wall_time_s": 12.5, "cpu_time_s": 20.0}
+
+    monkeypatch.setattr(acceptance, "time_campaign", time_campaign)
+    assert acceptance.campaign_s(100, 2) == 12.5 and calls == [(100, 2)]
