@@ -144,14 +144,14 @@ def _analyse(args, loops: tuple) -> tuple:
     study = study_from_args(args)
     o = study.options
     parameters = o.uncertainty.parameters
-    args.V = NOMINAL_SPEED if args.V is None else args.V
-    args.h = NOMINAL_ALTITUDE if args.h is None else args.h
-    point = trim(args.V, args.h, math.radians(args.gamma_deg), args.kappa, params=o.params, aero=o.aero,
+    V = NOMINAL_SPEED if args.V is None else args.V  # None only tells a single point from --grid
+    h = NOMINAL_ALTITUDE if args.h is None else args.h
+    point = trim(V, h, math.radians(args.gamma_deg), args.kappa, params=o.params, aero=o.aero,
                  parameters=parameters)
     design = None
     if args.design_V is not None or args.design_h is not None:
-        design = trim(args.design_V if args.design_V is not None else args.V,
-                      args.design_h if args.design_h is not None else args.h, 0.0, args.kappa, params=o.params,
+        design = trim(args.design_V if args.design_V is not None else V,
+                      args.design_h if args.design_h is not None else h, 0.0, args.kappa, params=o.params,
                       aero=o.aero, parameters=parameters)
     kind = o.controller_kind
     results = [sampled_loop(kind, point, name, design=design, settings=o.controller, params=o.params, aero=o.aero,
