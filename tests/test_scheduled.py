@@ -144,7 +144,8 @@ def test_exported_l1_scheduled_builds_warning_free_and_matches_python(tmp_path):
 
 def test_l1_scheduled_with_every_part_off_is_the_paper_controller():
     off = ScheduleSettings(gain_schedule=False, gamma_feedforward=False, flight_path_omega_c=1.2, gain_factor=1.0,
-                           velocity_schedule=False)
+                           velocity_schedule=False, pitch_omega_c=6.0, pitch_gain_factor=1.0,
+                           pitch_reference_speed=1.0)
     a = _short("l1-scheduled", seed=2, duration=120.0, kind_settings=off)
     b = _short("l1", seed=2, duration=120.0)
     for k in ("max_abs_gamma_error_deg", "max_abs_V_error_mps", "rms_gamma_error_deg", "delta_e_max_deg"):

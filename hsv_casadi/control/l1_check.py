@@ -36,7 +36,7 @@ class L1Condition(NamedTuple):
 
 
 def G_theta(e1: float = E1_THETA, e2: float = E2_THETA, k: float = K_THETA,
-            omega_c: float = OMEGA_C_THETA) -> StateSpace:
+            omega_c: float = OMEGA_C_THETA, D: Optional[tuple] = None) -> StateSpace:
     """State space of ``G_theta(s) = H_theta(s) (1 - C_theta(s))``, eq. (19).
 
     ``H_theta = (s I - A_m,theta)^{-1} b_theta`` (eq. (13)) has two outputs, the
@@ -52,6 +52,8 @@ def G_theta(e1: float = E1_THETA, e2: float = E2_THETA, k: float = K_THETA,
         k_theta of eq. (20).
     omega_c : float
         omega_c,theta of eq. (20), rad/s.
+    D : (num, den), optional
+        D_theta(s) itself (a loop design's ``D_num``, ``D_den``) instead of eq. (20) at ``omega_c``.
 
     Returns
     -------
@@ -60,7 +62,7 @@ def G_theta(e1: float = E1_THETA, e2: float = E2_THETA, k: float = K_THETA,
     """
     A_m, b, _ = pitch_reference_model(e1, e2)
     check_hurwitz("A_m,theta", A_m)
-    Cn, Cd = C_filter(k, *D_theta(omega_c))
+    Cn, Cd = C_filter(k, *(D_theta(omega_c) if D is None else D))
     Af, Bf, Cf, Df = tf_to_minimal_ss(np.polysub(Cd, Cn), Cd)
     nf = Af.shape[0]
     A = np.block([[Af, np.zeros((nf, 2))], [np.outer(b, Cf[0]), A_m]])
@@ -87,13 +89,23 @@ def l1_condition(L_chi: Optional[float] = None, *, e1: float = E1_THETA, e2: flo
         itself is a supremum, not an admissible value.
     """
     g = l1_norm(*G_theta(e1, e2, k, omega_c))
-    holds = None
-    if L_chi is not None:
-        L = _finite("L_chi", L_chi)
-        if L < 0:
-            raise InputRangeError(f"L_chi must be >= 0, got {L:g}")
-        holds = bool(g * L < 1.0)
-    return L1Condition(g, 1.0 / g, holds)
+    return L1Condition(g, 1.0 / g, _holds(g, L_chi))
+
+
+def _holds(g: float, L_chi: Optional[float]) -> Optional[bool]:
+    if L_chi is None:
+        return None
+    L = _finite("L_chi", L_chi)
+    if L < 0:
+        raise InputRangeError(f"L_chi must be >= 0, got {L:g}")
+    return bool(g * L < 1.0)
+
+
+def loop_condition(loop, L_chi: Optional[float] = None) -> L1Condition:
+    """:func:`l1_condition` of a pitch :class:`LoopDesign` as built: its A_m, k_theta and D_theta(s)."""
+    A = np.array(loop.A_m)
+    g = l1_norm(*G_theta(A[1, 0], A[1, 1], loop.feedback_gain, D=(np.array(loop.D_num), np.array(loop.D_den))))
+    return L1Condition(g, 1.0 / g, _holds(g, L_chi))
 
 
 def pitch_loop_check(L_chi: Optional[float] = None, settings=None) -> dict:
@@ -112,9 +124,8 @@ def pitch_loop_check(L_chi: Optional[float] = None, settings=None) -> dict:
         ``document`` (JSON-ready numbers), ``lines`` (the text report) and ``passed``.
     """
     loop = pitch_loop() if settings is None else settings.pitch
-    A = np.array(loop.A_m)
     bound = L_chi if L_chi is not None else max(abs(b) for b in loop.bounds.chi)
-    cond = l1_condition(bound, e1=A[1, 0], e2=A[1, 1], k=loop.feedback_gain, omega_c=OMEGA_C_THETA)
+    cond = loop_condition(loop, bound)
     doc = {"G_theta_L1_norm": cond.g_norm, "L_chi": bound, "L_chi_source": "--L-chi" if L_chi is not None
            else "projection bound of chi_hat (pitch loop)", "max_L_chi": cond.max_L_chi,
            "product": cond.g_norm * bound, "condition_18_holds": bool(cond.holds)}

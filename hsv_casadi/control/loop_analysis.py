@@ -48,7 +48,7 @@ from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.registry import controller_entry, unknown_name_message
 
 from .controller import AUX_NAMES, Controller, ControllerSettings
-from .loop_margins import LoopMargins, closed_loop_poles, frequency_response, loop_margins
+from .loop_margins import NEUTRAL_TOLERANCE, LoopMargins, closed_loop_poles, frequency_response, loop_margins
 
 
 @dataclass(frozen=True)
@@ -432,10 +432,61 @@ def closed_loop_matrix(loop: SampledLoop) -> np.ndarray:
     return loop.A - loop.B @ loop.C
 
 
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The sampled closed loop of a controller at a trim, every loop closed: its poles (z plane).
+
+    ``status`` is ``"ok"`` or why the linearization does not represent the loop (then ``poles`` is empty).
+    """
+
+    controller: str
+    dt: float
+    poles: np.ndarray
+    status: str = "ok"
+    notes: tuple = field(default_factory=tuple)
+
+    def least_damped(self) -> tuple:
+        """``(zeta, s)``: the smallest damping ratio -Re s / |s| over the poles that are not neutral
+        (|z - 1| > :data:`NEUTRAL_TOLERANCE`), and that pole, s = ln z / dt in 1/s; (1, 0) without one.
+        Negative: a pole outside the unit disc."""
+        z = self.poles[np.abs(self.poles - 1.0) > NEUTRAL_TOLERANCE]
+        z = z[np.abs(z) > 0.0]  # a pole at the origin is dead-beat, damped at any rate
+        if not z.size:
+            return 1.0, 0j
+        s = np.log(z.astype(complex)) / self.dt
+        zeta = -s.real / np.abs(s)
+        j = int(np.argmin(zeta))
+        return float(zeta[j]), complex(s[j])
+
+
+def closed_loop(controller: str, point, design=None, settings: ControllerSettings = ControllerSettings(),
+                params: VehicleParams = VehicleParams(), aero: AeroCoefficients = AeroCoefficients(),
+                kind_settings=None, parameters=None, estimates: str = "trim") -> ClosedLoop:
+    """The sampled closed loop of ``controller`` at the trim ``point`` (arguments as :func:`sampled_loop`).
+
+    The same rest state, step Jacobian and zero-order-hold plant as :func:`sampled_loop`, nothing broken:
+    states [x; c], x+ = (Ad + Bd U_x) x + Bd U_c c, c+ = C_x x + C_c c.
+    """
+    ctrl = build(controller, point, design, settings, params, aero, kind_settings)
+    rest = rest_linearization(ctrl, point, (), estimates)
+    dt, nc = ctrl.settings.dt, ctrl.n_state
+    if rest.status != "ok":
+        return ClosedLoop(controller, dt, np.zeros(0, complex), rest.status, rest.notes)
+    model = vehicle_model(params, aero) if parameters is None else vehicle_model(params, aero, parameters)
+    lin = linearize_trim(point, model)
+    Ad, Bd, _, _ = discretize(lin.A, lin.B, np.zeros((1, NX)), np.zeros((1, 3)), dt)
+    jac = rest.jacobian
+    Jc, Jx = jac[:, :nc], jac[:, nc:nc + NX]
+    rc, ru = slice(0, nc), slice(nc, nc + 3)
+    A = np.block([[Ad + Bd @ Jx[ru], Bd @ Jc[ru]], [Jx[rc], Jc[rc]]])
+    return ClosedLoop(controller, dt, np.linalg.eigvals(A), "ok", rest.notes)
+
+
 def margins_table(controller: str, point, loops: tuple = tuple(LOOPS), **kwargs) -> list:
     """:func:`sampled_loop` for each loop name (one build, one rest linearization per cut set)."""
     return [sampled_loop(controller, point, name, **kwargs) for name in loops]
 
 
-__all__ = ["BREAK_POINTS", "LOOPS", "LoopSpec", "SampledLoop", "broken_loop", "build", "closed_loop_matrix",
+__all__ = ["BREAK_POINTS", "LOOPS", "ClosedLoop", "LoopSpec", "SampledLoop", "broken_loop", "build", "closed_loop",
+           "closed_loop_matrix",
            "cut_signal", "loop_spec", "loops_at", "margins_table", "rest_linearization", "sampled_loop"]

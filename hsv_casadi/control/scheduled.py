@@ -25,7 +25,14 @@ effective bandwidth C_gamma(s) = k omega D F / (1 + k omega D F).  Two changes r
   real input gain stays at the paper's-trim value 27.7 inside its omega_hat set [5, 100] (unscheduled:
   0.49 at 5250 m/s / 50 km, 113 at 24 km).
 
-Everything else (predictors, adaptation laws, projection bounds, D(s), the pitch loop, the allocation)
+* **a faster pitch loop**: D_theta (20) at omega_c,theta = 24 rad/s and k_theta = 12 (the paper's 6 and
+  3: C_theta of the same shape, k / omega_c = 0.5, 4x the bandwidth) and the pitch reference model (13)
+  at twice the paper's natural frequency (e1 = -5.2, e2 = -3.6: 2.28 rad/s, damping 0.79).  With the
+  paper's pitch loop the sampled closed loop has an unstable ~1.2 rad/s mode at the Table 1 corners with
+  the largest lift slope and pitch instability above ~137 kPa (``hsv l1-check --corners`` checks the
+  closed loop at every corner trim), and a 1-s lift-slope process reaches 5.5 % of the step.
+
+Everything else (predictors, adaptation laws, the other projection bounds and reference models, the allocation)
 is the paper's, as in :mod:`hsv_casadi.controller`.
 """
 from __future__ import annotations
@@ -49,7 +56,7 @@ from trim import trim
 
 from .controller import (Controller, ControllerSettings, _integrator_direction, _l1_init_function, actuate,
                          adapt_and_assemble, front_end, memoized_controller)
-from .design import B_V, D_gamma
+from .design import B_V, D_gamma, D_theta
 from .loop import loop_step
 from .velocity_schedule import VelocitySchedule, build_velocity_schedule
 
@@ -72,6 +79,15 @@ class ScheduleSettings:
                                     "poles, which admits the higher gain below (measured, docs/FIDELITY.md)")
     gain_factor: float = _f(1.4, "-", "k_gamma at the design trim over the paper's k_gamma = 12 (16.8): faster lift-"
                             "disturbance rejection; x1.5 with omega_c,gamma = 1.2 diverges (docs/FIDELITY.md)")
+    pitch_omega_c: float = _f(24.0, "rad/s", "omega_c,theta of D_theta (20), the paper's 6: with pitch_gain_factor the pitch "
+                              "loop's C_theta keeps its shape at 4x the bandwidth; at 1x the most pitch-unstable Table 1 "
+                              "corners lose closed-loop stability above ~137 kPa (docs/FIDELITY.md)")
+    pitch_gain_factor: float = _f(4.0, "-", "k_theta over the study's (the paper's 3: 12), scaled with pitch_omega_c so "
+                                  "that k_theta / omega_c,theta stays the paper's 0.5")
+    pitch_reference_speed: float = _f(2.0, "-", "the pitch reference model (13) at this multiple of the study's natural "
+                                      "frequency, its damping kept (e1 w^2, e2 w: 2.28 rad/s for the paper's 1.14), and the "
+                                      "pitch sigma_hat bounds times w^2 (sigma_hat holds -e1 theta at rest): with the paper's "
+                                      "pitch dynamics a 1-s lift-slope process reaches 5.5 % (docs/FIDELITY.md)")
     max_gain_scale: float = _f(20.0, "-", "upper clip of the gain scale (reached only below q_bar ~ 7 kPa)")
     flight_path_input_schedule: bool = _f(True, "-", "the flight-path loop's laws see theta_c / (k_gamma scale), so that its "
                                           "input gain stays omega_gamma(V0, q_bar0) inside its omega_hat set (docs/FIDELITY.md)")
@@ -79,7 +95,8 @@ class ScheduleSettings:
                                  "C_T^-1(G_0 u / (g(q_bar) q_bar)), so that its input gain stays 27.7 (docs/FIDELITY.md)")
 
     def __post_init__(self) -> None:
-        for name in ("schedule_speed", "h_step", "max_gain_scale", "gain_factor", "flight_path_omega_c"):
+        for name in ("schedule_speed", "h_step", "max_gain_scale", "gain_factor", "flight_path_omega_c", "pitch_omega_c",
+                     "pitch_gain_factor", "pitch_reference_speed"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputRangeError(f"ScheduleSettings.{name} must be a finite number > 0, got {v!r}")
@@ -255,9 +272,7 @@ def _build_scheduled(settings: ControllerSettings, params: VehicleParams, aero: 
 def _construct_scheduled(settings: ControllerSettings, params: VehicleParams, aero: AeroCoefficients,
                          schedule: ScheduleSettings) -> Controller:
     dt = settings.dt
-    D_num, D_den = D_gamma(schedule.flight_path_omega_c)
-    settings = dataclasses.replace(settings, flight_path=dataclasses.replace(
-        settings.flight_path, D_num=tuple(D_num), D_den=tuple(D_den)))
+    settings = scheduled_loop_settings(settings, schedule)
     sched = flight_path_schedule(schedule, params, aero, settings.flight_path.b[0])
     loops = {"velocity": loop_step(settings.velocity, dt, settings.norm),
              "flight_path": loop_step(settings.flight_path, dt, settings.norm, gain_input=True),
@@ -323,6 +338,23 @@ def _scheduled_init(ctrl: Controller, sched: FlightPathSchedule, vsched: Velocit
         out = ca.vertcat(out[:sl.start], value, out[sl.stop:])
     return ca.Function("l1_scheduled_controller_init", [x0, u0, kappa0, V0, gamma0], [out],
                        ["x0", "u0", "kappa0", "V0", "gamma0"], ["c0"])
+
+
+def scheduled_loop_settings(settings: ControllerSettings, schedule: ScheduleSettings) -> ControllerSettings:
+    """The study's loop designs with l1-scheduled's own: D_gamma at ``flight_path_omega_c``; D_theta at
+    ``pitch_omega_c``, k_theta times ``pitch_gain_factor``, the pitch reference model (13) ``pitch_reference_speed``
+    times faster at the same damping and its sigma_hat bounds times its square (the controller's ``settings``)."""
+    D_num, D_den = D_gamma(schedule.flight_path_omega_c)
+    P_num, P_den = D_theta(schedule.pitch_omega_c)
+    pitch, w = settings.pitch, schedule.pitch_reference_speed
+    (a00, a01), (e1, e2) = pitch.A_m
+    bounds = dataclasses.replace(pitch.bounds, sigma=tuple(w * w * v for v in pitch.bounds.sigma))
+    return dataclasses.replace(
+        settings,
+        flight_path=dataclasses.replace(settings.flight_path, D_num=tuple(D_num), D_den=tuple(D_den)),
+        pitch=dataclasses.replace(pitch, feedback_gain=pitch.feedback_gain * schedule.pitch_gain_factor,
+                                  D_num=tuple(float(v) for v in P_num), D_den=tuple(float(v) for v in P_den),
+                                  A_m=((a00, a01), (e1 * w * w, e2 * w)), bounds=bounds))
 
 
 def normalized_flight_path_input(schedule: ScheduleSettings) -> bool:

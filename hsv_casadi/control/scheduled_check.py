@@ -9,6 +9,10 @@ extremes of the lift slope (which sets the flight-path loop's real input gain):
   H_gamma = b / (s - A_m,gamma) and C_gamma = k omega F_theta D / (1 + k omega F_theta D), where k is the
   scheduled gain at the point, omega the real input gain Z_alpha / b (times eps_CL) and F_theta (22)
   the pitch loop's desired dynamics; C_gamma must also be stable;
+* closed loop: the sampled closed loop of every loop (the controller's step linearized at its rest on the
+  trim, the plant's zero-order-hold Jacobian, :func:`hsv_casadi.control.loop_analysis.closed_loop`) has
+  no pole outside the unit disc: its least damping ratio is > 0.  (18) for the flight path uses the
+  pitch loop's desired dynamics F_theta; this row sees the real pitch loop of the vehicle at the trim;
 * projection bounds: the real input gains of the flight-path and velocity loops, in the units their
   adaptation laws see (theta_c over the gain scale; the velocity loop's design-trim-equivalent
   throttle), lie inside the omega_hat bounds, and the controller's initial estimates at the trim
@@ -41,10 +45,11 @@ from trim import trim
 from trim.trim_map import read_trim_map_points
 
 from .controller import ControllerSettings
-from .design import OMEGA_C_THETA, C_filter
+from .design import C_filter
 from .envelope_grid import (ENVELOPE_ALTITUDE_STEP, ENVELOPE_H_MAX, ENVELOPE_H_MIN, ENVELOPE_SPEED_STEP,  # noqa: F401
                             ENVELOPE_V_MAX, ENVELOPE_V_MIN, MAX_ENVELOPE_POINTS, grid_axes)
-from .l1_check import l1_condition
+from .l1_check import loop_condition
+from .loop_analysis import closed_loop
 from .scheduled import ScheduleSettings, build_scheduled_controller, normalized_flight_path_input
 
 # The default envelope grid (control/envelope_grid.py); hsv l1-check widens it on request.
@@ -63,6 +68,7 @@ class CheckRow:
     limit: str
     margin: float
     corner: Optional[int] = None  # index of the Table 1 corner (itertools.product order), None: nominal
+    detail: str = ""  # where a closed-loop row's least-damped pole lies
 
 
 #: The name of a row that records a Table 1 corner without a level trim at a point (not a check).
@@ -106,7 +112,7 @@ def scheduled_check(settings: ControllerSettings = ControllerSettings(), params:
         Nozzle share of the trims (a trim map's kappa).
     """
     ctrl = build_scheduled_controller(settings, params, aero, schedule)
-    ev = _Evaluator(ctrl, schedule, params, aero, kappa)
+    ev = _Evaluator(ctrl, settings, schedule, params, aero, kappa)
     box = list(itertools.product(*parameter_bounds(PAPER_PARAMETERS))) if corners else []
     grid = [(float(V), [float(h) for h in altitudes]) for V in speeds] if points is None else \
         [(float(V), [float(h)]) for V, h in points]
@@ -136,15 +142,14 @@ def scheduled_check(settings: ControllerSettings = ControllerSettings(), params:
 class _Evaluator:
     """The per-trim checks of one controller (its loops, schedules and bounds)."""
 
-    def __init__(self, ctrl, schedule: ScheduleSettings, params: VehicleParams, aero: AeroCoefficients,
-                 kappa: float):
+    def __init__(self, ctrl, settings: ControllerSettings, schedule: ScheduleSettings, params: VehicleParams,
+                 aero: AeroCoefficients, kappa: float):
         self.ctrl, self.schedule, self.params, self.kappa = ctrl, schedule, params, float(kappa)
         self.model = vehicle_model(params, aero)  # multipliers are an input: the nominal and the corners
         self.jac = jacobian_function(self.model)
         self.fp, self.vel, self.pitch = ctrl.settings.flight_path, ctrl.settings.velocity, ctrl.settings.pitch
-        A_p = np.array(self.pitch.A_m)
-        self.pitch_g = l1_condition(e1=A_p[1, 0], e2=A_p[1, 1], k=self.pitch.feedback_gain,
-                                    omega_c=OMEGA_C_THETA).g_norm
+        self.pitch_g = loop_condition(self.pitch).g_norm  # the pitch loop as built (l1-scheduled's own D_theta, k)
+        self.aero, self.settings = aero, settings  # the study's settings: ctrl.settings has the schedule's filters in
         self.L_theta, self.L_gamma = max(map(abs, self.pitch.bounds.chi)), max(map(abs, self.fp.bounds.chi))
 
     def qbar(self, V: float, h: float) -> float:
@@ -204,7 +209,7 @@ class _Evaluator:
         for eps in UNCERTAIN_PARAMETERS["eps_CL_alpha"].bounds:
             rows += self._gamma_rows(f"at eps_CL = {eps:g}", at, k, eps * A[3, 2] / self.fp.b[0], None)
         rows.append(self._velocity_row("", at, A, p.beta, None))
-        return rows + self._estimate_rows("", at, p, None)
+        return rows + self._estimate_rows("", at, p, None) + [self._closed_loop_row("", at, p, None)]
 
     def corner_rows(self, V: float, h: float, p, corner: np.ndarray, index: int) -> list:
         """Rows of the uncertain vehicle trimmed at one Table 1 corner (its own Jacobian)."""
@@ -213,7 +218,20 @@ class _Evaluator:
         at = dict(V=V, h=h, qbar=qbar)
         rows = self._gamma_rows("at the Table 1 corners", at, self._k_gamma(V, qbar), A[3, 2] / self.fp.b[0], index)
         rows.append(self._velocity_row(" at the Table 1 corners", at, A, p.beta, index))
-        return rows + self._estimate_rows(" at the Table 1 corners", at, p, index)
+        return (rows + self._estimate_rows(" at the Table 1 corners", at, p, index)
+                + [self._closed_loop_row(" at the Table 1 corners", at, p, index)])
+
+    def _closed_loop_row(self, label: str, at: dict, p, corner) -> CheckRow:
+        """The sampled closed loop of every loop on the trim ``p`` (the real pitch loop, not F_theta): the least
+        damping ratio of its poles, > 0 (stable); not representable (e.g. kappa > 0 at a corner) fails."""
+        cl = closed_loop("l1-scheduled", p, settings=self.settings, params=self.params, aero=self.aero,
+                         kind_settings=self.schedule, parameters=PAPER_PARAMETERS)
+        name = f"closed loop{label}: least damping ratio"
+        if cl.status != "ok":
+            return CheckRow(name, **at, value=math.nan, limit="> 0", margin=-math.inf, corner=corner, detail=cl.status)
+        zeta, pole = cl.least_damped()
+        return CheckRow(name, **at, value=zeta, limit="> 0", margin=zeta, corner=corner,
+                        detail=f"pole s = {pole.real:.3g}{pole.imag:+.3g}j 1/s")
 
 
 def summarize(rows: list) -> dict:
@@ -227,7 +245,7 @@ def summarize(rows: list) -> dict:
         cur = out.get(r.name)
         if cur is None or r.margin < cur["margin"]:
             out[r.name] = {"margin": r.margin, "value": r.value, "limit": r.limit, "V_mps": r.V, "h_m": r.h,
-                           "qbar_Pa": r.qbar, "corner": r.corner}
+                           "qbar_Pa": r.qbar, "corner": r.corner, "detail": r.detail}
     smallest = min(out.items(), key=lambda kv: kv[1]["margin"])
     return {"checks": out, "points": len({(r.V, r.h) for r in checked}), "passed": all(r.margin > 0 for r in checked),
             "smallest": smallest[0], "smallest_margin": smallest[1]["margin"],
@@ -308,4 +326,5 @@ def envelope_check(V_min: Optional[float] = None, V_max: Optional[float] = None,
 
 def _where(c: dict) -> str:
     corner = "" if c["corner"] is None else f", corner {c['corner']}"
-    return f"V = {c['V_mps']:.0f} m/s, h = {c['h_m']:.0f} m, q_bar = {c['qbar_Pa'] / 1e3:.1f} kPa{corner}"
+    detail = f"; {c['detail']}" if c.get("detail") else ""
+    return f"V = {c['V_mps']:.0f} m/s, h = {c['h_m']:.0f} m, q_bar = {c['qbar_Pa'] / 1e3:.1f} kPa{corner}{detail}"
