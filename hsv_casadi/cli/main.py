@@ -489,13 +489,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_compare_allocation)
 
     p = sub.add_parser("l1-check", help="check a controller's L1 condition (18) (and, for l1-scheduled, its "
-                       "projection bounds over a V-h grid)")
+                       "projection bounds and closed loop over a V-h grid)")
     p.add_argument("--L-chi", type=float, help="l1: L_chi to check (default: the chi_hat projection bound)")
     add_study_flags(p, "the controller checked (its kind, settings and vehicle)")
     p.add_argument("--controller", choices=controller_names(), default=None,
                    help="the controller whose own check runs (its registry entry names it): l1: the pitch loop's "
-                        "(18) (default); l1-scheduled: (18) of the pitch and flight-path loops and the projection "
-                        "bounds at every trim of a V-h grid; a controller without a check is refused (exit 2); "
+                        "(18) (default); l1-scheduled: (18) of the pitch and flight-path loops, the projection "
+                        "bounds and the stability of the sampled closed loop of every loop at every trim of a V-h "
+                        "grid; a controller without a check is refused (exit 2); "
                         "exit 1 if the check fails")
     add_grid_flags(p, "l1-scheduled V-h grid")
     p.add_argument("--grid", metavar="TRIM_MAP", help="l1-scheduled: check the trimmable points of a trim map "
