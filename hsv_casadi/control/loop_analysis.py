@@ -15,7 +15,8 @@ at a trim point:
    the controller computing u_k from x_k and the plant holding it over [k, k + 1), as
    :func:`hsv_casadi.control.closed_loop_function.closed_loop_function` does (a test checks the
    poles against that Function's Jacobian);
-4. the loop is broken at one point, the others closed, and :func:`loop_margins` gives its margins.
+4. the loop is broken at one point, the others closed, and :func:`loop_margins` gives its margins;
+   :func:`closed_loop` keeps every loop closed and gives the poles (``hsv l1-check``'s closed-loop row).
 
 Break points (:data:`LOOPS`): each actuator input (``elevator`` at delta_e, ``nozzle`` at phi,
 ``throttle`` at beta_c): the plant's input is cut from the controller's command, L = -(command /
