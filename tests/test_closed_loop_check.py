@@ -51,7 +51,7 @@ def test_closed_loop_poles_are_those_of_the_generated_closed_loop_steps_jacobian
     # RK4 against the exact zero-order hold: O((lambda dt)^5); the dominant poles are simple
     assert _dominant(cl.poles) == pytest.approx(_dominant(np.linalg.eigvals(J)), abs=1e-8)
     zeta, s = cl.least_damped()
-    if schedule is PAPER_PITCH:  # measured: s = +0.418 + 1.276j 1/s
+    if schedule is PAPER_PITCH:  # measured: s = +0.404 + 1.248j 1/s
         assert zeta < 0 and 0.3 < s.real < 0.5 and 1.1 < abs(s.imag) < 1.4 and abs(_dominant(cl.poles)) > 1.0
     else:
         assert zeta > 0 and abs(_dominant(cl.poles)) < 1.0
@@ -143,3 +143,42 @@ def test_the_l1_check_of_a_study_reads_its_pitch_filter():
     A = np.array(loop.A_m)
     assert doc["G_theta_L1_norm"] == pytest.approx(l1_norm(*G_theta(A[1, 0], A[1, 1], 6.0, 12.0)), rel=1e-12)
     assert doc["G_theta_L1_norm"] < 0.35  # measured 0.2967 (the paper's loop: 0.4864)
+
+
+def test_the_closed_loop_row_is_the_closed_loop_of_the_checked_design():
+    """The nominal row's value is closed_loop(...).least_damped() of the schedule given (not the shipped one, and
+    not the controller's already-scaled settings)."""
+    schedule = ScheduleSettings(pitch_omega_c=18.0, pitch_gain_factor=3.0, pitch_reference_speed=1.5)
+    rows = scheduled_check(schedule=schedule, points=[(4590.28, 33528.0)])
+    row = next(r for r in rows if r.name == "closed loop: least damping ratio")
+    expected = closed_loop("l1-scheduled", trim(4590.28, 33528.0), kind_settings=schedule).least_damped()
+    assert row.value == pytest.approx(expected[0], rel=1e-12) and row.margin == row.value
+    shipped = closed_loop("l1-scheduled", trim(4590.28, 33528.0)).least_damped()[0]
+    assert abs(shipped - expected[0]) > 1e-4  # measured 0.0094 (shipped) against 0.0047 (this schedule)
+
+
+def test_a_closed_loop_not_represented_has_no_damping_and_a_non_paper_pitch_structure_is_refused():
+    from hsv_casadi.control.loop_analysis import ClosedLoop
+    from hsv_casadi.core.errors import InputRangeError
+    with pytest.raises(ValueError, match="no poles"):
+        ClosedLoop("l1", 1e-3, np.zeros(0, complex), "not representable: x").least_damped()
+    with pytest.raises(InputRangeError, match="b = \\[0, 1\\]"):
+        loop_condition(dataclasses.replace(pitch_loop(), b=(0.0, 2.0)))
+
+
+def test_at_kappa_above_zero_each_corner_is_trimmed_where_the_controller_rests_and_its_closed_loop_checked():
+    """The controller splits the moment with the nominal elevator power: at the corner's trim at the command kappa it
+    has no rest state; at kappa / (kappa + eps_CM_delta_e (1 - kappa)) it has, and the row checks it there."""
+    from hsv_casadi.control.loop_analysis import NO_REST_STATE
+    from hsv_casadi.control.scheduled_check import UNREPRESENTED_CLOSED_LOOP, resting_share
+    c = corners()[22]
+    assert resting_share(0.2, c) == pytest.approx(0.2 / (0.2 + 0.925 * 0.8), rel=1e-15) and resting_share(0.0, c) == 0
+    plain = trim(5000.0, 33528.0, 0.0, 0.2, uncertainty=c)
+    assert closed_loop("l1-scheduled", plain).status.startswith(NO_REST_STATE)
+    resting = dataclasses.replace(trim(5000.0, 33528.0, 0.0, resting_share(0.2, c), uncertainty=c), kappa=0.2)
+    assert closed_loop("l1-scheduled", resting).status == "ok"
+    rows = scheduled_check(points=[(5000.0, 33528.0)], corners=True, kappa=0.2)
+    assert not any(r.name == UNREPRESENTED_CLOSED_LOOP for r in rows)
+    checked = [r for r in rows if r.name.startswith("closed loop at the Table 1 corners")]
+    assert sorted(r.corner for r in checked) == list(range(32)) and all(r.margin > 0 for r in checked)
+    assert summarize(rows)["passed"] and summarize(rows)["closed_loop_without_rest"] == 0

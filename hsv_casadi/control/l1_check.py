@@ -53,7 +53,8 @@ def G_theta(e1: float = E1_THETA, e2: float = E2_THETA, k: float = K_THETA,
     omega_c : float
         omega_c,theta of eq. (20), rad/s.
     D : (num, den), optional
-        D_theta(s) itself (a loop design's ``D_num``, ``D_den``) instead of eq. (20) at ``omega_c``.
+        D_theta(s) itself (a loop design's ``D_num``, ``D_den``) instead of eq. (20) at ``omega_c`` (which is then
+        not used).
 
     Returns
     -------
@@ -102,8 +103,14 @@ def _holds(g: float, L_chi: Optional[float]) -> Optional[bool]:
 
 
 def loop_condition(loop, L_chi: Optional[float] = None) -> L1Condition:
-    """:func:`l1_condition` of a pitch :class:`LoopDesign` as built: its A_m, k_theta and D_theta(s)."""
+    """:func:`l1_condition` of a pitch :class:`LoopDesign` as built: its A_m, k_theta and D_theta(s).
+
+    G_theta (19) is the paper's structure: A_m = [[0, 1], [e1, e2]], b = [0, 1], c = [1, 0]; another raises
+    InputRangeError."""
     A = np.array(loop.A_m)
+    if A.shape != (2, 2) or tuple(A[0]) != (0.0, 1.0) or tuple(loop.b) != (0.0, 1.0) or tuple(loop.c) != (1.0, 0.0):
+        raise InputRangeError(f"pitch loop: (18) is checked for A_m = [[0, 1], [e1, e2]], b = [0, 1], c = [1, 0]; "
+                              f"got A_m = {A.tolist()}, b = {list(loop.b)}, c = {list(loop.c)}")
     g = l1_norm(*G_theta(A[1, 0], A[1, 1], loop.feedback_gain, D=(np.array(loop.D_num), np.array(loop.D_den))))
     return L1Condition(g, 1.0 / g, _holds(g, L_chi))
 

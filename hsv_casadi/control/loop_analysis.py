@@ -75,6 +75,9 @@ LOOPS: dict = {s.name: s for s in (
 BREAK_POINTS: tuple = INPUT_NAMES + ("theta_c",)
 _CUTTABLE = ("theta_c",)
 #: Where the adaptive estimates rest (:func:`rest_linearization`).
+#: The status of a trim at which the controller's state cannot rest (e.g. an uncertain vehicle's trim at kappa > 0,
+#: whose moment split uses the true elevator power while the controller's uses the nominal one).
+NO_REST_STATE = "not representable: the controller has no rest state at this trim"
 ESTIMATES = ("trim", "projected")  # internal signals of the step (AUX_NAMES) a loop can be broken at or hold
 
 
@@ -280,8 +283,8 @@ def rest_linearization(ctrl: Controller, point, cuts: tuple = (), estimates: str
     _, _, aux, jac = (np.asarray(v, float) for v in J(c, x0, *cmd, *cv))
     aux = aux.ravel()
     if np.max(np.abs(r) / scale) > 1e-8:
-        return RestLinearization(c, cv, jac, aux, "not representable: the controller has no rest state at this "
-                                 f"trim (residual {np.max(np.abs(r) / scale):.2g})", tuple(notes))
+        return RestLinearization(c, cv, jac, aux, f"{NO_REST_STATE} (residual {np.max(np.abs(r) / scale):.2g})",
+                                 tuple(notes))
     saturated = [n for n in ("sat_throttle", "sat_elevator", "sat_nozzle") if aux[AUX_NAMES.index(n)] > 0.5]
     if saturated:
         return RestLinearization(c, cv, jac, aux, "not representable: actuator saturated at the trim ("
@@ -449,7 +452,9 @@ class ClosedLoop:
     def least_damped(self) -> tuple:
         """``(zeta, s)``: the smallest damping ratio -Re s / |s| over the poles that are not neutral
         (|z - 1| > :data:`NEUTRAL_TOLERANCE`), and that pole, s = ln z / dt in 1/s; (1, 0) without one.
-        Negative: a pole outside the unit disc."""
+        Negative: a pole outside the unit disc.  Raises ValueError when the loop is not represented."""
+        if self.status != "ok":
+            raise ValueError(f"no poles: {self.status}")
         z = self.poles[np.abs(self.poles - 1.0) > NEUTRAL_TOLERANCE]
         z = z[np.abs(z) > 0.0]  # a pole at the origin is dead-beat, damped at any rate
         if not z.size:
@@ -488,6 +493,6 @@ def margins_table(controller: str, point, loops: tuple = tuple(LOOPS), **kwargs)
     return [sampled_loop(controller, point, name, **kwargs) for name in loops]
 
 
-__all__ = ["BREAK_POINTS", "LOOPS", "ClosedLoop", "LoopSpec", "SampledLoop", "broken_loop", "build", "closed_loop",
+__all__ = ["BREAK_POINTS", "LOOPS", "NO_REST_STATE", "ClosedLoop", "LoopSpec", "SampledLoop", "broken_loop", "build", "closed_loop",
            "closed_loop_matrix",
            "cut_signal", "loop_spec", "loops_at", "margins_table", "rest_linearization", "sampled_loop"]

@@ -29,8 +29,9 @@ effective bandwidth C_gamma(s) = k omega D F / (1 + k omega D F).  Two changes r
   3: C_theta of the same shape, k / omega_c = 0.5, 4x the bandwidth) and the pitch reference model (13)
   at twice the paper's natural frequency (e1 = -5.2, e2 = -3.6: 2.28 rad/s, damping 0.79).  With the
   paper's pitch loop the sampled closed loop has an unstable ~1.2 rad/s mode at the Table 1 corners with
-  the largest lift slope and pitch instability above ~137 kPa (``hsv l1-check --corners`` checks the
-  closed loop at every corner trim), and a 1-s lift-slope process reaches 5.5 % of the step.
+  +15 % pitch instability (eps_CM_alpha 1.15) from ~130 kPa, linearized at kappa = 0 (corners 22, 28 and 30
+  at the paper's trim already; ``hsv l1-check --corners`` checks the closed loop at every corner trim),
+  and a 1-s lift-slope process reaches 5.5 % of the step.
 
 Everything else (predictors, adaptation laws, the other projection bounds and reference models, the allocation)
 is the paper's, as in :mod:`hsv_casadi.controller`.
@@ -80,8 +81,8 @@ class ScheduleSettings:
     gain_factor: float = _f(1.4, "-", "k_gamma at the design trim over the paper's k_gamma = 12 (16.8): faster lift-"
                             "disturbance rejection; x1.5 with omega_c,gamma = 1.2 diverges (docs/FIDELITY.md)")
     pitch_omega_c: float = _f(24.0, "rad/s", "omega_c,theta of D_theta (20), the paper's 6: with pitch_gain_factor the pitch "
-                              "loop's C_theta keeps its shape at 4x the bandwidth; at 1x the most pitch-unstable Table 1 "
-                              "corners lose closed-loop stability above ~137 kPa (docs/FIDELITY.md)")
+                              "loop's C_theta keeps its shape at 4x the bandwidth; at 1x the Table 1 corners with +15 % "
+                              "pitch instability lose closed-loop stability from ~130 kPa (docs/FIDELITY.md)")
     pitch_gain_factor: float = _f(4.0, "-", "k_theta over the study's (the paper's 3: 12), scaled with pitch_omega_c so "
                                   "that k_theta / omega_c,theta stays the paper's 0.5")
     pitch_reference_speed: float = _f(2.0, "-", "the pitch reference model (13) at this multiple of the study's natural "

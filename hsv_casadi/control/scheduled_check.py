@@ -1,4 +1,4 @@
-"""``hsv l1-check --controller l1-scheduled``: condition (18) and the projection bounds over the trimmable envelope.
+"""``hsv l1-check --controller l1-scheduled``: (18), the projection bounds and the closed loop over the envelope.
 
 At every nominal level trim of a V-h grid (the envelope the schedule serves), and for the Table 1
 extremes of the lift slope (which sets the flight-path loop's real input gain):
@@ -26,6 +26,7 @@ bound's width (negative: outside).  The check fails (exit 1) if any margin is <=
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
@@ -49,7 +50,7 @@ from .design import C_filter
 from .envelope_grid import (ENVELOPE_ALTITUDE_STEP, ENVELOPE_H_MAX, ENVELOPE_H_MIN, ENVELOPE_SPEED_STEP,  # noqa: F401
                             ENVELOPE_V_MAX, ENVELOPE_V_MIN, MAX_ENVELOPE_POINTS, grid_axes)
 from .l1_check import loop_condition
-from .loop_analysis import closed_loop
+from .loop_analysis import NO_REST_STATE, closed_loop
 from .scheduled import ScheduleSettings, build_scheduled_controller, normalized_flight_path_input
 
 # The default envelope grid (control/envelope_grid.py); hsv l1-check widens it on request.
@@ -73,6 +74,11 @@ class CheckRow:
 
 #: The name of a row that records a Table 1 corner without a level trim at a point (not a check).
 UNTRIMMED_CORNER = "corner without a level trim (skipped)"
+#: The name of a row that records a corner trim at which the controller has no rest state (kappa > 0: the trim
+#: splits the moment with the corner's elevator power, the controller with the nominal one): its closed loop is
+#: not checked there.
+UNREPRESENTED_CLOSED_LOOP = "closed loop without a rest state at a corner trim (skipped)"
+SKIPPED = (UNTRIMMED_CORNER, UNREPRESENTED_CLOSED_LOOP)
 
 
 def _bound_margin(value: float, lo: float, hi: float) -> float:
@@ -128,15 +134,26 @@ def scheduled_check(settings: ControllerSettings = ControllerSettings(), params:
             rows += ev.nominal_rows(V, h, p)
             for k, corner in enumerate(box):
                 try:
-                    pc = trim(V, h, 0.0, kappa, params=params, aero=aero, uncertainty=corner,
-                              initial_guess=p.unknowns)
+                    pc = trim(V, h, 0.0, resting_share(kappa, corner), params=params, aero=aero,
+                              uncertainty=corner, initial_guess=p.unknowns)
                 except TrimInfeasibleError:
                     rows.append(CheckRow(UNTRIMMED_CORNER, V, h, ev.qbar(V, h), math.nan, "-", math.inf, k))
                     continue
                 rows += ev.corner_rows(V, h, pc, np.asarray(corner, float), k)
-    if not any(r.name != UNTRIMMED_CORNER for r in rows):
+    if not any(r.name not in SKIPPED for r in rows):
         raise InputRangeError("no trimmable point on the check grid")
     return rows
+
+
+def resting_share(kappa: float, corner) -> float:
+    """The nozzle share of the control moment where the controller rests on a Table 1 corner's vehicle.
+
+    The controller splits Delta M_c by ``kappa`` with the nominal elevator power; the corner's elevator gives
+    eps_CM_delta_e times its part, so the true split is kappa / (kappa + eps (1 - kappa)): the corner is trimmed
+    there (at kappa = 0 it is 0), and its closed loop is linearized with the command ``kappa``.
+    """
+    eps = float(corner[PAPER_PARAMETERS.index("eps_CM_delta_e")])
+    return kappa / (kappa + eps * (1.0 - kappa)) if kappa > 0 else 0.0
 
 
 class _Evaluator:
@@ -223,10 +240,16 @@ class _Evaluator:
 
     def _closed_loop_row(self, label: str, at: dict, p, corner) -> CheckRow:
         """The sampled closed loop of every loop on the trim ``p`` (the real pitch loop, not F_theta): the least
-        damping ratio of its poles, > 0 (stable); not representable (e.g. kappa > 0 at a corner) fails."""
+        damping ratio of its poles, > 0 (stable).  A corner trim without a rest state of the controller is
+        recorded as skipped (:data:`UNREPRESENTED_CLOSED_LOOP`; not expected at the resting share); any other
+        loop not represented (a projection or an actuator at its limit at rest) fails."""
+        p = dataclasses.replace(p, kappa=self.kappa)  # the command; a corner is trimmed at its resting share
         cl = closed_loop("l1-scheduled", p, settings=self.settings, params=self.params, aero=self.aero,
                          kind_settings=self.schedule, parameters=PAPER_PARAMETERS)
         name = f"closed loop{label}: least damping ratio"
+        if corner is not None and cl.status.startswith(NO_REST_STATE):
+            return CheckRow(UNREPRESENTED_CLOSED_LOOP, **at, value=math.nan, limit="-", margin=math.inf, corner=corner,
+                            detail=cl.status)
         if cl.status != "ok":
             return CheckRow(name, **at, value=math.nan, limit="> 0", margin=-math.inf, corner=corner, detail=cl.status)
         zeta, pole = cl.least_damped()
@@ -240,7 +263,7 @@ def summarize(rows: list) -> dict:
     Untrimmable corners (no level trim of that uncertain vehicle at a point) are counted, not checked.
     """
     out = {}
-    checked = [r for r in rows if r.name != UNTRIMMED_CORNER]
+    checked = [r for r in rows if r.name not in SKIPPED]
     for r in checked:
         cur = out.get(r.name)
         if cur is None or r.margin < cur["margin"]:
@@ -251,7 +274,8 @@ def summarize(rows: list) -> dict:
             "smallest": smallest[0], "smallest_margin": smallest[1]["margin"],
             "smallest_at": {k: smallest[1][k] for k in ("V_mps", "h_m", "qbar_Pa", "corner")},
             "corner_trims": sum(1 for r in checked if r.corner is not None and r.name.startswith("velocity omega")),
-            "untrimmable_corners": sum(1 for r in rows if r.name == UNTRIMMED_CORNER)}
+            "untrimmable_corners": sum(1 for r in rows if r.name == UNTRIMMED_CORNER),
+            "closed_loop_without_rest": sum(1 for r in rows if r.name == UNREPRESENTED_CLOSED_LOOP)}
 
 
 #: Default corners of :func:`envelope_check`'s V-h grid, m/s and m (control/envelope_grid.py).
@@ -262,7 +286,7 @@ def envelope_check(V_min: Optional[float] = None, V_max: Optional[float] = None,
                    h_max: Optional[float] = None, grid=None, corners: Optional[bool] = None, plot=None,
                    settings: ControllerSettings = ControllerSettings(), params: VehicleParams = VehicleParams(),
                    aero: AeroCoefficients = AeroCoefficients(), kind_settings=None) -> dict:
-    """``hsv l1-check`` for ``l1-scheduled``: (18) and the projection bounds at every trim of a V-h grid.
+    """``hsv l1-check`` for ``l1-scheduled``: (18), projection bounds and the closed loop at every trim of a V-h grid.
 
     Parameters
     ----------
@@ -309,7 +333,7 @@ def envelope_check(V_min: Optional[float] = None, V_max: Optional[float] = None,
         from .schedule_figure import plot_schedule  # noqa: PLC0415 - matplotlib only when a figure is asked for
         summary["figure"] = str(plot_schedule(plot, settings, params, aero, schedule))
     with_corners = grid is not None or bool(corners)
-    lines = [f"l1-scheduled: condition (18) and projection bounds at {summary['points']} trims ({where}, both "
+    lines = [f"l1-scheduled: condition (18), projection bounds and closed loop at {summary['points']} trims ({where}, both "
              f"eps_CL extremes" + (f", {summary['corner_trims']} Table 1 corner trims" if with_corners else "") + ")"]
     for name, c in sorted(summary["checks"].items(), key=lambda kv: kv[1]["margin"]):
         lines.append(f"  {'ok  ' if c['margin'] > 0 else 'FAIL'} {name:<66} smallest margin {c['margin']:+.3f} "
@@ -317,6 +341,10 @@ def envelope_check(V_min: Optional[float] = None, V_max: Optional[float] = None,
     if summary["untrimmable_corners"]:
         lines.append(f"  skipped: {summary['untrimmable_corners']} corner trims without a level trim of that "
                      "uncertain vehicle (outside its envelope)")
+    if summary["closed_loop_without_rest"]:
+        lines.append(f"  not checked: the closed loop at {summary['closed_loop_without_rest']} corner trims, where the "
+                     "controller has no rest state (at kappa > 0 the trim splits the moment with the corner's elevator "
+                     "power, the controller with the nominal one)")
     lines.append(f"  smallest margin {summary['smallest_margin']:+.3f}: {summary['smallest']} at "
                  f"{_where(summary['checks'][summary['smallest']])} -> {'holds' if summary['passed'] else 'FAILS'}")
     if "figure" in summary:
