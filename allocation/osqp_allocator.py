@@ -133,6 +133,10 @@ class QPAllocator:
 
     Attributes
     ----------
+    params : VehicleParams
+        The vehicle the problem was set up for (as given).
+    settings : QPAllocatorSettings
+        Its settings (as given).
     solve_count : int
         Calls of :meth:`allocate` (each one OSQP solve).
     fallback_count : int

@@ -549,3 +549,13 @@ def test_one_warm_started_allocator_meets_the_documented_accuracy_over_30000_pro
     assert err[~fallback].max() <= 1e-9
     zero = ~fallback & ((qbar == 0) | (thrust == 0))
     assert zero.sum() > 2000 and err[zero].max() <= 1e-9
+
+
+def test_the_allocator_reports_the_vehicle_and_settings_it_solves_with():
+    """``params`` and ``settings`` are the ones given, and its deflections stay within their limits."""
+    s = QPAllocatorSettings(elevator_limit=0.1)
+    alloc = QPAllocator(SIMPLE, s)
+    assert alloc.params is SIMPLE and alloc.settings is s
+    r = alloc.allocate(1e3, 0.0, SIMPLE_QBAR, SIMPLE_T, 0.0, 0.0, 1.0)  # far beyond both authorities
+    assert abs(r.delta_e) <= min(alloc.params.elevator_limit, alloc.settings.elevator_limit) + 1e-9
+    assert abs(r.phi) <= alloc.params.nozzle_limit + 1e-9

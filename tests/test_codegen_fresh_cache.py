@@ -54,3 +54,63 @@ def test_the_provenance_record_names_what_the_library_was_compiled_from(tmp_path
     assert fields[1] == generate_source(fn) and "hsv_record_probe" in fields[1]
     assert fields[2] == options.compiler and fields[4] == " ".join(options.flags)
     assert fields[5:] == [platform.machine(), platform.system(), ca.__version__]
+
+
+def test_a_truncated_cached_library_is_rebuilt_in_place_and_evaluates_like_the_vm(tmp_path, monkeypatch, capsys):
+    """A cached library whose bytes no longer match its checksum (a torn copy) is compiled again at the same
+    path, said so on stderr, with its provenance record and source beside it."""
+    import json
+
+    from hsv_casadi.core import codegen
+
+    monkeypatch.chdir(tmp_path)
+    x = ca.SX.sym("x", 2)
+    fn = ca.Function("hsv_torn_cache_probe", [x], [ca.vertcat(x[0] * x[0] - x[1], ca.exp(x[1]))])
+    cache = tmp_path / "cache"
+    # built but not loaded here (a loaded library must not be cut under its mapping), as an earlier process left it
+    _, key = codegen._compiled_source(fn.name(), codegen.generate_source(fn), lambda lib: None,
+                                      CodegenOptions(cache_dir=str(cache)))
+    monkeypatch.delitem(codegen._LOADED, key)
+    lib = cache / key / f"{key}.so"
+    whole = lib.read_bytes()
+    lib.write_bytes(whole[: len(whole) // 2])
+    capsys.readouterr()
+    native, again = _compiled(fn, CodegenOptions(cache_dir=str(cache)))
+    err = capsys.readouterr().err
+    assert again == key and f"hsv: cached library {lib}" in err and "rebuilding it" in err, err
+    assert lib.read_bytes() == whole  # the same compiler and source give the same bytes
+    fields = json.loads(lib.with_name(lib.name + ".key").read_text().rstrip("\n").split(" ", 4)[4])
+    assert fields[0] == "hsv_torn_cache_probe" and (cache / key / "hsv_torn_cache_probe.c").read_text() == fields[1]
+    for v in ([0.3, -1.2], [2.0, 0.5]):
+        assert float(ca.norm_inf(native(v) - fn(v))) == 0.0
+
+
+def test_an_intact_cached_library_that_fails_to_load_is_rebuilt_once_and_loaded(tmp_path, monkeypatch, capsys):
+    """Bytes and record of the key intact, but the load fails (a changed system library): said on stderr,
+    compiled again at the same path under its own name, and that library is loaded."""
+    from hsv_casadi.core import codegen
+
+    monkeypatch.chdir(tmp_path)
+    x = ca.SX.sym("x", 2)
+    fn = ca.Function("hsv_reload_probe", [x], [ca.vertcat(x[1] - x[0], x[0] * ca.cos(x[1]))])
+    options = CodegenOptions(cache_dir=str(tmp_path / "cache"))
+    name, source = fn.name(), codegen.generate_source(fn)
+    _, key = codegen._compiled_source(name, source, lambda lib: None, options)  # an earlier process built it
+    monkeypatch.delitem(codegen._LOADED, key)
+    lib = tmp_path / "cache" / key / f"{key}.so"
+    loads = []
+
+    def load(path):
+        loads.append(path)
+        if len(loads) == 1:
+            raise OSError(f"{path}: undefined symbol: from_a_changed_libm")
+        return ca.external(name, str(path))
+
+    capsys.readouterr()
+    native, again = codegen._compiled_source(name, source, load, options)
+    err = capsys.readouterr().err
+    assert again == key and loads == [lib, lib]
+    assert err == f"hsv: cached library {lib} failed to load ({lib}: undefined symbol: from_a_changed_libm); rebuilding it\n"
+    assert (lib.parent / f"{name}.c").read_text() == source and codegen._library_problem(lib) is None
+    for v in ([0.3, -1.2], [2.0, 0.5]):
+        assert float(ca.norm_inf(native(v) - fn(v))) == 0.0

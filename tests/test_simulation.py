@@ -116,6 +116,12 @@ def test_figures_have_units_one_line_per_run_and_a_legend():
     assert limits["(b)"] == pytest.approx([-20.0, 20.0]) and limits["(c)"] == pytest.approx([-15.0, 15.0])
     assert limits["(d)"] == []
     assert figs["controls"].axes[1].get_title(loc="left") == "(b) elevator  (limits -20, 20)"
+    # the 7-inch figures of a run read alike: every legend in 8 pt, the references' too
+    for name in ("references", "tracking_errors", "controls", "states"):
+        for legend in (a.get_legend() for a in figs[name].axes if a.get_legend() is not None):
+            assert {t.get_fontsize() for t in legend.get_texts()} == {8.0}, name
+    assert [t.get_text() for t in figs["references"].axes[1].get_legend().get_texts()] == [
+        "command", r"reference $\gamma_r$ (39)"]
 
 
 def test_nan_stops_the_simulation_and_says_where(nominal_trim):

@@ -1,0 +1,82 @@
+"""``hsv bench``'s own bookkeeping, with the flights and builds stubbed: each timed row flies the allocator it
+reports, the processes it starts never write into its output, the machine line names the CPU model, and
+without valgrind the instruction count is empty before anything is built."""
+import sys
+from types import SimpleNamespace
+
+import pytest
+
+import hsv_casadi.bench.benchmark as bm
+
+COUNTED = SimpleNamespace(n_instructions=lambda: 7)
+
+
+@pytest.fixture
+def stubbed(monkeypatch):
+    """Flights, builds and process timings replaced; returns the SimulationOptions each flight was given."""
+    flown = []
+
+    def simulate(scenario, options, progress):
+        flown.append(options)
+        return SimpleNamespace(runs=[SimpleNamespace(compute_time_s=0.25, steps=800_000)])
+
+    monkeypatch.setattr(bm, "simulate_scenario", simulate)
+    monkeypatch.setattr(bm, "build_controller", lambda: SimpleNamespace(step=COUNTED, params=None, aero=None,
+                                                                         settings=SimpleNamespace(dt=1e-3)))
+    for name in ("closed_loop_function", "plant_step_function", "bookkeeping_step"):
+        monkeypatch.setattr(bm, name, lambda *a, **k: COUNTED)
+    monkeypatch.setattr(bm, "best_process", lambda cmd, repeats, env=None: {"wall_time_s": 1.0, "cpu_time_s": 1.0})
+    return flown
+
+
+def test_each_timed_row_flies_the_allocator_it_reports(stubbed):
+    out = bm.run_benchmark(repeats=2, backends=("compiled", "vm"), process=False, python_reference_s=0,
+                           callgrind=False)
+    rows = [(r["backend"], r["allocator"], r["nominal"]) for r in out["runs"]]
+    assert rows == [("compiled", "closed-form", True), ("compiled", "closed-form", False),
+                    ("vm", "closed-form", False), ("compiled", "qp", False), ("vm", "qp", False)]
+    # one warm-up and two timed flights per row, each with the row's backend, allocator and nominal flag
+    flown = [(o.backend, o.controller.allocator, o.nominal) for o in stubbed]
+    assert flown == [row for row in rows for _ in range(3)]
+
+
+def test_the_processes_it_starts_never_write_into_its_own_output(stubbed, monkeypatch, capfd):
+    """hsv bench --json prints one JSON document: the warm-up runs of hsv simulate are captured too."""
+    child = [sys.executable, "-c", "import sys; print('child stdout'); print('child stderr', file=sys.stderr)"]
+    monkeypatch.setattr(bm, "simulate_command", lambda nominal: child)
+    out = bm.run_benchmark(repeats=1, backends=("vm",), process=True, python_reference_s=0, callgrind=False)
+    assert set(out["process"]) >= {"hsv simulate --nominal --no-plots", "hsv simulate --no-plots (bytecode cache on)"}
+    captured = capfd.readouterr()
+    assert "child" not in captured.out and "child" not in captured.err
+
+
+def test_the_machine_line_names_the_first_cpu_model_of_proc_cpuinfo(monkeypatch):
+    text = ("processor\t: 0\nvendor_id\t: GenuineIntel\nmodel name\t: Example CPU 9000 @ 3.00GHz\n\n"
+            "processor\t: 1\nmodel name\t: Another CPU\n")
+
+    class FakePath:
+        def __init__(self, path):
+            assert path == "/proc/cpuinfo"
+
+        def read_text(self):
+            return text
+
+    monkeypatch.setattr(bm, "Path", FakePath)
+    monkeypatch.setattr(bm.platform, "processor", lambda: "x86_64")
+    assert bm.machine()["cpu"] == "Example CPU 9000 @ 3.00GHz"
+
+    def unreadable(self):
+        raise PermissionError("/proc/cpuinfo")
+
+    monkeypatch.setattr(FakePath, "read_text", unreadable)
+    assert bm.machine()["cpu"] == "x86_64"  # no /proc: the platform's name
+
+
+def test_without_valgrind_the_instruction_count_is_empty_and_nothing_is_built(monkeypatch):
+    monkeypatch.setattr(bm.shutil, "which", lambda name: None)
+
+    def must_not_build():
+        raise AssertionError("built a controller without valgrind")
+
+    monkeypatch.setattr(bm, "build_controller", must_not_build)
+    assert bm.callgrind_instructions(100) == {}
