@@ -114,3 +114,30 @@ def test_an_intact_cached_library_that_fails_to_load_is_rebuilt_once_and_loaded(
     assert (lib.parent / f"{name}.c").read_text() == source and codegen._library_problem(lib) is None
     for v in ([0.3, -1.2], [2.0, 0.5]):
         assert float(ca.norm_inf(native(v) - fn(v))) == 0.0
+
+
+def test_a_cached_library_that_is_a_link_is_not_followed_but_rebuilt_as_a_file(tmp_path, monkeypatch, capsys):
+    """A link in place of the library (even to the right bytes) is not read through: it is named as not a
+    regular file and replaced by a compiled file."""
+    import os
+
+    from hsv_casadi.core import codegen
+
+    monkeypatch.chdir(tmp_path)
+    x = ca.SX.sym("x", 2)
+    fn = ca.Function("hsv_link_probe", [x], [ca.vertcat(x[0] + 2.0 * x[1], ca.sin(x[1]) * x[0])])
+    options = CodegenOptions(cache_dir=str(tmp_path / "cache"))
+    name, source = fn.name(), codegen.generate_source(fn)
+    _, key = codegen._compiled_source(name, source, lambda lib: None, options)
+    monkeypatch.delitem(codegen._LOADED, key)
+    lib = tmp_path / "cache" / key / f"{key}.so"
+    elsewhere = tmp_path / "elsewhere.so"
+    os.replace(lib, elsewhere)
+    lib.symlink_to(elsewhere)
+    capsys.readouterr()
+    native, _ = _compiled(fn, options)
+    err = capsys.readouterr().err
+    assert err == f"hsv: cached library {lib} cannot be read (not a regular file); rebuilding it\n"
+    assert not lib.is_symlink() and lib.read_bytes() == elsewhere.read_bytes()
+    for v in ([0.3, -1.2], [2.0, 0.5]):
+        assert float(ca.norm_inf(native(v) - fn(v))) == 0.0

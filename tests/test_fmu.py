@@ -1,5 +1,7 @@
 """hsv export-fmu: three FMI 2.0 co-simulation FMUs that FMPy validates and that fly like hsv simulate."""
 import dataclasses
+import hashlib
+import json
 import math
 import subprocess
 import zipfile
@@ -14,6 +16,7 @@ from hsv_casadi.export.fmu import TEMPLATES, export_fmus
 from sims import SCENARIOS, SimulationOptions, simulate_scenario
 from sims.closed_loop import plant_step_function
 from sims.scenarios import controller_for
+from sims.study import Study
 
 # fmpy is in the test extra: without it this module fails to import (an error, never a skip).
 import fmpy  # noqa: E402
@@ -279,6 +282,11 @@ def test_cli_writes_refuses_a_users_file_and_reexports_over_its_own(tmp_path, ca
     names = {p.name for p in tmp_path.iterdir()}
     assert names == {"hsv_plant.fmu", "hsv_controller.fmu", "hsv_closed_loop.fmu", "paper-case2_inputs.csv",
                      "hsv-export.json"}
+    # the manifest records the study the FMUs were made from: the flags' study (nominal, 1 s), as export-c's does
+    manifest = json.loads((tmp_path / "hsv-export.json").read_text())
+    study = Study.from_text(manifest["study"])
+    assert manifest["study_sha256"] == hashlib.sha256(manifest["study"].encode()).hexdigest()
+    assert study.scenario.duration == 1.0 and study.options.nominal and study.scenario.name == "paper-case2"
     assert main(["export-fmu", "--out", str(tmp_path), "--nominal", "--duration", "1"]) == 0  # over its own export
     assert {p.name for p in tmp_path.iterdir()} == names
     mine = tmp_path / "new"

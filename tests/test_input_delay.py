@@ -16,6 +16,14 @@ def test_zero_delay_is_the_controller_itself(nominal_trim):
     assert delayed(ctrl, 3) is delayed(ctrl, 3) and delayed(ctrl, 3).n_state == ctrl.n_state + 9
 
 
+@pytest.mark.parametrize("periods", [-1, 2.0, 1.5, "3"])
+def test_a_delay_that_is_not_a_whole_number_of_periods_is_a_programming_error(nominal_trim, periods):
+    """delay_periods converts seconds for the CLI; delayed itself takes an int >= 0 and says so otherwise."""
+    ctrl = build("l1", nominal_trim)
+    with pytest.raises(ValueError, match=r"^periods must be a whole number >= 0, got "):
+        delayed(ctrl, periods)
+
+
 def test_the_plant_gets_the_command_of_n_periods_ago(nominal_trim):
     pt, N = nominal_trim, 3
     ctrl = build("baseline", pt)

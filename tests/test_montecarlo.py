@@ -63,6 +63,12 @@ def _record(rid, gamma=0.1, V=1.0, sat=(0, 0, 0), fallbacks=None, status="ok"):
             "diverged_at_s": 12.5 if diverged else None, "metrics": [] if diverged else [m], "reproduce": f"hsv {rid}"}
 
 
+def test_a_run_with_one_allocator_fallback_counts_as_a_run_with_fallbacks():
+    recs = [_record(mc.seed_id(1), fallbacks=1), _record(mc.seed_id(2), fallbacks=0),
+            _record(mc.seed_id(3), fallbacks=2), _record(mc.seed_id(4))]
+    assert mc.aggregate(recs)["allocator_fallbacks"] == {"runs": 2, "total": 3}
+
+
 def test_aggregate_counts_groups_saturation_fallbacks_and_thresholds():
     recs = [_record(mc.seed_id(i), gamma=0.01 * i, V=float(i), sat=(3 if i == 2 else 0, 0, 0)) for i in range(1, 6)]
     recs.append(_record(mc.seed_id(6), status="diverged"))

@@ -164,3 +164,12 @@ def test_scenario_and_argument_validation():
     with pytest.raises(InputRangeError, match="omega_c2 = 0 rad/s is outside its valid range"):  # names the field set
         ReferenceFilterSettings(omega_c2=0.0)
     assert ReferenceScenario(V_step_times=[100.0]).V_step_times == (100.0,)  # lists normalized, hashable
+
+
+@pytest.mark.parametrize("field, value", [("gamma_step_sizes", (0.01, math.nan, 0.0)),
+                                          ("V_step_sizes", (math.inf,)), ("V_step_times", (math.nan,)),
+                                          ("gamma_step_times", (100.0, 350.0, math.inf))])
+def test_a_step_time_or_size_that_is_not_finite_is_refused_by_name(field, value):
+    """NaN passes both the >= 0 and the non-decreasing test of the step times; it is refused by name."""
+    with pytest.raises(InputRangeError, match=rf"^{field} must be finite, got \("):
+        dataclasses.replace(SC, **{field: value})

@@ -93,3 +93,18 @@ def test_a_folder_without_results_or_a_foreign_file_is_one_project_error(tmp_pat
     (tmp_path / "campaign.npz").write_bytes(b"PK\x03\x04 truncated")
     with pytest.raises(ResultsError, match="campaign"):
         results.load(tmp_path)
+
+
+def test_the_datasets_metrics_text_is_canonical_whatever_the_key_order_of_metrics_json(run_dir, tmp_path):
+    """metrics_json is the runs' metrics with sorted keys: a metrics.json rewritten in another key order (by hand,
+    by another tool) gives the same attribute, so equal metrics give equal NetCDF attributes."""
+    import shutil
+
+    copy = tmp_path / "case2"
+    shutil.copytree(run_dir, copy)
+    metrics = json.loads((copy / "metrics.json").read_text())
+    metrics["runs"] = [dict(reversed(list(r.items()))) for r in metrics["runs"]]
+    (copy / "metrics.json").write_text(json.dumps(metrics))
+    text = results.load(copy).attrs["metrics_json"]
+    assert text == results.load(run_dir).attrs["metrics_json"] == json.dumps(metrics["runs"], sort_keys=True)
+    assert list(json.loads(text)[0]) == sorted(metrics["runs"][0])

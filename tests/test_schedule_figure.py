@@ -49,3 +49,15 @@ def test_the_flight_path_panel_shows_its_grid_trims(figure):
     np.testing.assert_allclose(g_dots, sc.g * 1e3, rtol=1e-15)
     q_curve, g_curve = _xy(figure[0, 0].get_lines()[0])  # the fit through them (measured 1.2e-4 off, 400 samples)
     np.testing.assert_allclose(np.interp(np.log(q_dots), np.log(q_curve), g_curve), g_dots, rtol=5e-4)
+
+
+def test_every_panel_is_drawn_over_q_bar_in_kpa_with_its_quantity_and_title(figure):
+    assert [a.get_xlabel() for a in figure.flat] == ["q_bar [kPa]"] * 6
+    assert [a.get_ylabel() for a in figure.flat] == [
+        "g = Z_alpha V / q_bar [1e-3 m/(Pa s^2)]", "omega_gamma = Z_alpha / b_gamma", "k_gamma",
+        "g_V = (dV_dot/dbeta) / (q_bar C_T') [1e-3 m^2/kg]", "(dV_dot/dbeta) / b_V", "omega_V in the loop's units"]
+    assert [a.get_title() for a in figure.flat] == [
+        "B-spline in log q_bar", "real input gain of the gamma loop", "scheduled k_gamma (paper: 12)",
+        "velocity: B-spline in log q_bar", "velocity: real input gain per beta",
+        "velocity: scheduled input gain (27.7)"]
+    assert [a.get_xscale() for a in figure.flat] == ["log"] * 6

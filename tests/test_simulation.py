@@ -122,6 +122,7 @@ def test_figures_have_units_one_line_per_run_and_a_legend():
             assert {t.get_fontsize() for t in legend.get_texts()} == {8.0}, name
     assert [t.get_text() for t in figs["references"].axes[1].get_legend().get_texts()] == [
         "command", r"reference $\gamma_r$ (39)"]
+    assert [a.get_title(loc="left") for a in figs["references"].axes] == [r"(a) $V_r$", r"(b) $\gamma_r$"]
 
 
 def test_nan_stops_the_simulation_and_says_where(nominal_trim):

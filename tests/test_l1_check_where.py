@@ -1,0 +1,24 @@
+"""``hsv l1-check --controller l1-scheduled``: every check line says where its smallest margin is (V, h and that
+trim's q_bar), so the reader can find the point on the grid."""
+import re
+
+import pytest
+
+from hsv_casadi.control.scheduled_check import envelope_check
+from hsv_casadi.core.effectiveness import dynamic_pressure
+from hsv_casadi.core.params import VehicleParams
+
+
+def test_each_check_line_names_the_trim_of_its_smallest_margin():
+    V, h = 4590.28, 33528.0
+    report = envelope_check(V_min=V, V_max=V, h_min=h, h_max=h)
+    qbar_kPa = float(dynamic_pressure(V, h, VehicleParams())) / 1e3  # the model's density at 33.5 km: 132.1 kPa
+    checks = [ln for ln in report["lines"] if "smallest margin" in ln and "(value" in ln]
+    assert len(checks) == len(report["document"]["checks"]) > 5
+    for line in checks:
+        where = line.rsplit(") at ", 1)[1]
+        assert where == f"V = 4590 m/s, h = 33528 m, q_bar = {qbar_kPa:.1f} kPa", line
+    last = report["lines"][-1]
+    assert re.search(r"smallest margin [+-]\d\.\d{3}: .+ at V = 4590 m/s, h = 33528 m, q_bar = \d+\.\d kPa -> "
+                     r"(holds|FAILS)$", last), last
+    assert qbar_kPa == pytest.approx(132.1, abs=0.05)

@@ -1,0 +1,66 @@
+"""``hsv margins --plot``: the Bode figure draws |L| and arg L of each loop, the phase margin as a bar up from
+its -180 deg line, the gain margin as a bar from 0 dB, and every -180 deg + k 360 deg line in the phase panel's
+view dashed (the critical phases the margins are read from)."""
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from scipy.signal import cont2discrete
+
+import hsv_casadi.control.margin_figures as mf
+from hsv_casadi.control.loop_margins import frequency_response, loop_margins
+
+DT = 0.01
+
+
+def _loop(name, gain, poles):
+    """k / prod(s - p) sampled at DT (zero-order hold): a sampled loop with both crossovers."""
+    den = np.poly(poles)
+    n = len(poles)
+    A = np.vstack([-den[1:], np.eye(n - 1, n)])
+    B = np.eye(n, 1)
+    C = np.zeros((1, n))
+    C[0, -1] = gain
+    Ad, Bd, Cd, _, _ = cont2discrete((A, B, C, np.zeros((1, 1))), DT)
+    return SimpleNamespace(A=Ad, B=Bd, C=Cd, dt=DT, margins=loop_margins(Ad, Bd, Cd, 0.0, DT),
+                           loop=SimpleNamespace(name=name, break_at="u"))
+
+
+@pytest.fixture(scope="module")
+def bode():
+    loops = [_loop("slow", 4.0, [0.0, -1.0, -2.0]), _loop("fast", 30.0, [-0.5, -3.0, -5.0])]
+    for lp in loops:
+        assert math.isfinite(lp.margins.gain_crossover) and math.isfinite(lp.margins.phase_crossover)
+    captured = {}
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(mf, "save_figure", lambda fig, path: captured.setdefault(path.name, fig) and path)
+        mf.plot_margins(loops, "unused", "test")
+    return loops, captured["bode.png"]
+
+
+def test_each_loop_is_drawn_as_its_frequency_response(bode):
+    loops, fig = bode
+    mag_ax, ph_ax = fig.axes
+    for lp in loops:
+        (line,) = [ln for ln in mag_ax.get_lines() if ln.get_label() == f"{lp.loop.name} ({lp.loop.break_at})"]
+        w = np.asarray(line.get_xdata(), float)
+        L = frequency_response(lp.A, lp.B, lp.C, 0.0, w, lp.dt)
+        np.testing.assert_allclose(line.get_ydata(), 20 * np.log10(np.abs(L)), rtol=1e-12)
+        assert w[0] == pytest.approx(1e-3) and math.pi / lp.dt * 0.99 < w[-1] < math.pi / lp.dt  # to Nyquist
+    assert mag_ax.get_ylabel() == r"$|L|$ [dB]" and ph_ax.get_ylabel() == r"$\arg L$ [deg]"
+
+
+def test_the_critical_phase_lines_in_view_are_dashed_and_each_phase_margin_bar_starts_on_one(bode):
+    loops, fig = bode
+    _, ph_ax = fig.axes
+    lo, hi = ph_ax.get_ylim()
+    dashed = sorted(float(ln.get_ydata()[0]) for ln in ph_ax.get_lines() if ln.get_linestyle() == "--")
+    expected = [v for v in range(-180 - 360 * 20, 360 * 20, 360) if lo <= v <= hi]
+    assert expected and dashed == expected
+    bars = [ln for ln in ph_ax.get_lines() if ln.get_linewidth() == 2.5]
+    assert len(bars) == sum(math.isfinite(lp.margins.gain_crossover) for lp in loops) >= 1
+    for bar, lp in zip(bars, [lp for lp in loops if math.isfinite(lp.margins.gain_crossover)]):
+        crit, p = bar.get_ydata()
+        assert (crit + 180.0) % 360.0 == pytest.approx(0.0, abs=1e-9) and lo <= crit <= hi
+        assert p - crit == pytest.approx(math.degrees(lp.margins.phase_margin), rel=1e-12)
