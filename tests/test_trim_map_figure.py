@@ -40,6 +40,10 @@ def test_four_panels_in_two_rows_and_two_columns_titled_by_their_field(figure):
                                                  "nozzle φ [deg]"]
     assert {ax.get_subplotspec().get_geometry()[:2] for ax in panels} == {(2, 2)}
     assert [ax.get_subplotspec().get_geometry()[2] for ax in panels] == [0, 1, 2, 3]
+    # one V axis and one h axis for all four: zooming one panel moves the others, the same point in each
+    for ax in panels[1:]:
+        assert panels[0].get_shared_x_axes().joined(panels[0], ax)
+        assert panels[0].get_shared_y_axes().joined(panels[0], ax)
     for ax in panels:
         assert ax.get_xlabel() == "speed V [m/s]" and ax.get_ylabel() == "altitude h [km]"
         assert ax.get_xlim() == pytest.approx((4000.0, 5000.0)) and ax.get_ylim() == pytest.approx((30.0, 40.0))
