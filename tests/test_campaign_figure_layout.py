@@ -70,6 +70,20 @@ def test_the_panels_are_lettered_at_the_left_and_the_median_is_a_step_line_at_th
     assert claim.get_linewidth() == 1.0 and claim.get_linestyle() == "--"
 
 
+def test_the_median_and_band_are_the_percentiles_of_the_stored_envelopes_in_double_precision(figures):
+    """Each window's 5 %, 50 % and 95 % of the group's runs, computed in float64 from the float32 file (the last
+    window repeated for the step drawing): equal to the last bit."""
+    c = figures["campaign"]
+    for ax, env in zip(figures["envelope"].axes, (c.abs_V_error_mps, c.abs_gamma_error_deg)):
+        for label, mask in (("random realizations", ~c.is_corner & c.is_ok), ("Table 1 corners", c.is_corner & c.is_ok)):
+            lo, med, hi = np.nanpercentile(np.asarray(env)[mask].astype(np.float64), [5, 50, 95], axis=0)
+            (line,) = [ln for ln in ax.get_lines() if ln.get_label() == f"{label}: median"]
+            np.testing.assert_array_equal(line.get_ydata(), np.r_[med, med[-1]])
+            (band,) = [b for b in ax.collections if b.get_label().startswith(f"{label}: 5–95 %")]
+            ys = band.get_paths()[0].vertices[:, 1]
+            assert set(np.r_[hi, hi[-1]]) <= set(ys) and set(np.r_[lo, lo[-1]]) <= set(ys)
+
+
 def test_the_log_axis_shows_the_medians_down_to_1e_5_of_the_largest_error(figures):
     """The corners' envelopes decay to ~1e-10 of their peak: the axis stops at 1e-5 of the largest error."""
     c = figures["campaign"]

@@ -3,6 +3,7 @@ run's statistics are sampled again (its own realization), never another run's st
 import numpy as np
 
 from sims import campaign as mc
+from sims import scenarios
 from sims.campaign import table as tb
 
 SPEC = mc.CampaignSpec(runs=3, seed=1, duration=20.0)
@@ -26,6 +27,7 @@ def test_a_run_file_of_another_campaign_is_sampled_again_not_given_the_previous_
         mc.save_run(tmp_path, SPEC, _result(SPEC, rid, 0.01 * (k + 1)))
     campaign = mc.load_campaign(mc.build_campaign_file(tmp_path, SPEC))
     sampled = tb.multiplier_statistics(campaign)  # every run's realization sampled again
+    assert scenarios._PREFETCHED == {}  # the batch's realizations are dropped after it (1032 runs would keep GBs)
     first, foreign, last = SPEC.run_ids()
     assert sampled[first] != sampled[foreign]
     # the first and last files hold their statistics; the middle one is a 30-s campaign's run of the same id
