@@ -64,3 +64,14 @@ def test_the_critical_phase_lines_in_view_are_dashed_and_each_phase_margin_bar_s
         crit, p = bar.get_ydata()
         assert (crit + 180.0) % 360.0 == pytest.approx(0.0, abs=1e-9) and lo <= crit <= hi
         assert p - crit == pytest.approx(math.degrees(lp.margins.phase_margin), rel=1e-12)
+
+
+def test_the_margin_labels_name_their_values_in_the_legends_size(bode):
+    loops, fig = bode
+    mag_ax, ph_ax = fig.axes
+    labels = {t.get_text(): t for ax in (mag_ax, ph_ax) for t in ax.texts}
+    for lp in loops:
+        m = lp.margins
+        for text in (f"GM {m.gain_margin_db:+.1f} dB", f"PM {math.degrees(m.phase_margin):.1f}°"):
+            assert labels[text].get_fontsize() == 8.0, text
+    assert {t.get_fontsize() for t in mag_ax.get_legend().get_texts()} == {8.0}
