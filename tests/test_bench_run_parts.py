@@ -25,7 +25,8 @@ def stubbed(monkeypatch):
                                                                          settings=SimpleNamespace(dt=1e-3)))
     for name in ("closed_loop_function", "plant_step_function", "bookkeeping_step"):
         monkeypatch.setattr(bm, name, lambda *a, **k: COUNTED)
-    monkeypatch.setattr(bm, "best_process", lambda cmd, repeats, env=None: {"wall_time_s": 1.0, "cpu_time_s": 1.0})
+    monkeypatch.setattr(bm, "best_process", lambda cmd, repeats, env=None: {"wall_time_s": 1.0, "cpu_time_s": 1.0,
+                                                                             "repeats": repeats})
     return flown
 
 
@@ -80,3 +81,11 @@ def test_without_valgrind_the_instruction_count_is_empty_and_nothing_is_built(mo
 
     monkeypatch.setattr(bm, "build_controller", must_not_build)
     assert bm.callgrind_instructions(100) == {}
+
+
+@pytest.mark.parametrize("repeats, timed", [(1, 3), (3, 3), (5, 5)])
+def test_each_process_time_is_the_best_of_at_least_three_runs(stubbed, monkeypatch, repeats, timed):
+    monkeypatch.setattr(bm, "simulate_command", lambda nominal: [sys.executable, "-c", "pass"])
+    out = bm.run_benchmark(repeats=repeats, backends=("vm",), process=True, python_reference_s=0, callgrind=False)
+    assert {label: p["repeats"] for label, p in out["process"].items()} == dict.fromkeys(out["process"], timed)
+    assert len(out["process"]) == 6

@@ -54,6 +54,7 @@ def test_the_envelope_is_drawn_at_the_size_of_the_committed_figure(figures):
     w, h = figures["envelope"].get_size_inches()
     assert (round(w * 110), round(h * 110)) == _png_size(ROOT / "docs" / "figures" / "montecarlo_l1_envelope.png")
     assert [ax.get_xlabel() for ax in figures["envelope"].axes] == ["", "time [s]"]
+    assert figures["envelope"]._suptitle.get_fontsize() == figures["error_histograms"]._suptitle.get_fontsize() == 11
 
 
 def test_the_panels_are_lettered_at_the_left_and_the_median_is_a_step_line_at_the_runs_width(figures):

@@ -97,3 +97,88 @@ def test_the_physical_estimate_splits_the_moment_as_kappa_asks(nominal_trim, kap
         assert est[3] == 0.0
     assert est[3] == pytest.approx(point.phi, abs=1e-3) and est[3] * point.phi >= 0.0
     assert est[0] == pytest.approx(point.alpha, abs=1e-3)
+
+
+def test_the_compare_allocation_report_says_why_a_run_stopped(tmp_path, monkeypatch, capsys):
+    """The text report of hsv compare-allocation prints a diverged run's message under its row."""
+    import sims.compare_allocation as ca_mod
+    from hsv_casadi.cli.main import main
+
+    def row(allocator, status, diverged=None):
+        return {"allocator": allocator, "status": status, "diverged": diverged, "max_abs_V_error_mps": 1.0,
+                "rms_V_error_mps": 0.5, "max_abs_gamma_error_deg": 0.1, "rms_gamma_error_deg": 0.05,
+                "max_abs_moment_error_Nm": 3.0, "rms_moment_error_Nm": 1.0, "saturated_elevator_time_s": 0.0,
+                "saturated_nozzle_time_s": 0.0,
+                "osqp_cross_check": {"problems": 10, "max_abs_delta_e_difference_rad": 0.0,
+                                     "max_abs_phi_difference_rad": 0.0, "osqp_fallbacks": 0}}
+
+    def fake(out, *args, **kwargs):
+        for name in ("comparison.json", "open_loop.json", "open_loop.png", "closed_loop.png"):
+            (out / name).write_text("{}")
+        return {"paths": {}, "document": {
+            "description": "paper-case2", "seed": 4, "open_loop_summary": [],
+            "runs": [row("closed-form", "ok"),
+                     row("qp", "diverged", "simulation stopped at t = 12.5000 s: state not finite")]}}
+
+    monkeypatch.setattr(ca_mod, "run_comparison", fake)
+    assert main(["compare-allocation", "--out", str(tmp_path / "cmp"), "--duration", "2", "--quiet"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    qp = next(i for i, ln in enumerate(lines) if ln.startswith("  qp "))
+    assert lines[qp + 1] == "    simulation stopped at t = 12.5000 s: state not finite"
+    assert not lines[qp - 1].startswith("    ")  # the ok run has no such line
+
+
+def test_an_os_error_on_the_stage_is_reported_as_the_output_that_cannot_be_written(tmp_path):
+    """An OSError about a file inside the staging folder (a full disk) leaves no stage and names --out."""
+    import errno
+    import os
+
+    from hsv_casadi.core.errors import OutputLocationError
+    from hsv_casadi.core.output_folder import open_output
+
+    target = tmp_path / "out"
+    with pytest.raises(OutputLocationError) as err:
+        with open_output(target, ["a.txt"]) as stage:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(stage.path / "a.txt"))
+    message = str(err.value)
+    assert message.startswith(f"--out {target}: cannot be written: {os.strerror(errno.ENOSPC)} (")
+    assert message.endswith("a.txt); nothing was written there")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_version_of_a_source_tree_never_installed_is_0_unknown(monkeypatch):
+    import importlib.metadata
+
+    import hsv_casadi
+
+    def not_installed(name):
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(hsv_casadi, "__version__", None, raising=False)
+    monkeypatch.delattr(hsv_casadi, "__version__")
+    monkeypatch.setattr(importlib.metadata, "version", not_installed)
+    assert hsv_casadi.__getattr__("__version__") == "0+unknown" == hsv_casadi.__version__
+
+
+def test_set_reaches_the_aero_coefficients_and_the_vehicle(tmp_path):
+    """--set NAME=VALUE changes a VehicleParams or an AeroCoefficients field by its name."""
+    import argparse
+
+    from hsv_casadi.cli.study_args import apply_flags
+    from sims.study import Study
+
+    study = apply_flags(Study.default(), argparse.Namespace(set=["lift_alpha=0.5", "nozzle_arm=20"]))
+    assert study.options.aero.lift_alpha == 0.5 and study.options.params.nozzle_arm == 20.0
+    assert study.options.aero.drag_zero == Study.default().options.aero.drag_zero
+
+
+def test_the_numpy_reference_loop_steps_on_numpy_scalars(monkeypatch):
+    """time_python_loop(numpy=True) builds the NumPy-scalar step (the benchmark's 'NumPy scalars' figure)."""
+    import hsv_casadi.bench.python_reference as pr
+
+    asked = []
+    real = pr.python_step
+    monkeypatch.setattr(pr, "python_step", lambda fn, numpy=False: asked.append(numpy) or real(fn, numpy=numpy))
+    pr.time_python_loop(0.002, numpy=True)
+    pr.time_python_loop(0.002, numpy=False)
+    assert asked == [True, False]
