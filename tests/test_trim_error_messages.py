@@ -22,10 +22,12 @@ def test_throttle_failure_names_the_asked_speed_altitude_and_flight_path_angle(g
     assert f"at V = 4590.28 m/s, h = 49000 m, gamma = {gamma_deg:g} deg" in str(err.value)
 
 
-def test_a_flat_rich_thrust_branch_is_a_throttle_limit_at_any_beta():
-    """thrust_rich_slope = 0 is in its band (either sign): above the lean branch no beta reaches the thrust, so the
-    needed beta is inf and the trim is refused as the throttle limit, with the point and alpha."""
-    flat = dataclasses.replace(AeroCoefficients(), thrust_rich_slope=0.0)
+@pytest.mark.parametrize("offset", [0.0224, 0.2])
+def test_a_flat_rich_thrust_branch_is_a_throttle_limit_at_any_beta(offset):
+    """thrust_rich_slope = 0 is in its band (either sign): above the lean branch no beta reaches the thrust (the
+    needed C_T is 0.0351, above or below the flat branch's offset), so the needed beta is inf, never -inf, and the
+    trim is refused as the throttle limit above throttle_max, with the point and alpha."""
+    flat = dataclasses.replace(AeroCoefficients(), thrust_rich_slope=0.0, thrust_rich_offset=offset)
     with pytest.raises(TrimInfeasibleError) as err:
         trim(4590.28, 48000.0, aero=flat)  # beta 3.77 with the paper's fit
     assert err.value.reason == "throttle"
