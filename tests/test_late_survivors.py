@@ -1,0 +1,105 @@
+"""Contracts the last drawn mutants of seed 23 found untested: the divergence envelope in alpha, two uncertain
+parameters on one term, the FMU's state sizes, the unit and source of the baseline's settings."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hsv_casadi.core.errors import InputRangeError
+
+
+@pytest.mark.parametrize("alpha", [-0.61, 0.61])
+def test_a_state_outside_the_alpha_envelope_stops_the_run_at_once(nominal_trim, alpha):
+    """|alpha| <= 0.6 rad is the model's envelope (DIVERGENCE_LIMITS): a run started at 0.61 rad stops at its first
+    step and names alpha, on both backends."""
+    from hsv_casadi.control.controller import build_controller
+    from sims import SimulationDiverged, run_closed_loop
+
+    point = nominal_trim
+    ctrl = build_controller()
+    x = np.array(point.x, float)
+    X0 = np.r_[x, ctrl.initial_state(point.x, point.u, 0.0, point.V, 0.0)]
+    X0[2] = alpha
+
+    def exogenous(a, b):
+        return np.tile(np.r_[point.V, 0.0, 0.0, np.ones(5)][:, None], (1, b - a))
+
+    for backend in ("compiled", "vm"):
+        with pytest.raises(SimulationDiverged, match=r"t = 0\.001\d* s.*alpha"):
+            run_closed_loop(ctrl, X0, exogenous, 20, chunk=20, log_every=10, backend=backend)
+
+
+def test_two_uncertain_parameters_on_one_term_are_refused_by_name(monkeypatch):
+    """A parameter added to the registry on a term another one already multiplies (the model keeps one multiplier
+    per term, so one of the two would be silently dropped) is refused when a set names both."""
+    from hsv_casadi.core import uncertain
+
+    lift = uncertain.UNCERTAIN_PARAMETERS["eps_CL_alpha"]
+    twin = dataclasses.replace(lift, name="eps_CL_twin")
+    monkeypatch.setitem(uncertain.UNCERTAIN_PARAMETERS, "eps_CL_twin", twin)
+    assert uncertain.check_parameter_set(("eps_CL_twin", "eps_CD_alpha")) == ("eps_CL_twin", "eps_CD_alpha")
+    with pytest.raises(InputRangeError, match=r"^uncertain parameters eps_CL_alpha and eps_CL_twin both multiply C_L$"):
+        uncertain.check_parameter_set(("eps_CL_alpha", "eps_CD_alpha", "eps_CL_twin"))
+
+
+def test_every_fmu_steps_the_state_its_init_makes(nominal_trim):
+    """FmuModel's contract: init q -> s0 and step (s, v) -> (s_next, y) on one state vector (the wrapper's HSV_NS
+    is the step's state input), for the plant, the controller and the closed loop."""
+    from hsv_casadi.export.fmu import closed_loop_fmu, controller_fmu, plant_fmu
+    from sims.scenarios import SimulationOptions, controller_for
+
+    options = SimulationOptions()
+    ctrl = controller_for(nominal_trim, options)
+    V0, gamma0 = nominal_trim.V, 0.0
+    models = [plant_fmu(options, nominal_trim), controller_fmu(options, nominal_trim, ctrl, 0.0, V0, gamma0),
+              closed_loop_fmu(options, nominal_trim, ctrl, 0.0, V0, gamma0)]
+    for m in models:
+        n = m.init.size1_out(0)
+        assert m.step.size1_in(0) == m.step.size1_out(0) == n, m.identifier
+        assert m.init.size1_in(0) == len(m.parameters) and m.step.size1_in(1) == len(m.parameters) + len(m.inputs)
+        assert m.step.size1_out(1) == len(m.outputs), m.identifier
+
+
+def test_every_setting_states_its_unit_before_its_source():
+    """sourced(value, unit, source): a unit is a short symbol ('1/s', 'kg m^2', '-'), the source a sentence; the
+    study reference and the README print them in that order."""
+    from hsv_casadi.control.baseline import BaselineSettings
+    from hsv_casadi.core.params import AeroCoefficients, VehicleParams
+
+    assert dataclasses.fields(BaselineSettings)[0].metadata  # the settings are sourced fields
+    for cls in (BaselineSettings, VehicleParams, AeroCoefficients):
+        for f in dataclasses.fields(cls):
+            if "unit" in f.metadata:
+                unit, source = f.metadata["unit"], f.metadata["source"]
+                assert len(unit) <= 16, (cls.__name__, f.name, unit)  # 'kg m^2', 'N m/rad'; never a sentence
+                assert len(source) > len(unit), (cls.__name__, f.name)
+    pole = next(f for f in dataclasses.fields(BaselineSettings) if f.name == "pitch_integrator_pole")
+    assert pole.metadata["unit"] == "1/s"
+
+
+def test_a_move_that_fails_for_another_reason_than_another_filesystem_is_not_turned_into_a_copy(tmp_path, monkeypatch):
+    """_move_file copies only across filesystems (EXDEV); any other failure of the rename is raised as it is."""
+    import errno
+    import os
+
+    from hsv_casadi.core import output_folder
+
+    src, dst = tmp_path / "stage.txt", tmp_path / "out.txt"
+    src.write_text("new")
+    dst.write_text("old")
+    real = os.replace
+
+    def rename_of_src_fails_with(code):
+        def replace(a, b, *args, **kwargs):
+            if os.fspath(a) == os.fspath(src):
+                raise OSError(code, os.strerror(code), os.fspath(a))
+            return real(a, b, *args, **kwargs)
+        return replace
+
+    monkeypatch.setattr(os, "replace", rename_of_src_fails_with(errno.EACCES))
+    with pytest.raises(PermissionError):
+        output_folder._move_file(src, dst)
+    assert dst.read_text() == "old" and src.read_text() == "new"
+    monkeypatch.setattr(os, "replace", rename_of_src_fails_with(errno.EXDEV))
+    output_folder._move_file(src, dst)  # across filesystems: copied in beside it, then renamed
+    assert dst.read_text() == "new"
