@@ -1,0 +1,26 @@
+"""The run report's figures: one line per run named by its label in the legend, its data on the panel of its
+quantity (in degrees where the label says so), the reference dashed beside the response."""
+import math
+
+import numpy as np
+
+from sims import report as rp
+
+
+def test_each_run_is_a_labelled_line_on_the_panel_of_its_quantity():
+    t = np.linspace(0.0, 10.0, 201)
+    runs = [{"t": t, "V_error": k + np.sin(t), "gamma_error": 1e-3 * (k + np.cos(t)), "V": 4590 + k * t,
+             "V_r": 4590 + 0 * t, "gamma": 1e-3 * k * t, "gamma_r": 0 * t, "delta_e": 0.01 * k + 0 * t,
+             "phi": 0.02 * k + 0 * t, "beta_c": 0.2 + 0 * t} for k in (0, 1)]
+    labels = ["κ = 0", "κ = 1"]
+    figs = dict(rp._run_figures(labels, runs))
+    assert list(figs) == ["Tracking errors", "References and responses", "Effectors"]
+    err_V, err_g = figs["Tracking errors"].axes
+    assert [t_.get_text() for t_ in err_V.get_legend().get_texts()] == labels
+    for run, line in zip(runs, err_g.get_lines()):
+        np.testing.assert_allclose(line.get_ydata(), run["gamma_error"] * 180 / math.pi, rtol=1e-15)
+    V_ax = figs["References and responses"].axes[0]
+    named = [ln.get_label() for ln in V_ax.get_lines()]
+    assert named[:2] == ["κ = 0", "V_r"] and named[2] == "κ = 1"
+    assert V_ax.get_lines()[1].get_linestyle() == "--"
+    assert [ax.get_ylabel() for ax in figs["Effectors"].axes] == ["δ_e [deg]", "φ [deg]", "β_c [-]"]
