@@ -103,3 +103,20 @@ def test_a_move_that_fails_for_another_reason_than_another_filesystem_is_not_tur
     monkeypatch.setattr(os, "replace", rename_of_src_fails_with(errno.EXDEV))
     output_folder._move_file(src, dst)  # across filesystems: copied in beside it, then renamed
     assert dst.read_text() == "new"
+
+
+def test_a_clash_found_at_commit_names_the_output_as_the_user_gave_it(tmp_path, monkeypatch):
+    """The commit checks the target again (a file may have appeared meanwhile): a refusal then names --out as typed
+    (a relative path stays relative), like the same refusal before the work."""
+    from hsv_casadi.core.output_file import OutputTargetError
+    from hsv_casadi.core.output_folder import open_output
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "out").mkdir()
+    with open_output("out", ["a.txt"]) as stage:
+        (stage.path / "a.txt").write_text("ours")
+        (tmp_path / "out" / "a.txt").write_text("the user's, written during the export")
+        with pytest.raises(OutputTargetError) as err:
+            stage.commit({})
+    assert str(err.value).startswith("--out out: folder is not empty and is not an hsv export or output")
+    assert (tmp_path / "out" / "a.txt").read_text() == "the user's, written during the export"
