@@ -120,3 +120,17 @@ def test_a_clash_found_at_commit_names_the_output_as_the_user_gave_it(tmp_path, 
             stage.commit({})
     assert str(err.value).startswith("--out out: folder is not empty and is not an hsv export or output")
     assert (tmp_path / "out" / "a.txt").read_text() == "the user's, written during the export"
+
+
+def test_a_run_record_of_numpy_numbers_becomes_plain_json():
+    """The run records hold NumPy integers, floats and bools (sample counts, metrics, flags): _jsonable makes them the
+    Python int, float and bool JSON writes, at any depth, keys as text."""
+    import json
+
+    from sims.campaign.run import _jsonable
+
+    record = {"n": np.int64(3), "m": [np.float32(0.5), np.bool_(True), (np.int16(-2), np.uint8(7))], 4: {"x": 1.5}}
+    plain = _jsonable(record)
+    assert plain == {"n": 3, "m": [0.5, True, [-2, 7]], "4": {"x": 1.5}}
+    assert [type(v) for v in (plain["n"], plain["m"][0], plain["m"][1], plain["m"][2][0])] == [int, float, bool, int]
+    assert json.loads(json.dumps(plain)) == plain
