@@ -134,3 +134,23 @@ def test_a_run_record_of_numpy_numbers_becomes_plain_json():
     assert plain == {"n": 3, "m": [0.5, True, [-2, 7]], "4": {"x": 1.5}}
     assert [type(v) for v in (plain["n"], plain["m"][0], plain["m"][1], plain["m"][2][0])] == [int, float, bool, int]
     assert json.loads(json.dumps(plain)) == plain
+
+
+def test_an_exact_allocation_result_is_an_object_compared_by_identity():
+    """Its fields are arrays (no single truth value): results are hashable and compare by identity, never by
+    element-wise array comparison."""
+    from allocation.qp import QPAllocatorSettings, exact_allocation
+    from hsv_casadi.core.params import VehicleParams
+
+    args = (np.array([1e5, -2e5]), 0.3, 4e4, 2e5, 0.0, 0.0, 0.01, VehicleParams(), QPAllocatorSettings())
+    a, b = exact_allocation(*args), exact_allocation(*args)
+    assert a == a and a != b and len({a, b}) == 2
+    np.testing.assert_array_equal(a.delta_e, b.delta_e)
+
+
+def test_hsv_linearize_names_the_point_it_linearized_at(capsys):
+    from hsv_casadi.cli.main import main
+
+    assert main(["linearize"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first == "Linearization at V = 4590.28 m/s, h = 33528 m, gamma = 0 deg, mode kappa, kappa = 0"

@@ -36,11 +36,11 @@ def bode():
     with pytest.MonkeyPatch.context() as m:
         m.setattr(mf, "save_figure", lambda fig, path: captured.setdefault(path.name, fig) and path)
         mf.plot_margins(loops, "unused", "test")
-    return loops, captured["bode.png"]
+    return loops, captured["bode.png"], captured["nichols.png"]
 
 
 def test_each_loop_is_drawn_as_its_frequency_response(bode):
-    loops, fig = bode
+    loops, fig, _ = bode
     mag_ax, ph_ax = fig.axes
     for lp in loops:
         (line,) = [ln for ln in mag_ax.get_lines() if ln.get_label() == f"{lp.loop.name} ({lp.loop.break_at})"]
@@ -52,7 +52,7 @@ def test_each_loop_is_drawn_as_its_frequency_response(bode):
 
 
 def test_the_critical_phase_lines_in_view_are_dashed_and_each_phase_margin_bar_starts_on_one(bode):
-    loops, fig = bode
+    loops, fig, _ = bode
     _, ph_ax = fig.axes
     lo, hi = ph_ax.get_ylim()
     dashed = sorted(float(ln.get_ydata()[0]) for ln in ph_ax.get_lines() if ln.get_linestyle() == "--")
@@ -67,7 +67,7 @@ def test_the_critical_phase_lines_in_view_are_dashed_and_each_phase_margin_bar_s
 
 
 def test_the_margin_labels_name_their_values_in_the_legends_size(bode):
-    loops, fig = bode
+    loops, fig, _ = bode
     mag_ax, ph_ax = fig.axes
     labels = {t.get_text(): t for ax in (mag_ax, ph_ax) for t in ax.texts}
     for lp in loops:
@@ -75,3 +75,10 @@ def test_the_margin_labels_name_their_values_in_the_legends_size(bode):
         for text in (f"GM {m.gain_margin_db:+.1f} dB", f"PM {math.degrees(m.phase_margin):.1f}°"):
             assert labels[text].get_fontsize() == 8.0, text
     assert {t.get_fontsize() for t in mag_ax.get_legend().get_texts()} == {8.0}
+
+
+def test_the_grids_are_as_light_as_in_every_figure(bode):
+    _, fig, nichols = bode
+    for ax in fig.axes + nichols.axes:
+        lines = [g for g in ax.get_xgridlines() + ax.get_ygridlines() if g.get_visible()]
+        assert lines and {g.get_alpha() for g in lines} == {0.3}
