@@ -22,3 +22,10 @@ def test_each_check_line_names_the_trim_of_its_smallest_margin():
     assert re.search(r"smallest margin [+-]\d\.\d{3}: .+ at V = 4590 m/s, h = 33528 m, q_bar = \d+\.\d kPa -> "
                      r"(holds|FAILS)$", last), last
     assert qbar_kPa == pytest.approx(132.1, abs=0.05)
+
+
+def test_the_check_with_plot_writes_the_schedule_figure_and_says_where(tmp_path):
+    path = tmp_path / "schedule.png"
+    report = envelope_check(V_min=4590.28, V_max=4590.28, h_min=33528.0, h_max=33528.0, plot=path)
+    assert report["document"]["figure"] == str(path) and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert report["lines"][-1] == f"wrote {path}"

@@ -24,3 +24,16 @@ def test_each_run_is_a_labelled_line_on_the_panel_of_its_quantity():
     assert named[:2] == ["κ = 0", "V_r"] and named[2] == "κ = 1"
     assert V_ax.get_lines()[1].get_linestyle() == "--"
     assert [ax.get_ylabel() for ax in figs["Effectors"].axes] == ["δ_e [deg]", "φ [deg]", "β_c [-]"]
+
+
+def test_the_multipliers_legend_finds_its_own_place_whatever_the_users_matplotlibrc_says():
+    """loc='best' is given, not taken from rcParams: a user's legend.loc does not move it over the curves."""
+    t = np.linspace(0.0, 10.0, 51)
+    run = {"t": t, **{k: 0.1 * np.sin(t) for k in ("V_error", "gamma_error", "V", "gamma", "delta_e", "phi", "beta_c")},
+           "p0": 1 + 0.1 * np.sin(t), "p1": 1 - 0.05 * t / 10}
+    plt = rp._plt()
+    with plt.rc_context({"legend.loc": "lower right"}):
+        figs = dict(rp._run_figures(["run"], [run], ("eps_CL_alpha", "eps_CD_alpha")))
+    ax = figs["Uncertainty multipliers (1 = nominal)"].axes[0]
+    assert [t_.get_text() for t_ in ax.get_legend().get_texts()] == ["eps_CL_alpha", "eps_CD_alpha"]
+    assert ax.get_legend()._loc == 0  # matplotlib's code of "best"
