@@ -154,3 +154,32 @@ def test_hsv_linearize_names_the_point_it_linearized_at(capsys):
     assert main(["linearize"]) == 0
     first = capsys.readouterr().out.splitlines()[0]
     assert first == "Linearization at V = 4590.28 m/s, h = 33528 m, gamma = 0 deg, mode kappa, kappa = 0"
+
+
+def test_allow_long_is_a_switch_of_hsv_montecarlo():
+    from hsv_casadi.cli.main import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["montecarlo", "--allow-long"]).allow_long is True
+    assert parser.parse_args(["montecarlo"]).allow_long is False
+
+
+def test_an_output_folder_below_a_file_is_named_as_such(tmp_path):
+    from hsv_casadi.core.errors import OutputLocationError
+    from hsv_casadi.core.validation import check_output_dir
+
+    (tmp_path / "notes.txt").write_text("a file")
+    with pytest.raises(OutputLocationError, match=r"^--out .*notes\.txt/run: .*notes\.txt is a file, not a folder$"):
+        check_output_dir(tmp_path / "notes.txt" / "run")
+
+
+def test_a_zip_of_another_format_is_not_loaded_as_a_campaign(tmp_path):
+    import json
+
+    from sims import campaign as mc
+
+    path = tmp_path / "other.npz"
+    np.savez(path, meta_json=np.frombuffer(json.dumps({"format": "someone-else/3"}).encode(), dtype=np.uint8))
+    with pytest.raises(mc.CampaignError, match=r"is not a campaign file \(format 'someone-else/3', expected "
+                                               r"'hsv-montecarlo/1'\)$"):
+        mc.load_campaign(path)
