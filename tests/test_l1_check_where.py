@@ -16,11 +16,13 @@ def test_each_check_line_names_the_trim_of_its_smallest_margin():
     checks = [ln for ln in report["lines"] if "smallest margin" in ln and "(value" in ln]
     assert len(checks) == len(report["document"]["checks"]) > 5
     for line in checks:
-        where = line.rsplit(") at ", 1)[1]
+        where, _, detail = line.rsplit(") at ", 1)[1].partition("; ")
         assert where == f"V = 4590 m/s, h = 33528 m, q_bar = {qbar_kPa:.1f} kPa", line
+        # the closed-loop row also names its least-damped pole
+        assert bool(re.fullmatch(r"pole s = \S+ 1/s", detail)) == (line.split()[1:3] == ["closed", "loop:"]), line
     last = report["lines"][-1]
-    assert re.search(r"smallest margin [+-]\d\.\d{3}: .+ at V = 4590 m/s, h = 33528 m, q_bar = \d+\.\d kPa -> "
-                     r"(holds|FAILS)$", last), last
+    assert re.search(r"smallest margin [+-]\d\.\d{3}: .+ at V = 4590 m/s, h = 33528 m, q_bar = \d+\.\d kPa"
+                     r"(; pole s = \S+ 1/s)? -> (holds|FAILS)$", last), last
     assert qbar_kPa == pytest.approx(132.1, abs=0.05)
 
 
