@@ -367,9 +367,7 @@ def sampled_loop(controller: str, point, loop: str = "elevator", design=None,
     empty = np.zeros((0, 0))
     if rest.status != "ok":
         return SampledLoop(controller, spec, dt, empty, empty, empty, rest.status, None, rest.notes)
-    model = vehicle_model(params, aero) if parameters is None else vehicle_model(params, aero, parameters)
-    lin = linearize_trim(point, model)
-    Ad, Bd, _, _ = discretize(lin.A, lin.B, np.zeros((1, NX)), np.zeros((1, 3)), dt)
+    Ad, Bd = _sampled_plant(point, params, aero, parameters, dt)
     A, B, C = broken_loop(rest.jacobian, Ad, Bd, nc, cuts, spec)
     margins = loop_margins(A, B, C, 0.0, dt)
     notes = rest.notes
@@ -384,6 +382,14 @@ def sampled_loop(controller: str, point, loop: str = "elevator", design=None,
     if np.abs(probe).max() < 1e-12:
         notes += ("L = 0: the controller's command does not respond at this break (e.g. the nozzle at kappa = 0)",)
     return SampledLoop(controller, spec, dt, A, B, C, "ok", margins, notes)
+
+
+def _sampled_plant(point, params: VehicleParams, aero: AeroCoefficients, parameters, dt: float) -> tuple:
+    """``(Ad, Bd)``: the plant's Jacobian linearization at ``point`` discretized by exact zero-order hold."""
+    model = vehicle_model(params, aero) if parameters is None else vehicle_model(params, aero, parameters)
+    lin = linearize_trim(point, model)
+    Ad, Bd, _, _ = discretize(lin.A, lin.B, np.zeros((1, NX)), np.zeros((1, 3)), dt)
+    return Ad, Bd
 
 
 def broken_loop(jac: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, nc: int, cuts: tuple, spec: LoopSpec) -> tuple:
@@ -478,9 +484,7 @@ def closed_loop(controller: str, point, design=None, settings: ControllerSetting
     dt, nc = ctrl.settings.dt, ctrl.n_state
     if rest.status != "ok":
         return ClosedLoop(controller, dt, np.zeros(0, complex), rest.status, rest.notes)
-    model = vehicle_model(params, aero) if parameters is None else vehicle_model(params, aero, parameters)
-    lin = linearize_trim(point, model)
-    Ad, Bd, _, _ = discretize(lin.A, lin.B, np.zeros((1, NX)), np.zeros((1, 3)), dt)
+    Ad, Bd = _sampled_plant(point, params, aero, parameters, dt)
     jac = rest.jacobian
     Jc, Jx = jac[:, :nc], jac[:, nc:nc + NX]
     rc, ru = slice(0, nc), slice(nc, nc + 3)
