@@ -61,3 +61,29 @@ def test_the_built_baseline_carries_the_settings_vehicle_and_aero_it_was_built_f
     assert ctrl.settings == settings and ctrl.params == params and ctrl.aero == aero
     assert type(ctrl.settings) is ControllerSettings and type(ctrl.params) is VehicleParams
     assert ctrl.settings.dt == 0.005 and ctrl.params.elevator_limit == 0.3
+
+
+def test_designs_at_two_trims_share_one_step_and_one_flight_and_differ_only_in_their_initial_state(point):
+    """A design is the controller state ``baseline_design`` that its ``init`` fills (the gains of its own trim),
+    so designs at different trims fly one step and one compiled flight: a campaign from uncertain trims
+    compiles once."""
+    from dataclasses import fields
+
+    from hsv_casadi.control.baseline import DESIGN_PART, BaselineGains
+    from sims.driver import flight_key
+    from trim import trim
+
+    other = trim(5000.0, 40000.0, 0.0, 0.2)
+    a, b = build_baseline(point.x, point.u), build_baseline(other.x, other.u)
+    assert a is not b and a.step is b.step
+    assert flight_key(a, 4) == flight_key(b, 4)
+    designs = []
+    for ctrl, p in ((a, point), (b, other)):
+        c0 = ctrl.initial_state(p.x, p.u, 0.2, p.V, 0.0)
+        g = baseline_gains(p.x, p.u)
+        designs.append(c0[ctrl.layout[DESIGN_PART]])
+        np.testing.assert_array_equal(designs[-1], [getattr(g, f.name) for f in fields(BaselineGains)])
+        c1, u, _ = (np.asarray(v).ravel() for v in ctrl.step(c0, p.x, p.V, 0.0, 0.2))
+        np.testing.assert_allclose(u, p.u, rtol=1e-12, atol=1e-15)  # each design rests at its own trim
+        np.testing.assert_array_equal(c1[ctrl.layout[DESIGN_PART]], designs[-1])  # and carries its gains
+    assert np.count_nonzero(~np.isclose(designs[0], designs[1], rtol=1e-3)) == 11  # all but k_i_theta (pole-set)

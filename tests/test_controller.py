@@ -111,3 +111,28 @@ def test_settings_validation():
         ControllerSettings(norm="peak")
     with pytest.raises(ValueError, match="dt"):
         ControllerSettings(dt=0.1)
+
+
+def test_an_initial_estimate_on_its_projection_bound_is_inside_the_closed_set(nominal_trim):
+    """The projection sets are closed intervals: an initial omega_hat exactly on either bound is accepted, one ulp
+    beyond it is refused (naming the bound)."""
+    import dataclasses
+
+    from hsv_casadi.core.errors import InputRangeError
+
+    pt = nominal_trim
+    base = build_controller()
+    omega0 = float(base.initial_state(pt.x, pt.u, pt.kappa, pt.V, pt.gamma)[base.layout["pitch.omega"]][0])
+    lo, hi = base.settings.pitch.bounds.omega
+    assert lo < omega0 < hi
+    for bounds, ok in (((omega0, hi), True), ((lo, omega0), True),
+                       ((np.nextafter(omega0, np.inf), hi), False), ((lo, np.nextafter(omega0, -np.inf)), False)):
+        pitch = dataclasses.replace(base.settings.pitch,
+                                    bounds=dataclasses.replace(base.settings.pitch.bounds, omega=bounds))
+        ctrl = build_controller(dataclasses.replace(base.settings, pitch=pitch))
+        if ok:
+            c0 = ctrl.initial_state(pt.x, pt.u, pt.kappa, pt.V, pt.gamma)
+            assert c0[ctrl.layout["pitch.omega"]][0] == omega0
+        else:
+            with pytest.raises(InputRangeError, match="initial pitch omega_hat"):
+                ctrl.initial_state(pt.x, pt.u, pt.kappa, pt.V, pt.gamma)

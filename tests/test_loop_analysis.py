@@ -100,6 +100,13 @@ def test_reconnected_loop_is_the_jacobian_of_the_generated_closed_loop_step(nomi
     J = np.asarray(ca.Function("J", [X], [ca.jacobian(F(X, w)[0], X)])(
         np.r_[pt.x, ctrl.initial_state(pt.x, pt.u, pt.kappa, pt.V, pt.gamma)]))
     A_cl = L.A - L.B @ L.C
+    # The loop leaves out the controller's constant parts (the baseline's design held as state): the step
+    # carries them unchanged, so their rows of J are the identity, and the loop is J on the other states.
+    dynamic = np.r_[np.arange(7), 7 + ctrl.dynamic_indices()]
+    constant = np.setdiff1d(np.arange(J.shape[0]), dynamic)
+    assert constant.size == (12 if name == "baseline" else 0)
+    np.testing.assert_array_equal(J[constant], np.eye(J.shape[0])[constant])
+    J = J[np.ix_(dynamic, dynamic)]
     # RK4 against the exact zero-order hold: O((lambda dt)^5) with the 20 rad/s engine
     assert np.abs(A_cl - J).max() <= 1e-7 * max(1.0, np.abs(J).max())
 

@@ -123,6 +123,11 @@ def test_figures_have_units_one_line_per_run_and_a_legend():
     assert [t.get_text() for t in figs["references"].axes[1].get_legend().get_texts()] == [
         "command", r"reference $\gamma_r$ (39)"]
     assert [a.get_title(loc="left") for a in figs["references"].axes] == [r"(a) $V_r$", r"(b) $\gamma_r$"]
+    # the time axis is labelled under the bottom row only (the panels share it)
+    for name, fig in figs.items():
+        for ax in fig.axes:
+            bottom = ax.get_subplotspec().is_last_row()
+            assert ax.get_xlabel() == ("time [s]" if bottom else ""), (name, ax.get_title(loc="left"))
     for name in ("references", "tracking_errors", "controls", "states"):
         axes = [a for a in figs[name].axes if a.get_visible()]
         assert {a._left_title.get_fontsize() for a in axes} == {10.0}, name  # panel letters in 10 pt

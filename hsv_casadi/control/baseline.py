@@ -17,10 +17,16 @@ loop is a fixed-gain PI(D) law whose gains place the poles of the loop's lineari
 The throttle integrator stops while the command is saturated in the direction of the error
 (anti-windup).  Gains are computed once, at the nominal trim of the run, and never scheduled:
 this is what a fixed-gain design gives when the vehicle climbs away from its design point.
+
+The gains and trim offsets (:class:`BaselineGains`) are not constants of the step: they are the
+controller state ``baseline_design``, which the step carries unchanged and the design's ``init``
+fills.  So one step Function, and one compiled flight, serves every design trim (a campaign that
+trims each run at its own uncertain start designs each run anew without compiling anew); the
+arithmetic is the same operations on the same values as with the numbers written in.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import lru_cache
 from typing import Optional
 
@@ -132,13 +138,34 @@ def build_for_run(settings: ControllerSettings, params: VehicleParams, aero: Aer
     return build_baseline(point.x, point.u, settings, kind_settings or BaselineSettings(), params=params, aero=aero)
 
 
+#: The controller-state part that holds the design (:class:`BaselineGains`, in field order).
+DESIGN_PART = "baseline_design"
+_GAIN_NAMES = tuple(f.name for f in fields(BaselineGains))
+
+
 @lru_cache(maxsize=32)
 def _build_baseline(x0: tuple, u0: tuple, controller: ControllerSettings, settings: BaselineSettings,
                     params: VehicleParams, aero: AeroCoefficients) -> Controller:
     g = baseline_gains(x0, u0, settings, params, aero)
+    step, layout = _baseline_step(controller, params, aero)
+    x0s, u0s = ca.SX.sym("x0", 7), ca.SX.sym("u0", 3)
+    k0, V0, gam0 = ca.SX.sym("kappa0"), ca.SX.sym("V0"), ca.SX.sym("gamma0")
+    c0 = [V0, V0, 0, gam0, gam0, 0, k0, k0, 0, 0, 0, 0]  # integrators start empty
+    c0 += [getattr(g, name) for name in _GAIN_NAMES]  # the design this controller flies
+    if controller.allocator == "qp":
+        c0 += [u0s[1], u0s[2]]  # previous deflections for the rate limits
+    init = ca.Function("baseline_controller_init", [x0s, u0s, k0, V0, gam0], [ca.vertcat(*c0)],
+                       ["x0", "u0", "kappa0", "V0", "gamma0"], ["c0"])
+    return Controller(controller, params, aero, step, layout, {}, init, "baseline", constant_parts=(DESIGN_PART,))
+
+
+@lru_cache(maxsize=8)
+def _baseline_step(controller: ControllerSettings, params: VehicleParams, aero: AeroCoefficients) -> tuple:
+    """``(step, layout)``: the baseline's step for any design (its gains read from the state ``baseline_design``)."""
     dt = controller.dt
-    fe, layout = front_end(dt, [("baseline", 3)], controller.allocator)
+    fe, layout = front_end(dt, [("baseline", 3), (DESIGN_PART, len(_GAIN_NAMES))], controller.allocator)
     x, integ = fe.x, fe.parts["baseline"]
+    g = BaselineGains(**dict(zip(_GAIN_NAMES, ca.vertsplit(fe.parts[DESIGN_PART]))))
     V, alpha, gamma, q = x[0], x[2], x[3], x[4]
     theta = alpha + gamma
     e_V, e_gamma = fe.V_r - V, fe.gamma_r - gamma
@@ -149,14 +176,8 @@ def _build_baseline(x0: tuple, u0: tuple, controller: ControllerSettings, settin
     winding = ca.logic_or(ca.logic_and(beta_c_raw >= params.throttle_max, e_V > 0),
                           ca.logic_and(beta_c_raw <= params.throttle_min, e_V < 0))
     nxt = {"baseline": ca.vertcat(integ[0] + dt * ca.if_else(winding, 0.0, e_V), integ[1] + dt * e_gamma,
-                                  integ[2] + dt * e_theta)}
+                                  integ[2] + dt * e_theta),
+           DESIGN_PART: fe.parts[DESIGN_PART]}  # carried unchanged
     act = actuate(fe, beta_c_raw, delta_M_c, controller, params, aero)
     step = assemble(fe, layout, nxt, act, beta_c_raw, theta_c, delta_M_c, [0.0] * 9, "baseline_controller_step")
-    x0s, u0s = ca.SX.sym("x0", 7), ca.SX.sym("u0", 3)
-    k0, V0, gam0 = ca.SX.sym("kappa0"), ca.SX.sym("V0"), ca.SX.sym("gamma0")
-    c0 = [V0, V0, 0, gam0, gam0, 0, k0, k0, 0, 0, 0, 0]  # integrators start empty
-    if controller.allocator == "qp":
-        c0 += [u0s[1], u0s[2]]  # previous deflections for the rate limits
-    init = ca.Function("baseline_controller_init", [x0s, u0s, k0, V0, gam0], [ca.vertcat(*c0)],
-                       ["x0", "u0", "kappa0", "V0", "gamma0"], ["c0"])
-    return Controller(controller, params, aero, step, dict(layout.slices), {}, init, "baseline")
+    return step, dict(layout.slices)

@@ -110,6 +110,9 @@ class Controller:
         ``(x0[7], u0[3], kappa0, V0, gamma0) -> c0``: the state at rest on a trim.
     kind : str
         ``"l1"`` (the paper's loops) or ``"baseline"`` (fixed-gain PI, :mod:`hsv_casadi.control.baseline`).
+    constant_parts : tuple of str
+        Layout parts the step carries unchanged: design constants held as state (the baseline's
+        gains), so that one step serves every design; a linearization leaves them out.
     """
 
     settings: ControllerSettings
@@ -120,10 +123,18 @@ class Controller:
     loops: dict
     init: Optional[ca.Function] = None
     kind: str = "l1"
+    constant_parts: tuple = ()
 
     @property
     def n_state(self) -> int:
         return self.step.size1_in(0)
+
+    def dynamic_indices(self) -> np.ndarray:
+        """Indices of the controller states the step moves (every index but the ``constant_parts``)."""
+        constant = np.zeros(self.n_state, bool)
+        for name in self.constant_parts:
+            constant[self.layout[name]] = True
+        return np.flatnonzero(~constant)
 
     def initial_state(self, x0, u0, kappa0: float, V0: float, gamma0: float) -> np.ndarray:
         """Controller state at rest on a trim (plant state ``x0``, input ``u0``, commands V0, gamma0, kappa0).

@@ -226,10 +226,15 @@ class RestLinearization:
 
     c0: np.ndarray
     cut_values: np.ndarray
-    jacobian: np.ndarray  # rows [c_next; u; cut outputs], columns [c; x; cut inputs]
+    jacobian: np.ndarray  # rows [c_next; u; cut outputs], columns [c; x; cut inputs], c without constant parts
     aux: np.ndarray
     status: str
     notes: tuple
+
+    @property
+    def n_state(self) -> int:
+        """The controller states the Jacobian represents (the controller's ``dynamic_indices``); 0 without one."""
+        return self.jacobian.shape[0] - 3 - self.cut_values.size if self.jacobian.size else 0
 
 
 def rest_linearization(ctrl: Controller, point, cuts: tuple = (), estimates: str = "trim") -> RestLinearization:
@@ -237,7 +242,8 @@ def rest_linearization(ctrl: Controller, point, cuts: tuple = (), estimates: str
 
     ``estimates``: ``"trim"`` (the controller's own initial state; an estimate outside its projection's
     inner set is reported, not linearized) or ``"projected"`` (such an estimate held on the inner
-    set's edge, as the projection holds it in flight, and noted).
+    set's edge, as the projection holds it in flight, and noted).  The controller's ``constant_parts``
+    (a design held as state) keep their initial values and are left out of the Jacobian.
     """
     J = _jacobians(ctrl, cuts)
     nc = ctrl.n_state
@@ -254,6 +260,8 @@ def rest_linearization(ctrl: Controller, point, cuts: tuple = (), estimates: str
         notes += moved
     elif estimates != "trim":
         raise InputRangeError(unknown_name_message("estimates", estimates, ESTIMATES))
+    dynamic = ctrl.dynamic_indices()
+    held = sorted(set(pinned) | set(np.setdiff1d(np.arange(nc), dynamic).tolist()))  # and the design as built
     try:
         ctrl.initial_state(x0, u0, point.kappa, point.V, point.gamma) if not pinned else None
     except InputRangeError as e:
@@ -273,7 +281,7 @@ def rest_linearization(ctrl: Controller, point, cuts: tuple = (), estimates: str
     if np.max(np.abs(r) / scale) > 1e-10:
         for _ in range(8):  # Gauss-Newton on the controller state (the baseline off its design trim)
             Jc = np.asarray(full(c, x0, *cmd)[3], float)[:nc + 3, :nc] - np.vstack([np.eye(nc), np.zeros((3, nc))])
-            Jc[:, pinned] = 0.0  # estimates held on their projection edge
+            Jc[:, held] = 0.0  # estimates held on their projection edge, constant parts as built
             c = c - np.linalg.lstsq(Jc, r, rcond=None)[0]
             r = residual(c)
             if np.max(np.abs(r) / scale) <= 1e-10:
@@ -282,6 +290,9 @@ def rest_linearization(ctrl: Controller, point, cuts: tuple = (), estimates: str
     cv = cut_vals(c)
     _, _, aux, jac = (np.asarray(v, float) for v in J(c, x0, *cmd, *cv))
     aux = aux.ravel()
+    if dynamic.size < nc:  # constant parts: their rows are the identity, their columns fixed values
+        rows, cols = np.r_[dynamic, nc:jac.shape[0]], np.r_[dynamic, nc:jac.shape[1]]
+        jac = jac[np.ix_(rows, cols)]
     if np.max(np.abs(r) / scale) > 1e-8:
         return RestLinearization(c, cv, jac, aux, f"{NO_REST_STATE} (residual {np.max(np.abs(r) / scale):.2g})",
                                  tuple(notes))
@@ -363,7 +374,7 @@ def sampled_loop(controller: str, point, loop: str = "elevator", design=None,
     cuts = tuple(n for n in (spec.break_at, *spec.held) if n in _CUTTABLE)
     rest = rest_linearization(ctrl, point, cuts, estimates)
     dt = ctrl.settings.dt
-    nc = ctrl.n_state
+    nc = rest.n_state
     empty = np.zeros((0, 0))
     if rest.status != "ok":
         return SampledLoop(controller, spec, dt, empty, empty, empty, rest.status, None, rest.notes)
@@ -481,7 +492,7 @@ def closed_loop(controller: str, point, design=None, settings: ControllerSetting
     """
     ctrl = build(controller, point, design, settings, params, aero, kind_settings)
     rest = rest_linearization(ctrl, point, (), estimates)
-    dt, nc = ctrl.settings.dt, ctrl.n_state
+    dt, nc = ctrl.settings.dt, rest.n_state
     if rest.status != "ok":
         return ClosedLoop(controller, dt, np.zeros(0, complex), rest.status, rest.notes)
     Ad, Bd = _sampled_plant(point, params, aero, parameters, dt)
