@@ -76,6 +76,9 @@ def test_issue_cases_are_one_line_exit_2(capsys, argv, text):
     (["bench", "--repeats", "1000000"], "--repeats = 1000000 is outside the valid range [1, 20]"),
     (["linearize", "--out", "/proc/x.npz"], "cannot write in /proc"),
     (["linearize", "--out", "x.txt"], "use .npz, .mat or .json"),
+    # a scheduler address without --executor dask would be ignored: refused instead (one short run if not)
+    (["montecarlo", "--scheduler", "tcp://127.0.0.1:8786", "--runs", "1", "--duration", "1", "--no-plots", "--out", "mc"],
+     "--scheduler is only used with --executor dask"),
 ])
 def test_guards_refuse_before_any_work(capsys, tmp_path, monkeypatch, no_heavy_work, argv, text):
     monkeypatch.chdir(tmp_path)

@@ -87,10 +87,39 @@ def test_target_is_checked_before_any_generation(tmp_path, monkeypatch):
         export_c("/")
 
 
+def test_the_parameter_set_is_checked_and_made_a_tuple_of_names_before_any_generation(tmp_path, monkeypatch):
+    """The plant's uncertain parameters reach the generator as the registry's tuple (one name or a list is
+    accepted); a duplicate is refused before the folder is created."""
+    from hsv_casadi.core.errors import InputRangeError
+
+    given = []
+
+    class Stop(Exception):
+        pass
+
+    def capture(path, settings, params, aero, controller, kind_settings, scenario, parameters):
+        given.append(parameters)
+        raise Stop
+
+    monkeypatch.setattr(export, "_write_export", capture)
+    for parameters, expected in ((["eps_CL_alpha", "eps_mass"], ("eps_CL_alpha", "eps_mass")),
+                                 ("eps_mass", ("eps_mass",))):
+        with pytest.raises(Stop):
+            export_c(tmp_path / "out", parameters=parameters)
+        assert given.pop() == expected  # a list would not equal the tuple
+    with pytest.raises(InputRangeError, match="given twice"):
+        export_c(tmp_path / "twice", parameters=("eps_CL_alpha", "eps_CL_alpha"))
+    assert not given and not (tmp_path / "twice").exists()
+
+
 def test_reexport_over_a_previous_export_keeps_the_users_files(previous_export, capsys):
     (previous_export / "notes.txt").write_text("my notes")
     (previous_export / "build").mkdir()
     (previous_export / "build" / "keep.o").write_text("object")
+    elsewhere = previous_export.parent / "elsewhere"  # a user's link to a folder outside: kept a link, never followed
+    elsewhere.mkdir()
+    (elsewhere / "big.dat").write_text("data")
+    (previous_export / "build" / "data").symlink_to(elsewhere, target_is_directory=True)
     old_manifest = read_manifest(previous_export)
     assert main(["export-c", "--out", str(previous_export)]) == 0
     out = capsys.readouterr().out.splitlines()
@@ -99,6 +128,8 @@ def test_reexport_over_a_previous_export_keeps_the_users_files(previous_export, 
     assert "left 2 other file(s)" in "\n".join(out)
     assert (previous_export / "notes.txt").read_text() == "my notes"
     assert (previous_export / "build" / "keep.o").read_text() == "object"
+    assert (previous_export / "build" / "data").is_symlink() and os.readlink(previous_export / "build" / "data") == str(elsewhere)
+    assert sorted(p.name for p in elsewhere.iterdir()) == ["big.dat"]
     manifest = read_manifest(previous_export)
     assert manifest["files"] == old_manifest["files"]  # same parameters, same files
     assert all(sha256_file(previous_export / n) == h for n, h in manifest["files"].items())

@@ -132,3 +132,17 @@ def test_grid_status_arrays_have_the_grid_shape():
     assert grid.trim_status.shape == (2, 1) and grid.trim_status[1, 0] != "trimmed"
     assert grid.status["flight_path"][0, 0].startswith("not representable")
     assert grid.status["flight_path"][1, 0] == "" and np.isnan(grid.values["flight_path"]["delay_margin"][1, 0])
+
+
+def test_a_span_names_the_smallest_finite_value_and_where_it_lies():
+    """``min..max (min at V, h)`` over the finite values: the location is the finite minimum's, wherever the
+    non-finite points (untrimmable: NaN; a loop with no crossover: inf) lie."""
+    from types import SimpleNamespace
+
+    from hsv_casadi.cli.margins_grid import _span
+
+    grid = SimpleNamespace(V=np.array([4500.0, 4750.0, 5000.0]), h=np.array([30e3, 32e3]))
+    a = np.array([[np.nan, 3.0, np.inf], [2.5, 1.25, 7.0]])  # rows: h, columns: V
+    assert _span(a, grid, ".3g") == "1.25..7+inf (min at 4750 m/s, 32 km)"
+    assert _span(np.array([[np.inf, np.nan]]), SimpleNamespace(V=grid.V[:2], h=grid.h[:1]), ".3g") == "inf"
+    assert _span(np.full((1, 2), np.nan), SimpleNamespace(V=grid.V[:2], h=grid.h[:1]), ".3g") == "-"

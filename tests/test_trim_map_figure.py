@@ -61,4 +61,7 @@ def test_each_varying_field_has_a_colour_bar_over_its_range_in_its_unit(figure):
     assert "nozzle φ = 0" in [c.get_label() for c in phi.collections]
     marked = [c for c in phi.collections if c.get_label() == "no trim: throttle"]
     np.testing.assert_allclose(marked[0].get_offsets(), [[5000.0, 40.0]])
+    # the figure's marker areas: an untrimmable point (22 pt^2) stands out of the constant field's dots (8 pt^2)
+    dots = [c for c in phi.collections if c.get_label() == "nozzle φ = 0"]
+    assert list(marked[0].get_sizes()) == [22.0] and list(dots[0].get_sizes()) == [8.0]
     assert math.isclose(figure.get_size_inches()[0], 12.0)

@@ -63,7 +63,7 @@ def _scaled(eps: dict, term: str, value):
 
 
 def _terms(x, u, p, params: VehicleParams, aero: AeroCoefficients, parameters: tuple[str, ...] = PAPER_PARAMETERS) -> dict:
-    """Every intermediate quantity of eqs. (1)-(5), as symbolic expressions."""
+    """The quantities of eqs. (1)-(5) the model's Functions are built from, as symbolic expressions."""
     V, h, alpha, gamma, q, beta, beta_dot = (x[i] for i in range(NX))
     beta_c, delta_e, phi = (u[i] for i in range(NU))
     eps = multipliers(p, parameters)
@@ -113,12 +113,11 @@ def _terms(x, u, p, params: VehicleParams, aero: AeroCoefficients, parameters: t
                          beta_c, delta_e, phi, thrust, elevator_moment, nozzle_moment)  # OUTPUT_NAMES, in order
 
     return dict(
-        V=V, h=h, alpha=alpha, gamma=gamma, q=q, beta=beta, phi=phi, delta_e=delta_e, r=r, rho=rho, eps=eps, mass=mass,
-        dynamic_pressure=dynamic_pressure, c_e=c_e, C_L=C_L, C_D=C_D, C_T=C_T, C_M_alpha=C_M_alpha,
-        C_M_q=C_M_q, C_M_de0=C_M_de0, pitch_damping_poly=pitch_damping_poly,
-        lift=lift, drag=drag, thrust=thrust, elevator_moment=elevator_moment, nozzle_moment=nozzle_moment,
-        control_moment=control_moment, pitching_moment=pitching_moment,
-        xdot=ca.vertcat(V_dot, h_dot, alpha_dot, gamma_dot, q_dot, beta_dot, beta_ddot), n_z=n_z, signals=signals,
+        V=V, alpha=alpha, gamma=gamma, beta=beta, phi=phi, r=r, rho=rho, eps=eps, mass=mass,
+        dynamic_pressure=dynamic_pressure, C_M_alpha=C_M_alpha, C_M_q=C_M_q, C_M_de0=C_M_de0,
+        pitch_damping_poly=pitch_damping_poly, lift=lift, drag=drag, thrust=thrust, elevator_moment=elevator_moment,
+        nozzle_moment=nozzle_moment, control_moment=control_moment, pitching_moment=pitching_moment,
+        xdot=ca.vertcat(V_dot, h_dot, alpha_dot, gamma_dot, q_dot, beta_dot, beta_ddot), signals=signals,
     )
 
 
