@@ -89,3 +89,23 @@ def test_each_process_time_is_the_best_of_at_least_three_runs(stubbed, monkeypat
     out = bm.run_benchmark(repeats=repeats, backends=("vm",), process=True, python_reference_s=0, callgrind=False)
     assert {label: p["repeats"] for label, p in out["process"].items()} == dict.fromkeys(out["process"], timed)
     assert len(out["process"]) == 6
+
+
+def test_a_row_reports_its_fastest_flight_with_that_flights_own_chunk_time(stubbed, monkeypatch):
+    """Of the timed flights of a row, the one with the least wall time is reported, with its own chunk-call time;
+    the CPU time is the least of the flights'. A fake clock advanced by each stubbed flight sets the times."""
+    clock = [0.0]
+    flights = iter([(100.0, 99.0), (5.0, 1.0), (4.8, 1.1), (2.0, 1.2)] * 3)  # per row: warm-up, then three timed
+
+    def simulate(scenario, options, progress):
+        wall, compute = next(flights)
+        clock[0] += wall
+        return SimpleNamespace(runs=[SimpleNamespace(compute_time_s=compute, steps=800_000)])
+
+    monkeypatch.setattr(bm, "simulate_scenario", simulate)
+    monkeypatch.setattr(bm, "time", SimpleNamespace(perf_counter=lambda: clock[0], process_time=lambda: 0.5 * clock[0]))
+    out = bm.run_benchmark(repeats=3, backends=("vm",), process=False, python_reference_s=0, callgrind=False)
+    assert len(out["runs"]) == 3
+    for row in out["runs"]:
+        assert (row["wall_time_s"], row["chunk_call_time_s"], row["cpu_time_s"]) == (2.0, 1.2, 1.0)
+        assert row["python_overhead_s"] == pytest.approx(0.8) and row["steps_per_s"] == 400_000.0

@@ -24,8 +24,9 @@ def test_a_delay_that_is_not_a_whole_number_of_periods_is_a_programming_error(no
         delayed(ctrl, periods)
 
 
-def test_the_plant_gets_the_command_of_n_periods_ago(nominal_trim):
-    pt, N = nominal_trim, 3
+@pytest.mark.parametrize("N", [1, 3])  # one period: the line holds one command and passes nothing on
+def test_the_plant_gets_the_command_of_n_periods_ago(nominal_trim, N):
+    pt = nominal_trim
     ctrl = build("baseline", pt)
     late = delayed(ctrl, N)
     c = ctrl.initial_state(pt.x, pt.u, 0.0, pt.V, pt.gamma)

@@ -191,3 +191,30 @@ def test_csv_rows_are_savetxts_text_byte_for_byte():
         expected = io.StringIO()
         np.savetxt(expected, table, fmt="%.10g", delimiter=",")
         assert "".join(row + "\n" for row in csv_rows(table)) == expected.getvalue()
+
+
+@pytest.mark.parametrize("data, limits, view_holds", [
+    ((1.5, 1.9), (0.0, 2.0), (1.5, 2.0)),     # only the upper limit within one span: in view, the lower far off
+    ((0.1, 0.5), (0.0, 10.0), (0.0, 0.5)),    # only the lower limit near
+    ((-1.0, 1.0), (-1.5, 1.5), (-1.5, 1.5)),  # both near
+    ((0.2, 0.3), (-20.0, 20.0), (0.2, 0.3)),  # both far off: the axis stays the runs'
+])
+def test_a_panel_keeps_its_runs_in_view_and_shows_the_limits_within_one_span(data, limits, view_holds):
+    """_panels: the y range always holds every run sample, and a limit within one span of the runs' range is
+    in view too; a farther one leaves the axis to the runs (it is drawn off-view, named in the title)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from types import SimpleNamespace
+
+    from sims.plots import _panels
+
+    t = np.linspace(0.0, 1.0, 11)
+    y = np.linspace(*data, 11)
+    result = SimpleNamespace(schedules=[SimpleNamespace(label="run")], runs=[SimpleNamespace(history={"t": t, "y": y})])
+    fig = _panels(plt, result, [("y", 1.0, "y [-]", "(a) y")], "title", {"y": limits})
+    lo, hi = fig.axes[0].get_ylim()
+    plt.close(fig)
+    assert lo <= view_holds[0] and hi >= view_holds[1]
+    far = [v for v in limits if v < view_holds[0] or v > view_holds[1]]
+    assert all(v < lo or v > hi for v in far)  # a limit beyond one span stays off the runs' axis
