@@ -286,3 +286,21 @@ def test_a_scheduled_hit_keeps_its_schedule(memo, monkeypatch):
     _same_controller(hit, built)
     assert hit.schedule.gain_scale.serialize() == built.schedule.gain_scale.serialize()
     assert np.array_equal(hit.schedule.qbar, built.schedule.qbar) and hit.schedule.settings == built.schedule.settings
+
+
+def test_an_entry_for_another_key_or_a_bad_checksum_is_said_on_stderr_and_rebuilt(memo, tmp_path, capsys):
+    """The notes go to stderr (stdout may carry a command's JSON), one line each, naming the entry."""
+    roots = [tmp_path]
+    build_memo.memoized_build("thing", ("p",), roots, lambda: np.arange(4.0))
+    (entry,) = memo.iterdir()
+    data = entry.read_bytes()
+    head, _, payload = data.partition(b"\n")
+    fmt_digest = head[:head.index(b" ", len(build_memo._FORMAT) + 1)]
+    capsys.readouterr()
+    for damaged, note in ((fmt_digest + b' ["another key"]\n' + payload, "answers another key"),
+                          (data[:-1] + bytes([data[-1] ^ 1]), "does not match its checksum")):
+        entry.write_bytes(damaged)
+        assert build_memo.memoized_build("thing", ("p",), roots, lambda: np.arange(4.0))[3] == 3.0
+        out = capsys.readouterr()
+        assert out.out == "" and out.err == f"hsv: cached object {entry} {note}" + out.err.split(note, 1)[1]
+        assert len(out.err.splitlines()) == 1 and entry.read_bytes() == data

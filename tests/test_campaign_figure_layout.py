@@ -112,3 +112,11 @@ def test_the_histograms_have_two_sqrt_n_bins_at_least_5(figures, tmp_path):
         assert edges[0] == pytest.approx(values.min()) and edges[-1] == pytest.approx(values.max())
         assert sum(p.get_height() for p in ax.patches) == 4
     assert math.isfinite(small.scalar("max_abs_V_error_mps").sum())
+
+
+def test_the_campaign_figures_grids_are_as_light_as_in_every_figure(figures):
+    """Every panel of the envelope and the histograms draws its grid at the project's alpha 0.3."""
+    for name in ("envelope", "error_histograms"):
+        for ax in figures[name].axes:
+            lines = [g for g in ax.get_xgridlines() + ax.get_ygridlines() if g.get_visible()]
+            assert lines and {g.get_alpha() for g in lines} == {0.3}, (name, ax.get_title(loc="left"))

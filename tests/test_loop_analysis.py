@@ -211,3 +211,27 @@ def test_a_loop_the_command_does_not_drive_gets_the_scans_margins_without_the_sc
     C = np.array(r.C, float).reshape(-1).copy()
     C[int(np.flatnonzero(np.reshape(r.B, -1))[0])] = 1e-30
     assert not lm.is_zero_loop(r.A, r.B, C, 0.0)
+
+
+def test_an_estimate_exactly_on_its_inner_sets_edge_is_inside_and_one_ulp_beyond_is_held(nominal_trim):
+    """estimates='projected' holds only an estimate outside the projection's inner set (a closed set): with the
+    pitch omega_hat bounds chosen so that the trim value 1.0 lies exactly on the inner set's upper edge (found by
+    search over the bounds' last bits: |1.0 - centre| == half in double precision), it is left alone; with the
+    upper bound one ulp lower it lies outside and is held on the edge, with a note."""
+    import dataclasses
+
+    from hsv_casadi.control.controller import ControllerSettings, build_controller
+    from hsv_casadi.control.loop_analysis import rest_linearization
+
+    lo, hi = 0.5068359375, 1.0117486657556896
+    for upper, held in ((hi, False), (float(np.nextafter(hi, -np.inf)), True)):
+        base = ControllerSettings()
+        bounds = dataclasses.replace(base.pitch.bounds, omega=(lo, upper))
+        centre = 0.5 * upper + 0.5 * lo
+        half = (0.5 * upper - 0.5 * lo) / np.sqrt(1.0 + bounds.epsilon) * (1 - 1e-9)
+        assert bool(abs(1.0 - centre) > half) is held and bool(abs(1.0 - centre) == half) is (not held)  # the set-up
+        ctrl = build_controller(dataclasses.replace(base, pitch=dataclasses.replace(base.pitch, bounds=bounds)))
+        assert ctrl.init(nominal_trim.x, nominal_trim.u, nominal_trim.kappa, nominal_trim.V,
+                         nominal_trim.gamma)[ctrl.layout["pitch.omega"].start] == 1.0
+        rest = rest_linearization(ctrl, nominal_trim, (), "projected")
+        assert any(n.startswith("pitch.omega_hat held at") for n in rest.notes) is held, rest.notes

@@ -53,3 +53,21 @@ def test_out_writes_the_document_and_the_figures(tmp_path, capsys):
     for name in ("bode.png", "nichols.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"wrote {out / 'bode.png'}" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("flags, design", [(["--design-V", "4590.28"], {"V": 4590.28, "h": 33528.0}),
+                                           (["--design-h", "30000"], {"V": 4800.0, "h": 30000.0})])
+def test_either_design_flag_alone_designs_the_baseline_there_the_other_from_the_analysed_point(capsys, flags, design):
+    """--design-V or --design-h alone moves the design trim (the other coordinate is --V / --h), and the loop
+    then differs from the baseline designed at the analysed point."""
+    import json
+
+    from hsv_casadi.cli import main
+
+    base = ["margins", "--controller", "baseline", "--V", "4800", "--loop", "pitch", "--json"]
+    assert main(base) == 0
+    own = json.loads(capsys.readouterr().out)
+    assert main(base + flags) == 0
+    moved = json.loads(capsys.readouterr().out)
+    assert own["design"] is None and moved["design"] == pytest.approx(design)
+    assert moved["loops"][0]["margins"]["gain_margin_db"] != pytest.approx(own["loops"][0]["margins"]["gain_margin_db"], rel=1e-6)

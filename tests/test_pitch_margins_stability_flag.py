@@ -28,3 +28,20 @@ def test_stability_flag_follows_the_closed_loop_poles(nominal_trim, monkeypatch,
     worst = max(p.real for p in poles if abs(p) >= 1e-9)
     assert (worst < 0) == stable
     assert pm.pitch_loop_margins(nominal_trim).closed_loop_stable is stable
+
+
+@pytest.mark.parametrize("module, name", [("pitch_margins", "PitchLoopMargins"), ("loop_analysis", "LoopSpec"),
+                                          ("loop_analysis", "SampledLoop"), ("loop_analysis", "RestLinearization"),
+                                          ("loop_analysis", "ClosedLoop"), ("loop_margins", "LoopMargins")])
+def test_loop_analysis_results_are_values_that_cannot_be_changed_after_the_fact(module, name):
+    """A result is computed once and handed around (tables, JSON, figures): none can be edited in place."""
+    import importlib
+
+    cls = getattr(importlib.import_module(f"hsv_casadi.control.{module}"), name)
+    assert dataclasses.is_dataclass(cls) and cls.__dataclass_params__.frozen
+
+
+def test_the_pitch_margins_of_a_trim_cannot_be_edited(nominal_trim):
+    m = pm.pitch_loop_margins(nominal_trim)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.closed_loop_stable = not m.closed_loop_stable
