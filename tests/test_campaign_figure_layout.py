@@ -120,3 +120,28 @@ def test_the_campaign_figures_grids_are_as_light_as_in_every_figure(figures):
         for ax in figures[name].axes:
             lines = [g for g in ax.get_xgridlines() + ax.get_ygridlines() if g.get_visible()]
             assert lines and {g.get_alpha() for g in lines} == {0.3}, (name, ax.get_title(loc="left"))
+
+
+def test_a_campaign_where_no_run_finished_says_so_on_its_histograms_and_in_the_report(tmp_path):
+    """Every run diverged: the peak-error histograms and the report's 3.5 % histogram say "no run finished" instead
+    of drawing empty axes."""
+    from sims import report
+
+    spec = mc.CampaignSpec(runs=2, seed=1, corners=False, duration=200.0)
+    folder = tmp_path / "mc"
+    for rid in spec.run_ids():
+        kind, number = mc.parse_run_id(rid, spec.n_corners)
+        env = np.full(spec.n_envelope, np.nan, np.float32)
+        mc.save_run(folder, spec, {
+            "id": rid, "kind": kind, "seed": number, "corner": None, "status": "diverged",
+            "message": "simulation stopped at t = 12.0000 s", "metrics": [], "diverged_at_s": 12.0,
+            "reproduce": spec.reproduce_command(rid), "envelopes": {"abs_V_error_mps": env, "abs_gamma_error_deg": env},
+            "timing": {}})
+    campaign = mc.load_campaign(mc.build_campaign_file(folder, spec))
+    assert np.isnan(campaign.scalar("max_abs_gamma_error_deg")).all()
+    texts = lambda fig: [t.get_text() for ax in fig.axes for t in ax.texts]  # noqa: E731
+    histograms = mc.campaign_figures(campaign)["error_histograms"]
+    assert texts(histograms).count("no run finished") == 2
+    figures = dict(report._campaign_figures(campaign))
+    assert texts(figures["Flight-path error against the paper's 3.5 % reading"]) == ["no run finished"]
+    assert texts(figures["Peak tracking errors"]).count("no run finished") == 2

@@ -404,6 +404,21 @@ def test_closed_loop_started_at_another_time_flies_the_same_run(exports):
         np.testing.assert_array_equal(late[name], early[name], err_msg=name)
 
 
+def test_a_parameter_that_makes_the_initial_state_not_finite_fails_initialization(exports):
+    """fmi2SetReal takes any double; fmi2ExitInitializationMode refuses an initial state that is not finite (here
+    from alpha_0 = NaN) with an error, instead of stepping NaN."""
+    fmu, vr = _slave(exports() / "hsv_closed_loop.fmu")
+    fmu.instantiate()
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.setReal([vr["alpha_0"]], [float("nan")])
+        fmu.enterInitializationMode()
+        with pytest.raises(FMICallException):
+            fmu.exitInitializationMode()
+    finally:
+        fmu.freeInstance()
+
+
 def test_reset_then_rerun_equals_the_first_run(exports):
     """fmi2Reset brings every variable back to its start value: the run after it equals the first bit for bit, also
     after a run from another initial alpha (a fixed parameter) that left the trim far behind (a 500 m/s command)."""

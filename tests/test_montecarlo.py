@@ -353,3 +353,17 @@ def test_public_functions_document_every_argument():
         assert doc, f"{fn.__name__} has no docstring"
         for arg in inspect.signature(fn).parameters:
             assert arg in doc, f"{fn.__name__}: argument {arg!r} is not documented"
+
+
+def test_a_study_file_campaign_starts_at_the_base_seed_it_is_given(tmp_path, capsys):
+    """--seed with --study (or an aero --set) is the campaign's base seed too: runs seed S..S+N-1."""
+    study = tmp_path / "mine.toml"
+    from hsv_casadi.cli import main
+
+    assert main(["study", "init", "--out", str(study)]) == 0
+    capsys.readouterr()
+    for flags in (["--study", str(study)], ["--set", "lift_alpha=0.49"]):
+        out = tmp_path / f"mc{len(flags[1])}"
+        assert main(["montecarlo", *flags, "--seed", "7", "--runs", "2", "--duration", "1", "--workers", "1",
+                     "--no-plots", "--quiet", "--out", str(out)]) == 0
+        assert sorted(p.name for p in (out / "runs").iterdir()) == ["seed-00007.json", "seed-00008.json"], flags

@@ -418,3 +418,15 @@ def test_an_owned_file_that_cannot_be_read_is_not_replaced(tmp_path, monkeypatch
         of.open_output(out, command="test")
     monkeypatch.setattr(of, "sha256_file", real)
     assert (out / "a.txt").read_text() == "second"
+
+
+def test_a_figure_saved_to_a_path_given_as_text_makes_its_folder_and_is_a_png(tmp_path):
+    """save_figure takes a str or a Path: the folder is made, the format follows the suffix, the Path returned."""
+    from hsv_casadi.core.figures import save_figure
+
+    fig = matplotlib.figure.Figure(figsize=(2, 1))
+    fig.add_subplot().plot([0, 1], [0, 1])
+    target = tmp_path / "new" / "folder" / "plot.png"
+    written = save_figure(fig, str(target), dpi=50)
+    assert written == target and isinstance(written, Path)
+    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and sorted(p.name for p in target.parent.iterdir()) == ["plot.png"]

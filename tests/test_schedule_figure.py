@@ -61,3 +61,21 @@ def test_every_panel_is_drawn_over_q_bar_in_kpa_with_its_quantity_and_title(figu
         "velocity: B-spline in log q_bar", "velocity: real input gain per beta",
         "velocity: scheduled input gain (27.7)"]
     assert [a.get_xscale() for a in figure.flat] == ["log"] * 6
+
+
+def test_the_gain_panels_curves_are_over_q_bar_in_kpa_at_each_speed(figure):
+    """Panels (b) omega_gamma and (c) k_gamma: one curve per speed, q_bar (5..600 kPa) on x, the quantity on y; the
+    k_gamma curve at the paper's speed passes the design k_gamma 12 x gain_factor at the paper's trim q_bar."""
+    from hsv_casadi.core.params import NOMINAL_ALTITUDE, NOMINAL_SPEED
+    from trim import trim
+
+    for ax in (figure[0, 1], figure[0, 2]):
+        lines = ax.get_lines()[:3]
+        assert [ln.get_label() for ln in lines] == [f"V = {V:.0f} m/s" for V in (NOMINAL_SPEED, 4840.0, 5090.0)]
+        for ln in lines:
+            q, _ = _xy(ln)
+            np.testing.assert_allclose(q[[0, -1]], [5.0, 600.0], rtol=1e-12)
+    q, k = _xy(figure[0, 2].get_lines()[0])
+    q0 = trim(NOMINAL_SPEED, NOMINAL_ALTITUDE).dynamic_pressure / 1e3
+    # at the paper's trim the scheduled gain is the design's 12 x 1.4 (the curve sampled at 400 points in log q_bar)
+    assert np.interp(np.log(q0), np.log(q), k) == pytest.approx(12 * ScheduleSettings().gain_factor, rel=1e-3)
