@@ -31,3 +31,25 @@ def test_the_check_with_plot_writes_the_schedule_figure_and_says_where(tmp_path)
     report = envelope_check(V_min=4590.28, V_max=4590.28, h_min=33528.0, h_max=33528.0, plot=path)
     assert report["document"]["figure"] == str(path) and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert report["lines"][-1] == f"wrote {path}"
+
+
+def test_skipped_corner_rows_are_counted_and_said_apart_from_the_checks(monkeypatch):
+    """A corner without a level trim and a corner trim where the controller has no rest state are not checks:
+    the summary counts them, one line says each, and neither moves the smallest margin."""
+    import math
+
+    import hsv_casadi.control.scheduled_check as sc
+
+    rows = [sc.CheckRow("pitch (18): ||G_theta|| L_chi", 4600.0, 30000.0, 2e5, 0.28, "< 1", 0.72),
+            sc.CheckRow(sc.UNTRIMMED_CORNER, 5200.0, 50000.0, 2e4, math.nan, "-", math.inf, 9),
+            sc.CheckRow(sc.UNREPRESENTED_CLOSED_LOOP, 4600.0, 30000.0, 2e5, math.nan, "-", math.inf, 3, "no rest"),
+            sc.CheckRow(sc.UNREPRESENTED_CLOSED_LOOP, 4800.0, 30000.0, 2.2e5, math.nan, "-", math.inf, 5, "no rest")]
+    monkeypatch.setattr(sc, "scheduled_check", lambda *a, **k: rows)
+    out = sc.envelope_check(corners=True)
+    doc = out["document"]
+    assert doc["untrimmable_corners"] == 1 and doc["closed_loop_without_rest"] == 2 and out["passed"]
+    assert doc["smallest_margin"] == 0.72 and list(doc["checks"]) == ["pitch (18): ||G_theta|| L_chi"]
+    said = [line for line in out["lines"] if line.startswith(("  skipped:", "  not checked:"))]
+    assert len(said) == 2
+    assert said[0].startswith("  skipped: 1 corner trims without a level trim")
+    assert said[1].startswith("  not checked: the closed loop at 2 corner trims, where the controller has no rest state")

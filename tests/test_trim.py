@@ -177,3 +177,28 @@ def test_a_denormal_mass_is_one_line_without_casadis_evaluation_warnings(capsys)
     assert main(["linearize", "--set", "mass=5e-324"]) == 2
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and "trim did not converge" in err
+
+
+def test_a_trim_map_row_starts_from_the_end_of_the_row_below_and_each_point_from_its_neighbour(monkeypatch):
+    """The serpentine warm start the trim map documents: a row's first point from the row below's last (the same
+    column), every other point from the point before it in the sweep."""
+    import importlib
+
+    tm = importlib.import_module("trim.trim_map")
+    real, calls = tm.trim, []
+
+    def recording(V, h, gamma, kappa, **kw):
+        point = real(V, h, gamma, kappa, **kw)
+        calls.append((V, h, kw["initial_guess"], point.unknowns))
+        return point
+
+    monkeypatch.setattr(tm, "trim", recording)
+    V, h = [4400.0, 4600.0, 4800.0], [30000.0, 32000.0, 34000.0]
+    result = tm.trim_map(V, h)
+    assert (result.status == 0).all() and len(calls) == 9
+    assert [(c[0], c[1]) for c in calls] == [(v, hh) for i, hh in enumerate(h) for v in (V if i % 2 == 0 else V[::-1])]
+    assert calls[0][2] is None
+    for k in range(1, 9):
+        np.testing.assert_array_equal(calls[k][2], calls[k - 1][3])  # the previous point in the sweep
+    for k in (3, 6):  # first of rows 1 and 2: the row below's last point, which sits in the same column
+        assert calls[k][0] == calls[k - 1][0]
