@@ -17,3 +17,13 @@ def test_the_check_reads_e1_e2_and_k_of_the_settings(e1, e2, k):
     expected = l1_condition(max(abs(b) for b in pitch.bounds.chi), e1=e1, e2=e2, k=k)
     assert doc["G_theta_L1_norm"] == expected.g_norm
     assert doc["G_theta_L1_norm"] != pitch_loop_check()["document"]["G_theta_L1_norm"]  # the change shows
+
+
+@pytest.mark.parametrize("h_min, h_max", [(50000.0, 40000.0), (40000.0, 40000.0), (-1.0, 40000.0)])
+def test_a_schedule_grid_altitude_range_that_is_empty_or_below_ground_is_refused(h_min, h_max):
+    from hsv_casadi.control.scheduled import ScheduleSettings
+    from hsv_casadi.core.errors import InputRangeError
+
+    with pytest.raises(InputRangeError, match=r"^ScheduleSettings needs 0 <= h_min < h_max, got \["):
+        ScheduleSettings(h_min=h_min, h_max=h_max)
+    assert ScheduleSettings(h_min=0.0, h_max=h_max if h_max > 0 else 1.0).h_min == 0.0  # the closed end is valid

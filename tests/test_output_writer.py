@@ -430,3 +430,20 @@ def test_a_figure_saved_to_a_path_given_as_text_makes_its_folder_and_is_a_png(tm
     written = save_figure(fig, str(target), dpi=50)
     assert written == target and isinstance(written, Path)
     assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and sorted(p.name for p in target.parent.iterdir()) == ["plot.png"]
+
+
+def test_a_new_file_on_a_filesystem_without_hard_links_is_renamed_into_place_and_never_replaces(tmp_path, monkeypatch):
+    """replace=False where os.link fails (FAT, some network shares): the file arrives by rename after an existence
+    check; an existing file is kept and refused; no temporary is left either way."""
+    import hsv_casadi.core.output_file as of
+
+    def no_links(*args, **kwargs):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(of.os, "link", no_links)
+    target = tmp_path / "result.json"
+    of.write_file(target, "first", replace=False)
+    assert target.read_text() == "first" and sorted(p.name for p in tmp_path.iterdir()) == ["result.json"]
+    with pytest.raises(of.OutputExistsError, match="exists; it is never replaced"):
+        of.write_file(target, "second", replace=False)
+    assert target.read_text() == "first" and sorted(p.name for p in tmp_path.iterdir()) == ["result.json"]
