@@ -79,3 +79,20 @@ def test_the_gain_panels_curves_are_over_q_bar_in_kpa_at_each_speed(figure):
     q0 = trim(NOMINAL_SPEED, NOMINAL_ALTITUDE).dynamic_pressure / 1e3
     # at the paper's trim the scheduled gain is the design's 12 x 1.4 (the curve sampled at 400 points in log q_bar)
     assert np.interp(np.log(q0), np.log(q), k) == pytest.approx(12 * ScheduleSettings().gain_factor, rel=1e-3)
+
+
+def test_the_schedule_grid_is_trimmed_on_the_studys_own_vehicle():
+    """grid_trims trims the vehicle it is given (a heavier one trims at more alpha), not the default one."""
+    import dataclasses
+
+    from hsv_casadi.control.scheduled import grid_trims
+    from trim import trim
+
+    s, aero = ScheduleSettings(), AeroCoefficients()
+    heavy = dataclasses.replace(VehicleParams(), mass=1.1 * VehicleParams().mass)
+    grid, default = grid_trims(s, heavy, aero), grid_trims(s, VehicleParams(), aero)
+    for i in (0, grid.h.size // 2, -1):
+        direct = trim(s.schedule_speed, float(grid.h[i]), 0.0, 0.0, params=heavy, aero=aero)
+        assert (grid.alpha[i], grid.beta[i], grid.qbar[i]) == (direct.alpha, direct.beta, direct.dynamic_pressure)
+    k = int(np.flatnonzero(default.h == grid.h[0])[0])
+    assert grid.alpha[0] > default.alpha[k]
