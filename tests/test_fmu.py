@@ -406,15 +406,27 @@ def test_closed_loop_started_at_another_time_flies_the_same_run(exports):
 
 def test_a_parameter_that_makes_the_initial_state_not_finite_fails_initialization(exports):
     """fmi2SetReal takes any double; fmi2ExitInitializationMode refuses an initial state that is not finite (here
-    from alpha_0 = NaN) with an error, instead of stepping NaN."""
+    from alpha_0 = NaN) with an error, instead of stepping NaN.  The instance gets callbacks of its own: after a
+    simulate_fmu(logger=...) in the same process (an earlier test), an instance on FMPy's default callbacks died with
+    an illegal instruction when the FMU logged (observed with FMPy's logger proxy; not the FMU's state)."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackLoggerTYPE)
+
+    errors = []
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: errors.append(status))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     fmu, vr = _slave(exports() / "hsv_closed_loop.fmu")
-    fmu.instantiate()
+    fmu.instantiate(callbacks=callbacks)
     try:
         fmu.setupExperiment(startTime=0.0)
         fmu.setReal([vr["alpha_0"]], [float("nan")])
         fmu.enterInitializationMode()
         with pytest.raises(FMICallException):
             fmu.exitInitializationMode()
+        assert errors == [3]  # one message, at fmi2Error
     finally:
         fmu.freeInstance()
 
