@@ -128,6 +128,9 @@ def test_memo_off_without_a_wheel_record_that_vendors_the_blas(tmp_path, monkeyp
     assert linalg_memo._wheel_record("hsvfake_a") is not None
     assert linalg_memo._wheel_record("hsvfake_b") is None
     assert linalg_memo._wheel_record("hsvfake_c") is None
+    (site / "hsvfake_module.py").write_text("")  # a module, not a package: no folder beside a dist-info
+    assert linalg_memo._wheel_record("hsvfake_module") is None
+    assert linalg_memo._wheel_record("hsvfake_not_installed") is None
     (site / "hsvfake_a-2.0.dist-info").mkdir()
     (site / "hsvfake_a-2.0.dist-info" / "RECORD").write_text("")  # two installs: which one runs is unclear
     assert linalg_memo._wheel_record("hsvfake_a") is None

@@ -23,6 +23,12 @@ def test_each_run_is_a_labelled_line_on_the_panel_of_its_quantity():
     named = [ln.get_label() for ln in V_ax.get_lines()]
     assert named[:2] == ["κ = 0", "V_r"] and named[2] == "κ = 1"
     assert V_ax.get_lines()[1].get_linestyle() == "--"
+    # every line, the dashed references too, is drawn over time: the run's t on x, its quantity on y
+    for fig in figs.values():
+        for ax in fig.axes:
+            for line in ax.get_lines():
+                np.testing.assert_array_equal(line.get_xdata(), t)
+    np.testing.assert_array_equal(V_ax.get_lines()[1].get_ydata(), runs[0]["V_r"])
     assert [ax.get_ylabel() for ax in figs["Effectors"].axes] == ["δ_e [deg]", "φ [deg]", "β_c [-]"]
 
 
