@@ -194,8 +194,10 @@ def test_a_trim_map_row_starts_from_the_end_of_the_row_below_and_each_point_from
 
     monkeypatch.setattr(tm, "trim", recording)
     V, h = [4400.0, 4600.0, 4800.0], [30000.0, 32000.0, 34000.0]
-    result = tm.trim_map(V, h)
+    progress = []
+    result = tm.trim_map(V, h, progress=lambda done, total: progress.append((done, total)))
     assert (result.status == 0).all() and len(calls) == 9
+    assert progress == [(k, 9) for k in range(1, 10)]  # one tick per point, ending at the total
     assert [(c[0], c[1]) for c in calls] == [(v, hh) for i, hh in enumerate(h) for v in (V if i % 2 == 0 else V[::-1])]
     assert calls[0][2] is None
     for k in range(1, 9):
