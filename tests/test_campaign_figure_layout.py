@@ -145,3 +145,18 @@ def test_a_campaign_where_no_run_finished_says_so_on_its_histograms_and_in_the_r
     figures = dict(report._campaign_figures(campaign))
     assert texts(figures["Flight-path error against the paper's 3.5 % reading"]) == ["no run finished"]
     assert texts(figures["Peak tracking errors"]).count("no run finished") == 2
+
+
+def test_the_per_run_scalars_follow_the_records_when_runs_are_added_or_the_list_replaced(figures):
+    """Campaign.scalar is computed once per list of records, and again when that list grows in place or is
+    replaced (the report asks many times; a stale cache would drop or repeat runs)."""
+    import dataclasses
+
+    campaign = dataclasses.replace(figures["campaign"], records=list(figures["campaign"].records))
+    first = campaign.scalar("max_abs_gamma_error_deg")
+    assert campaign.run_scalars() is campaign.run_scalars()  # cached
+    campaign.records.append(dict(campaign.records[0]))
+    grown = campaign.scalar("max_abs_gamma_error_deg")
+    assert grown.size == first.size + 1 and grown[-1] == first[0]
+    campaign.records[:] = campaign.records[:3]
+    assert campaign.scalar("max_abs_gamma_error_deg").tolist() == first[:3].tolist()

@@ -409,15 +409,8 @@ def test_a_parameter_that_makes_the_initial_state_not_finite_fails_initializatio
     from alpha_0 = NaN) with an error, instead of stepping NaN.  The instance gets callbacks of its own: after a
     simulate_fmu(logger=...) in the same process (an earlier test), an instance on FMPy's default callbacks died with
     an illegal instruction when the FMU logged (observed with FMPy's logger proxy; not the FMU's state)."""
-    from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                           fmi2CallbackLoggerTYPE)
-
     errors = []
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: errors.append(status))
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    callbacks = _own_callbacks(errors)
     fmu, vr = _slave(exports() / "hsv_closed_loop.fmu")
     fmu.instantiate(callbacks=callbacks)
     try:
@@ -429,6 +422,48 @@ def test_a_parameter_that_makes_the_initial_state_not_finite_fails_initializatio
         assert errors == [3]  # one message, at fmi2Error
     finally:
         fmu.freeInstance()
+
+
+def _own_callbacks(errors):
+    """FMI callbacks of the test's own (see the test above): statuses of the FMU's messages go to ``errors``."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackLoggerTYPE)
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: errors.append(status))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    return callbacks
+
+
+def test_after_a_step_that_went_non_finite_a_reset_instance_flies_like_a_new_one(exports):
+    """A NaN drag multiplier makes the next state non-finite from its first entry (V) on: fmi2DoStep refuses it
+    (error); after fmi2Reset the same instance initializes and flies bit for bit like a fresh one (nothing of the
+    failed step is read again, the rejected next state included)."""
+    errors = []
+    callbacks = _own_callbacks(errors)
+    path = exports() / "hsv_closed_loop.fmu"
+    fresh, vr = _slave(path)
+    fresh.instantiate(callbacks=callbacks)
+    try:
+        expected = _fly(fresh, vr, 0.0, 50, inputs=_speed_step)
+    finally:
+        fresh.terminate()
+        fresh.freeInstance()
+    fmu, vr = _slave(path)
+    fmu.instantiate(callbacks=callbacks)
+    try:
+        _fly(fmu, vr, 0.0, 5, inputs=_speed_step)
+        fmu.setReal([vr["eps_CD_alpha"]], [float("nan")])
+        with pytest.raises(FMICallException):
+            fmu.doStep(currentCommunicationPoint=0.005, communicationStepSize=1e-3)
+        assert errors == [3]
+        fmu.reset()
+        again = _fly(fmu, vr, 0.0, 50, inputs=_speed_step)
+    finally:
+        fmu.freeInstance()
+    np.testing.assert_array_equal(again, expected)
 
 
 def test_reset_then_rerun_equals_the_first_run(exports):

@@ -82,3 +82,31 @@ def test_the_grids_are_as_light_as_in_every_figure(bode):
     for ax in fig.axes + nichols.axes:
         lines = [g for g in ax.get_xgridlines() + ax.get_ygridlines() if g.get_visible()]
         assert lines and {g.get_alpha() for g in lines} == {0.3}
+
+
+def test_the_grid_masks_each_cell_by_its_reason_with_a_borderless_hatched_patch(monkeypatch):
+    """plot_margin_grid on a 2 x 2 grid with one cell of each reason: one patch per masked cell, at the cell, in the
+    reason's colour and hatch, drawn without an edge line (the hatch is the mark; a line would cover the neighbours)."""
+    from types import SimpleNamespace
+
+    from matplotlib.colors import to_rgba
+
+    captured = []
+    monkeypatch.setattr(mf, "save_figure", lambda fig, path: captured.append(fig) or path)
+    values = {q: np.array([[1.0, np.nan], [np.nan, np.inf]]) for q, _, _ in mf.GRID_PANELS}
+    grid = SimpleNamespace(V=np.array([4500.0, 4750.0]), h=np.array([30000.0, 32000.0]), loops=("elevator",),
+                           trim_status=np.array([["trimmed", "no trim"], ["trimmed", "trimmed"]], dtype=object),
+                           status={"elevator": np.array([["ok", ""], ["unstable", "ok"]], dtype=object)},
+                           values={"elevator": values})
+    mf.plot_margin_grid(grid, "unused.png")
+    panels = [ax for ax in captured[0].axes if ax.get_label() != "<colorbar>"]
+    assert len(panels) == len(mf.GRID_PANELS)
+    expected = {(4750.0, 30.0): ("0.55", "//"), (4500.0, 32.0): ("tab:red", "xx"), (4750.0, 32.0): ("white", "++")}
+    for ax in panels:
+        found = {}
+        for p in ax.patches:
+            x, y = p.get_xy()
+            found[(x + 125.0, round(y + 1.0, 9))] = (p.get_facecolor(), p.get_hatch(), p.get_linewidth())
+        assert set(found) == set(expected)
+        for cell, (color, hatch) in expected.items():
+            assert found[cell] == (to_rgba(color), hatch, 0.0), cell

@@ -146,3 +146,16 @@ def test_a_span_names_the_smallest_finite_value_and_where_it_lies():
     assert _span(a, grid, ".3g") == "1.25..7+inf (min at 4750 m/s, 32 km)"
     assert _span(np.array([[np.inf, np.nan]]), SimpleNamespace(V=grid.V[:2], h=grid.h[:1]), ".3g") == "inf"
     assert _span(np.full((1, 2), np.nan), SimpleNamespace(V=grid.V[:2], h=grid.h[:1]), ".3g") == "-"
+
+
+def test_one_worker_or_one_point_is_computed_in_this_process(monkeypatch):
+    """workers = 1 (the default, and where fork is not wanted) or a single point: no process is forked."""
+    import hsv_casadi.control.margin_grid as mg
+
+    def no_fork(*args, **kwargs):
+        raise AssertionError("forked although one worker or one point was asked for")
+
+    monkeypatch.setattr(mg, "_forked", no_fork)
+    for speeds, workers in (([4590.28, 4700.0], 1), ([4590.28], 2)):
+        grid = mg.margins_grid("l1", speeds, [33528.0], ("elevator",), workers=workers)
+        assert grid.V.size == len(speeds)
