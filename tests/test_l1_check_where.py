@@ -53,3 +53,21 @@ def test_skipped_corner_rows_are_counted_and_said_apart_from_the_checks(monkeypa
     assert len(said) == 2
     assert said[0].startswith("  skipped: 1 corner trims without a level trim")
     assert said[1].startswith("  not checked: the closed loop at 2 corner trims, where the controller has no rest state")
+
+
+def test_a_corner_trim_without_a_rest_state_is_recorded_as_skipped_with_its_corner(monkeypatch):
+    """Where the controller has no rest state at a Table 1 corner's trim, the closed-loop row is a skipped row
+    that names the corner (its place in the summary and the JSON), not a failure."""
+    import math
+    from types import SimpleNamespace
+
+    import hsv_casadi.control.scheduled_check as sc
+
+    monkeypatch.setattr(sc, "closed_loop", lambda *a, **k: SimpleNamespace(status=f"{sc.NO_REST_STATE} (residual 1)"))
+    rows = sc.scheduled_check(speeds=[4590.28], altitudes=[33528.0], corners=True)
+    skipped = [r for r in rows if r.name == sc.UNREPRESENTED_CLOSED_LOOP]
+    trimmed_corners = {r.corner for r in rows if r.corner is not None and r.name.startswith("velocity omega")}
+    assert len(trimmed_corners) == 32 and sorted(r.corner for r in skipped) == sorted(trimmed_corners)
+    assert all(r.margin == math.inf and r.detail.startswith(sc.NO_REST_STATE) for r in skipped)
+    nominal = [r for r in rows if r.corner is None and r.name.startswith("closed loop")]
+    assert nominal and all(r.margin == -math.inf for r in nominal)  # at the nominal trim it is a failure
