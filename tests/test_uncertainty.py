@@ -213,3 +213,12 @@ def test_clipped_fraction_counts_the_samples_on_either_bound_per_multiplier():
     v = np.tile((lo + hi) / 2, (4, 1))
     v[0, 0], v[1, 0], v[2, 3] = lo[0], hi[0], hi[3]  # two of four on a bound in column 0, one in column 3
     np.testing.assert_array_equal(clipped_fraction(v, s), [0.5, 0.0, 0.0, 0.25, 0.0])
+
+
+@pytest.mark.parametrize("n", [True, False, 0, 2.0, "3"])
+def test_a_constant_history_length_must_be_an_integer_of_at_least_one_not_a_flag(n):
+    """n counts samples: True (an int in Python) is refused like 0, a float or a string."""
+    from sims.uncertainty import constant_uncertainty
+
+    with pytest.raises(InputRangeError, match=r"^n must be an integer >= 1, got "):
+        constant_uncertainty([1.0] * 5, n)
