@@ -72,8 +72,11 @@ def test_fmus_pass_fmpy_validation_and_declare_the_interface(exports):
         assert validate_fmu(str(out / f"{name}.fmu")) == [], name
         with zipfile.ZipFile(out / f"{name}.fmu") as z:
             files = set(z.namelist())
+            modes = {i.filename: i.external_attr >> 16 for i in z.infolist()}
         assert {f"binaries/linux64/{name}.so", "modelDescription.xml", "sources/hsv_fmi2_cs.c",
                 "sources/hsv_fmu_generated.c"} <= files
+        # unpacked by a tool that keeps zip modes (unzip, FMPy): the library executable, the rest read-only data
+        assert modes == {f: 0o755 if f.endswith(".so") else 0o644 for f in files}
     md = {n: fmpy.read_model_description(str(out / f"{n}.fmu")) for n in NAMES}
 
     def names(m, causality):

@@ -457,3 +457,17 @@ def test_l1_condition_at_paper_design():
     assert l1_check.l1_condition(0.999 * cond.max_L_chi).holds is True
     assert l1_check.l1_condition(cond.max_L_chi * 1.001).holds is False
     assert l1_check.l1_condition().holds is None
+
+
+@pytest.mark.parametrize("t_final", [0.0, -1.0, math.nan, math.inf])
+def test_the_l1_norms_horizon_must_be_a_finite_positive_time(t_final):
+    """l1_norm(t_final=...) truncates the impulse response's integral there: zero, negative, NaN or infinite is
+    refused with one line naming it (None is the default, the whole response)."""
+    from hsv_casadi.core.errors import InputRangeError
+    from hsv_casadi.core.l1_norm import l1_norm
+
+    A, B, C, D = np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]])
+    with pytest.raises(InputRangeError, match="t_final"):
+        l1_norm(A, B, C, D, t_final=t_final)
+    assert l1_norm(A, B, C, D) == pytest.approx(1.0, rel=1e-9)  # exp(-t): integral 1
+    assert l1_norm(A, B, C, D, t_final=1.0) == pytest.approx(1.0 - math.exp(-1.0), rel=1e-9)

@@ -101,6 +101,8 @@ def test_the_grid_masks_each_cell_by_its_reason_with_a_borderless_hatched_patch(
     mf.plot_margin_grid(grid, "unused.png")
     panels = [ax for ax in captured[0].axes if ax.get_label() != "<colorbar>"]
     assert len(panels) == len(mf.GRID_PANELS)
+    # 2.9 in per loop column and 2.5 in per margin row, plus the colour bars' and the legend's room
+    np.testing.assert_allclose(captured[0].get_size_inches(), [2.9 * 1 + 1.2, 2.5 * len(mf.GRID_PANELS) + 1.0])
     expected = {(4750.0, 30.0): ("0.55", "//"), (4500.0, 32.0): ("tab:red", "xx"), (4750.0, 32.0): ("white", "++")}
     for ax in panels:
         found = {}
