@@ -26,7 +26,7 @@ arithmetic is the same operations on the same values as with the numbers written
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import astuple, dataclass, fields
 from functools import lru_cache
 from typing import Optional
 
@@ -140,7 +140,6 @@ def build_for_run(settings: ControllerSettings, params: VehicleParams, aero: Aer
 
 #: The controller-state part that holds the design (:class:`BaselineGains`, in field order).
 DESIGN_PART = "baseline_design"
-_GAIN_NAMES = tuple(f.name for f in fields(BaselineGains))
 
 
 @lru_cache(maxsize=32)
@@ -151,7 +150,7 @@ def _build_baseline(x0: tuple, u0: tuple, controller: ControllerSettings, settin
     x0s, u0s = ca.SX.sym("x0", 7), ca.SX.sym("u0", 3)
     k0, V0, gam0 = ca.SX.sym("kappa0"), ca.SX.sym("V0"), ca.SX.sym("gamma0")
     c0 = [V0, V0, 0, gam0, gam0, 0, k0, k0, 0, 0, 0, 0]  # integrators start empty
-    c0 += [getattr(g, name) for name in _GAIN_NAMES]  # the design this controller flies
+    c0 += list(astuple(g))  # the design this controller flies
     if controller.allocator == "qp":
         c0 += [u0s[1], u0s[2]]  # previous deflections for the rate limits
     init = ca.Function("baseline_controller_init", [x0s, u0s, k0, V0, gam0], [ca.vertcat(*c0)],
@@ -163,9 +162,9 @@ def _build_baseline(x0: tuple, u0: tuple, controller: ControllerSettings, settin
 def _baseline_step(controller: ControllerSettings, params: VehicleParams, aero: AeroCoefficients) -> tuple:
     """``(step, layout)``: the baseline's step for any design (its gains read from the state ``baseline_design``)."""
     dt = controller.dt
-    fe, layout = front_end(dt, [("baseline", 3), (DESIGN_PART, len(_GAIN_NAMES))], controller.allocator)
+    fe, layout = front_end(dt, [("baseline", 3), (DESIGN_PART, len(fields(BaselineGains)))], controller.allocator)
     x, integ = fe.x, fe.parts["baseline"]
-    g = BaselineGains(**dict(zip(_GAIN_NAMES, ca.vertsplit(fe.parts[DESIGN_PART]))))
+    g = BaselineGains(*ca.vertsplit(fe.parts[DESIGN_PART]))
     V, alpha, gamma, q = x[0], x[2], x[3], x[4]
     theta = alpha + gamma
     e_V, e_gamma = fe.V_r - V, fe.gamma_r - gamma

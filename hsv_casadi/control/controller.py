@@ -129,12 +129,13 @@ class Controller:
     def n_state(self) -> int:
         return self.step.size1_in(0)
 
+    def constant_indices(self) -> np.ndarray:
+        """Indices of the controller states in the ``constant_parts`` (sorted); :meth:`dynamic_indices` the rest."""
+        return np.array(sorted({i for n in self.constant_parts for i in range(self.n_state)[self.layout[n]]}), dtype=int)
+
     def dynamic_indices(self) -> np.ndarray:
         """Indices of the controller states the step moves (every index but the ``constant_parts``)."""
-        constant = np.zeros(self.n_state, bool)
-        for name in self.constant_parts:
-            constant[self.layout[name]] = True
-        return np.flatnonzero(~constant)
+        return np.setdiff1d(np.arange(self.n_state), self.constant_indices())
 
     def initial_state(self, x0, u0, kappa0: float, V0: float, gamma0: float) -> np.ndarray:
         """Controller state at rest on a trim (plant state ``x0``, input ``u0``, commands V0, gamma0, kappa0).

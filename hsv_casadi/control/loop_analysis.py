@@ -261,7 +261,7 @@ def rest_linearization(ctrl: Controller, point, cuts: tuple = (), estimates: str
     elif estimates != "trim":
         raise InputRangeError(unknown_name_message("estimates", estimates, ESTIMATES))
     dynamic = ctrl.dynamic_indices()
-    held = sorted(set(pinned) | set(np.setdiff1d(np.arange(nc), dynamic).tolist()))  # and the design as built
+    held = sorted({*pinned, *ctrl.constant_indices().tolist()})  # and the design as built
     try:
         ctrl.initial_state(x0, u0, point.kappa, point.V, point.gamma) if not pinned else None
     except InputRangeError as e:
