@@ -18,8 +18,10 @@ from hsv_casadi.core.l1_norm import l1_norm
 from sims.uncertainty import corners
 from trim import trim
 
-#: l1-scheduled with the paper's pitch loop (D_theta at 6 rad/s, k_theta = 3): the design before its pitch filter.
-PAPER_PITCH = ScheduleSettings(pitch_omega_c=6.0, pitch_gain_factor=1.0, pitch_reference_speed=1.0)
+#: l1-scheduled with the paper's pitch loop (D_theta at 6 rad/s, k_theta = 3): the design before its pitch filter,
+#: with the flight-path loop it had then (the paper's D_gamma pole pair, k_gamma x 1.4).
+PAPER_PITCH = ScheduleSettings(pitch_omega_c=6.0, pitch_gain_factor=1.0, pitch_reference_speed=1.0,
+                               flight_path_pole_speed=1.0, gain_factor=1.4)
 CORNER_22 = corners()[22]  # eps_CL_alpha 1.255, eps_CD 0.88, eps_CM_alpha 1.15, eps_CM_q 1.525, eps_CM_de 0.925
 
 

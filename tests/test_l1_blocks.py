@@ -278,6 +278,27 @@ def test_paper_filter_polynomials():
     assert np.polyval(num, s) / np.polyval(den, s) == pytest.approx(ref, rel=1e-14)
 
 
+def test_d_gamma_pole_speed_moves_only_the_pole_pair_and_keeps_the_low_frequency_filter():
+    """Oracle: the factor p^2 (s^2 + 2 s + 5) / (s^3 + 20 p s^2 + 200 p^2 s) written out; its pole pair at
+    p (-10 +- 10j); at 0.01 rad/s D is the paper's to 1e-3 (first order 0.1 w (1 - 1/p) = 6.7e-4), far above the
+    pair p^2 times the paper's."""
+    from hsv_casadi.core.errors import InputRangeError
+    w, p = 2.5, 3.0
+    num, den = design.D_gamma(w, p)
+    s = 0.7 + 0.4j
+    ref = p**2 * (s**2 + 2 * s + 5) / (s**3 + 20 * p * s**2 + 200 * p**2 * s) * (3 * w**2 * s + w**3) / (s + w) ** 3
+    assert np.polyval(num, s) / np.polyval(den, s) == pytest.approx(ref, rel=1e-14)
+    roots = np.roots(den)
+    assert np.min(np.abs(roots - p * (-10 + 10j))) < 1e-9 and np.min(np.abs(roots - p * (-10 - 10j))) < 1e-9
+    paper = design.D_gamma(w)
+    low, high = 0.01j, 2000j
+    ratio = lambda z: (np.polyval(num, z) / np.polyval(den, z)) / (np.polyval(*paper[:1], z) / np.polyval(paper[1], z))
+    assert abs(ratio(low) - 1) < 1e-3 and abs(ratio(high)) == pytest.approx(p**2, rel=1e-3)
+    assert all(np.array_equal(a, b) for a, b in zip(design.D_gamma(w, 1.0), paper))
+    with pytest.raises(InputRangeError, match="pole_speed"):
+        design.D_gamma(w, 0.0)
+
+
 def test_static_gain_realization():
     A, B, C, D = lti.tf_to_minimal_ss([2.0], [4.0])
     assert A.shape == (0, 0) and D[0, 0] == 0.5

@@ -127,6 +127,33 @@ def test_delay_periods_match_a_python_control_delay_line(nominal_trim):
     assert 0.05 < m.delay_margin < 0.5
 
 
+def test_a_round_off_split_double_pole_at_z_1_is_neutral_and_a_slow_real_instability_is_not():
+    """Oracle: the exact eigenvalues.  A double integrator x1+ = x1 + x2, x2+ = x2 (a 2-fold Jordan block at z = 1)
+    conjugated by an ill-conditioned similarity: numpy's eigenvalues split it into 1 +- d with d >> 1e-9 while
+    their sum stays 2 to round-off; a real pole at 1 + 5e-9 and a pair at 1 + 2e-9, 1 + 3e-9 are unstable."""
+    from hsv_casadi.control.loop_margins import NEUTRAL_TOLERANCE, is_stable, neutral_poles
+    rng = np.random.default_rng(4)
+    T = rng.standard_normal((6, 6)) @ np.diag(np.logspace(0, 4, 6))
+    J = np.diag([1.0, 1.0, 0.5, 0.25, -0.3, 0.9]) + np.diag([1.0, 0, 0, 0, 0], 1)
+    z = np.linalg.eigvals(T @ J @ np.linalg.inv(T))
+    split = np.abs(z - 1.0)[np.abs(z - 1.0) < 1e-3]
+    assert split.size == 2 and split.min() > NEUTRAL_TOLERANCE  # the split the per-pole tolerance misreads
+    assert is_stable(z, dt=1e-3) and np.count_nonzero(neutral_poles(z, 1e-3)) == 2
+    assert not is_stable(np.r_[z, 1.0 + 5e-9], dt=1e-3)  # a lone slow pole is not a ring
+    assert not is_stable(np.array([1.0 + 2e-9, 1.0 + 3e-9, 0.5]), dt=1e-3)  # two unstable poles: their sum is off
+    assert not is_stable(np.array([1.0 + 2e-7, 1.0 - 2e-7, 0.5]), dt=1e-3)  # a pair outside the ring's radius
+    # continuous: the same rule about s = 0
+    assert is_stable(np.array([3e-9, -3e-9, -1.0])) and not is_stable(np.array([3e-9, -1.0]))
+
+
+def test_the_pitch_loop_of_l1_scheduled_is_stable_with_its_double_neutral_pole_split_by_round_off(nominal_trim):
+    """With theta_c frozen the shipped design's loop keeps a double pole at z = 1, which round-off splits by
+    3.2e-9 (the per-pole tolerance read the loop as unstable, time to double 2e9 s)."""
+    loop = sampled_loop("l1-scheduled", nominal_trim, "pitch")
+    assert loop.status == "ok" and loop.margins.closed_loop_stable
+    assert loop.margins.phase_margin == pytest.approx(np.radians(39.9), abs=np.radians(0.1))  # measured 39.9 deg
+
+
 def test_loop_margins_of_a_known_loop():
     """L = k / (s (s + 1)): PM from |L| = 1 in closed form, no phase crossover, TDM = PM / w_c."""
     k = 2.0

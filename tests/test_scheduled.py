@@ -144,6 +144,7 @@ def test_exported_l1_scheduled_builds_warning_free_and_matches_python(tmp_path):
 
 def test_l1_scheduled_with_every_part_off_is_the_paper_controller():
     off = ScheduleSettings(gain_schedule=False, gamma_feedforward=False, flight_path_omega_c=1.2, gain_factor=1.0,
+                           flight_path_pole_speed=1.0,
                            velocity_schedule=False, pitch_omega_c=6.0, pitch_gain_factor=1.0,
                            pitch_reference_speed=1.0)
     a = _short("l1-scheduled", seed=2, duration=120.0, kind_settings=off)
@@ -190,3 +191,22 @@ def test_campaign_spec_carries_start_and_timescale_into_runs_and_reproduce_comma
     assert default.start == "nominal-trim" and default.uncertainty.correlation_time == 10.0
     with pytest.raises(mc.CampaignError, match="correlation_time"):
         mc.CampaignSpec(runs=1, uncertainty_timescale=-1.0)
+
+
+@pytest.mark.parametrize("schedule, pole_speed, pm_deg, tdm_s", [
+    (ScheduleSettings(), 3.0, 38.9, 0.0700),  # shipped (x3): the loop's own crossover at 1.3 rad/s
+    (ScheduleSettings(flight_path_pole_speed=1.0), 1.0, 6.0, 0.0063),  # the paper's pair: C_gamma's ~16 rad/s resonance
+], ids=["shipped", "paper-pair"])
+def test_the_flight_path_pole_pair_setting_reaches_the_loop_and_sets_its_margins(nominal_trim, schedule, pole_speed,
+                                                                                pm_deg, tdm_s):
+    """The pole pair of D_gamma in the built loop is at pole_speed (-10 +- 10j), and the flight-path loop broken at
+    theta_c (paper's trim) has the measured margins of docs/FIDELITY.md ("The flight-path filter's pole pair")."""
+    from hsv_casadi.control.controller import ControllerSettings
+    from hsv_casadi.control.loop_analysis import sampled_loop
+    from hsv_casadi.control.scheduled import scheduled_loop_settings
+    roots = np.roots(scheduled_loop_settings(ControllerSettings(), schedule).flight_path.D_den)
+    assert np.min(np.abs(roots - pole_speed * (-10 + 10j))) < 1e-9
+    m = sampled_loop("l1-scheduled", nominal_trim, "flight_path", kind_settings=schedule).margins
+    assert math.degrees(m.phase_margin) == pytest.approx(pm_deg, abs=0.1)
+    assert m.delay_margin == pytest.approx(tdm_s, rel=0.02)
+

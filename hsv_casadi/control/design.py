@@ -71,15 +71,22 @@ def D_theta(omega_c: float = OMEGA_C_THETA) -> Poly:
     return np.array([3.0 * w**2, w**3]), np.array([1.0, 3.0 * w, 3.0 * w**2, w**3, 0.0])
 
 
-def D_gamma(omega_c: float = OMEGA_C_GAMMA) -> Poly:
+def D_gamma(omega_c: float = OMEGA_C_GAMMA, pole_speed: float = 1.0) -> Poly:
     """D_gamma(s) of eq. (26).
 
     ``(s^2 + 2 s + 5) / (s^3 + 20 s^2 + 200 s) * (3 omega_c^2 s + omega_c^3) / (s + omega_c)^3``.
+
+    ``pole_speed`` p (beyond the paper) moves the pole pair s^2 + 20 s + 200 (14.1 rad/s, damping 0.707)
+    to p times its natural frequency, damping kept, and scales the numerator by p^2 so that D is unchanged
+    well below the pair (its integrator gain and the mid-band -20 dB/decade): the factor becomes
+    ``p^2 (s^2 + 2 s + 5) / (s^3 + 20 p s^2 + 200 p^2 s)``.
 
     Parameters
     ----------
     omega_c : float
         rad/s, > 0; the paper's omega_c,gamma = 1.2.
+    pole_speed : float
+        -, > 0; 1 is the paper's D_gamma.
 
     Returns
     -------
@@ -87,8 +94,9 @@ def D_gamma(omega_c: float = OMEGA_C_GAMMA) -> Poly:
         Coefficients, highest power first (orders 3 and 6).
     """
     w = _positive("omega_c", omega_c)
-    num = np.polymul([1.0, 2.0, 5.0], [3.0 * w**2, w**3])
-    den = np.polymul([1.0, 20.0, 200.0, 0.0], [1.0, 3.0 * w, 3.0 * w**2, w**3])
+    p = _positive("pole_speed", pole_speed)
+    num = np.polymul([p * p, 2.0 * p * p, 5.0 * p * p], [3.0 * w**2, w**3])
+    den = np.polymul([1.0, 20.0 * p, 200.0 * p * p, 0.0], [1.0, 3.0 * w, 3.0 * w**2, w**3])
     return num, den
 
 

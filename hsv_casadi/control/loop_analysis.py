@@ -49,7 +49,7 @@ from hsv_casadi.core.params import AeroCoefficients, VehicleParams
 from hsv_casadi.core.registry import controller_entry, unknown_name_message
 
 from .controller import AUX_NAMES, Controller, ControllerSettings
-from .loop_margins import NEUTRAL_TOLERANCE, LoopMargins, closed_loop_poles, frequency_response, loop_margins
+from .loop_margins import LoopMargins, closed_loop_poles, frequency_response, loop_margins, neutral_poles
 
 
 @dataclass(frozen=True)
@@ -468,11 +468,11 @@ class ClosedLoop:
 
     def least_damped(self) -> tuple:
         """``(zeta, s)``: the smallest damping ratio -Re s / |s| over the poles that are not neutral
-        (|z - 1| > :data:`NEUTRAL_TOLERANCE`), and that pole, s = ln z / dt in 1/s; (1, 0) without one.
+        (:func:`~hsv_casadi.control.loop_margins.neutral_poles`), and that pole, s = ln z / dt in 1/s; (1, 0) without one.
         Negative: a pole outside the unit disc.  Raises ValueError when the loop is not represented."""
         if self.status != "ok":
             raise ValueError(f"no poles: {self.status}")
-        z = self.poles[np.abs(self.poles - 1.0) > NEUTRAL_TOLERANCE]
+        z = self.poles[~neutral_poles(self.poles, self.dt)]
         z = z[np.abs(z) > 0.0]  # a pole at the origin is dead-beat, damped at any rate
         if not z.size:
             return 1.0, 0j

@@ -31,6 +31,11 @@ import numpy as np
 
 #: A closed-loop pole this close to s = 0 (z = 1) is neutral (a family of trims), not unstable.
 NEUTRAL_TOLERANCE = 1e-9
+#: Poles within this of s = 0 (z = 1) whose deviations sum to within NEUTRAL_TOLERANCE are one defective neutral
+#: eigenvalue (a chain of integrators, e.g. with an outer loop frozen): round-off splits a k-fold Jordan block into a
+#: ring of radius ~eps^(1/k) (measured 3e-9 for a double pole at z = 1 of a 43-state loop) while the block's trace,
+#: the ring's sum, stays exact to round-off.  1e-7 at a 1-ms period is |s| = 1e-4 1/s (time to double > 1.9 h).
+NEUTRAL_CLUSTER_RADIUS = 1e-7
 _GRID_POINTS = 4000
 #: Delayed loops up to this many periods are checked by their eigenvalues (an n + N square matrix).
 MAX_CHECKED_PERIODS = 500
@@ -158,10 +163,20 @@ def frequency_response(A, B, C, D, omega, dt: Optional[float] = None) -> np.ndar
     return response_function(A, B, C, D, dt)(omega)
 
 
+def neutral_poles(poles, dt: Optional[float] = None) -> np.ndarray:
+    """Mask of the neutral poles: within :data:`NEUTRAL_TOLERANCE` of s = 0 (``dt`` None) or z = 1, or together
+    one round-off-split defective neutral eigenvalue (:data:`NEUTRAL_CLUSTER_RADIUS`)."""
+    d = np.asarray(poles) - (0.0 if dt is None else 1.0)
+    neutral = np.abs(d) <= NEUTRAL_TOLERANCE
+    ring = np.abs(d) <= NEUTRAL_CLUSTER_RADIUS
+    if np.count_nonzero(ring) > 1 and abs(d[ring].sum()) <= NEUTRAL_TOLERANCE:
+        neutral = neutral | ring
+    return neutral
+
+
 def _unstable(poles: np.ndarray, dt: Optional[float]) -> np.ndarray:
-    if dt is None:
-        return (poles.real > 0) & (np.abs(poles) > NEUTRAL_TOLERANCE)
-    return (np.abs(poles) > 1.0) & (np.abs(poles - 1.0) > NEUTRAL_TOLERANCE)
+    outside = poles.real > 0 if dt is None else np.abs(poles) > 1.0
+    return outside & ~neutral_poles(poles, dt)
 
 
 def closed_loop_poles(A, B, C, D) -> np.ndarray:
@@ -213,7 +228,7 @@ def is_zero_loop(A, B, C, D) -> bool:
 def _grid(A, dt: Optional[float]) -> np.ndarray:
     poles = np.linalg.eigvals(A) if A.size else np.zeros(0)
     if dt is None:
-        s = np.abs(poles[np.abs(poles) > NEUTRAL_TOLERANCE])
+        s = np.abs(poles[~neutral_poles(poles)])
         hi = 1e3 * max(1.0, s.max() if s.size else 1.0)
         lo = 1e-5 * min(1.0, s.min() if s.size else 1.0)
         return np.logspace(math.log10(lo), math.log10(hi), _GRID_POINTS)

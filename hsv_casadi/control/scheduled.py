@@ -7,8 +7,9 @@ to q_bar / V (Z_alpha V / q_bar varies by < 3 % over the trimmable envelope).  O
 effective bandwidth C_gamma(s) = k omega D F / (1 + k omega D F).  Two changes restore it:
 
 * **gain schedule**: k_gamma(V, q_bar) = k_gamma omega_gamma(V0, q_bar0) / omega_gamma(V, q_bar), so that
-  k omega stays at its design value (k_gamma = 16.8 at the paper's trim: 12 x ``gain_factor``, with
-  omega_c,gamma = 2.5 rad/s in D_gamma, which the higher gain needs; docs/FIDELITY.md); omega_gamma(V, q_bar) = g(q_bar) q_bar / V with g a B-spline in
+  k omega stays at its design value (k_gamma = 36 at the paper's trim: 12 x ``gain_factor``, with
+  omega_c,gamma = 2.5 rad/s and D_gamma's pole pair at 3x its natural frequency, which the higher gain needs;
+  docs/FIDELITY.md); omega_gamma(V, q_bar) = g(q_bar) q_bar / V with g a B-spline in
   log q_bar through g = Z_alpha V / q_bar of a grid of nominal trims (the project's trim and exact
   Jacobian), computed once and evaluated inside the step (it code-generates as plain expressions);
 * **reference-rate feedforward**: the flight-path loop's reference is r = gamma_r + gamma_r_dot / |A_m,gamma|,
@@ -78,8 +79,13 @@ class ScheduleSettings:
     gamma_feedforward: bool = _f(True, "-", "r = gamma_r + gamma_r_dot / |A_m,gamma| in the flight-path loop")
     flight_path_omega_c: float = _f(2.5, "rad/s", "omega_c,gamma of D_gamma (26), the paper's 1.2: better damped C_gamma "
                                     "poles, which admits the higher gain below (measured, docs/FIDELITY.md)")
-    gain_factor: float = _f(1.4, "-", "k_gamma at the design trim over the paper's k_gamma = 12 (16.8): faster lift-"
-                            "disturbance rejection; x1.5 with omega_c,gamma = 1.2 diverges (docs/FIDELITY.md)")
+    flight_path_pole_speed: float = _f(3.0, "-", "D_gamma's (26) pole pair s^2 + 20 s + 200 at this multiple of its 14.1 rad/s, "
+                                       "damping and low-frequency D kept (design.D_gamma): the paper's pair puts a lightly "
+                                       "damped C_gamma mode at ~15 rad/s that caps k_gamma (x1.4: flight-path loop PM 15 deg); "
+                                       "at 42 rad/s the loop keeps 34-42 deg at x3 (measured, docs/FIDELITY.md)")
+    gain_factor: float = _f(3.0, "-", "k_gamma at the design trim over the paper's k_gamma = 12 (36): lift-disturbance "
+                            "rejection at ~1 rad/s for the 1-s uncertainty time scale; with the paper's D_gamma pole pair "
+                            "x3 leaves PM 6 deg and x1.5 at omega_c,gamma = 1.2 diverges (docs/FIDELITY.md)")
     pitch_omega_c: float = _f(24.0, "rad/s", "omega_c,theta of D_theta (20), the paper's 6: with pitch_gain_factor the pitch "
                               "loop's C_theta keeps its shape at 4x the bandwidth; at 1x the Table 1 corners with +15 % "
                               "pitch instability lose closed-loop stability from ~130 kPa (docs/FIDELITY.md)")
@@ -96,8 +102,8 @@ class ScheduleSettings:
                                  "C_T^-1(G_0 u / (g(q_bar) q_bar)), so that its input gain stays 27.7 (docs/FIDELITY.md)")
 
     def __post_init__(self) -> None:
-        for name in ("schedule_speed", "h_step", "max_gain_scale", "gain_factor", "flight_path_omega_c", "pitch_omega_c",
-                     "pitch_gain_factor", "pitch_reference_speed"):
+        for name in ("schedule_speed", "h_step", "max_gain_scale", "gain_factor", "flight_path_omega_c",
+                     "flight_path_pole_speed", "pitch_omega_c", "pitch_gain_factor", "pitch_reference_speed"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputRangeError(f"ScheduleSettings.{name} must be a finite number > 0, got {v!r}")
@@ -345,7 +351,7 @@ def scheduled_loop_settings(settings: ControllerSettings, schedule: ScheduleSett
     """The study's loop designs with l1-scheduled's own: D_gamma at ``flight_path_omega_c``; D_theta at
     ``pitch_omega_c``, k_theta times ``pitch_gain_factor``, the pitch reference model (13) ``pitch_reference_speed``
     times faster at the same damping and its sigma_hat bounds times its square (the controller's ``settings``)."""
-    D_num, D_den = D_gamma(schedule.flight_path_omega_c)
+    D_num, D_den = D_gamma(schedule.flight_path_omega_c, schedule.flight_path_pole_speed)
     P_num, P_den = D_theta(schedule.pitch_omega_c)
     pitch, w = settings.pitch, schedule.pitch_reference_speed
     (a00, a01), (e1, e2) = pitch.A_m
