@@ -15,9 +15,15 @@ from .test_safe_paths import _alive, _children, _env
 ARGV = ["montecarlo", "--runs", "24", "--duration", "400", "--workers", "2", "--batch", "1", "--no-plots", "--quiet"]
 
 
+def _interactive_signals() -> None:
+    # A terminal's foreground job has SIGINT at its default; a job started with '&' from a script (CI, nohup)
+    # inherits it ignored, and Python then installs no KeyboardInterrupt handler at all: start as in a terminal.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(out: Path, cwd: Path) -> subprocess.Popen:
     return subprocess.Popen([_hsv_script(), *ARGV, "--out", str(out)], cwd=cwd, env=_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_interactive_signals)
 
 
 def _wait_for_saved_runs(p: subprocess.Popen, out: Path, n: int = 1, timeout: float = 240.0) -> None:
