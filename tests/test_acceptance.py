@@ -109,3 +109,29 @@ def test_the_campaign_time_is_time_campaigns_wall_time_for_the_asked_runs_and_wo
 
     monkeypatch.setattr(acceptance, "time_campaign", time_campaign)
     assert acceptance.campaign_s(100, 2) == 12.5 and calls == [(100, 2)]
+
+
+def test_each_round_flies_each_judged_reference_loop_twice_before_and_after_and_keeps_the_best(monkeypatch):
+    """The default references of ``interleaved_ratios`` (``reference_flights`` with its default ``repeats=2``): each
+    of the two NumPy loops of JUDGED_BY is flown twice before the target and twice after, the best of each pair
+    scaled to the 800-s flight; the Python-float loop, not judged, is never flown (loops stubbed: nothing is timed)."""
+    from hsv_casadi.bench import timing
+
+    flown = []
+    walls = {"numpy_handwritten_reference": iter([0.30, 0.20, 0.50, 0.40]),
+             "numpy_reference": iter([0.9, 1.1, 0.7, 0.8])}
+
+    def stub(key):
+        def timer(seconds):
+            flown.append((key, seconds))
+            return {"wall_time_s": next(walls[key])}
+        return timer
+
+    for key, (what, _) in list(timing.REFERENCE_LOOPS.items()):
+        monkeypatch.setitem(timing.REFERENCE_LOOPS, key, (what, stub(key)))
+    out = acceptance.interleaved_ratios(1, reference_s=2.0, process=lambda: 0.5)
+    hand, ops = ("numpy_handwritten_reference", 2.0), ("numpy_reference", 2.0)
+    assert flown == [hand, hand, ops, ops, hand, hand, ops, ops]
+    # best before 0.20 s and after 0.40 s of 2 s -> 80 s and 160 s per 800 s; NumPy-scalar 0.9/0.7 -> 360/280 s
+    assert out["rounds"][0]["reference_800s_flight_s"] == {"numpy_handwritten_reference": pytest.approx(120.0),
+                                                           "numpy_reference": pytest.approx(320.0)}

@@ -242,6 +242,15 @@ def test_simulate_zoh_matches_explicit_loop():
     np.testing.assert_allclose(simulate_zoh(Ad, Bd, u, z0), ref, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("u", [0.7, [0.7], [[0.7]]])
+def test_simulate_zoh_of_one_held_sample_is_the_initial_state(u):
+    """One input sample, as a scalar, a length-1 history or a 1 x 1 one: the history holds n = 1 state, z0 itself (the
+    last input never affects z), whatever the sample's value."""
+    Ad, Bd, z0 = np.array([[0.9, 0.1], [0.0, 0.8]]), np.array([[1.0], [2.0]]), np.array([0.3, -0.4])
+    z = simulate_zoh(Ad, Bd, u, z0)
+    assert z.shape == (1, 2) and z.tolist() == [z0.tolist()]
+
+
 def _unclipped_step(settings, dt=0.01, duration=150.0):
     A, B, C, _ = cascade_filter_state_space(settings.omega_first, settings.omega_second, settings.damping)
     Ad, Bd = zoh_discretize(A, B, dt)

@@ -109,3 +109,26 @@ def test_a_row_reports_its_fastest_flight_with_that_flights_own_chunk_time(stubb
     for row in out["runs"]:
         assert (row["wall_time_s"], row["chunk_call_time_s"], row["cpu_time_s"]) == (2.0, 1.2, 1.0)
         assert row["python_overhead_s"] == pytest.approx(0.8) and row["steps_per_s"] == 400_000.0
+
+
+def test_a_timed_process_runs_in_its_environment_silently_and_a_failing_one_is_an_error_not_a_time(capfd):
+    """best_process times ``cmd`` in ``env`` with its output captured (a timed ``hsv simulate`` prints nothing into
+    ``hsv bench``'s report); a command that fails (here: the variable missing) raises instead of reporting how fast
+    it failed.  The child sleeps 0.05 s per run: the best wall time covers it, and its CPU time (user + system, no
+    sleep) is below it."""
+    import os
+    import subprocess
+
+    from hsv_casadi.bench.timing import best_process
+
+    code = ("import os, sys, time; print('child stdout'); print('child stderr', file=sys.stderr); time.sleep(0.05); "
+            "sys.exit(os.environ.get('HSV_BENCH_T') != '1')")
+    cmd = [sys.executable, "-c", code]
+    best = best_process(cmd, 2, env={**os.environ, "HSV_BENCH_T": "1"})
+    assert 0.05 <= best["wall_time_s"] < 5.0 and 0.0 <= best["cpu_time_s"] < best["wall_time_s"]
+    env = {k: v for k, v in os.environ.items() if k != "HSV_BENCH_T"}
+    with pytest.raises(subprocess.CalledProcessError) as err:
+        best_process(cmd, 2, env=env)
+    assert err.value.returncode == 1
+    out, errs = capfd.readouterr()  # the file descriptors themselves: a child writes there, not to sys.stdout
+    assert "child" not in out and "child" not in errs

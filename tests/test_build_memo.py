@@ -210,6 +210,20 @@ def test_the_builders_read_their_fingerprint_when_imported():
     assert res.returncode == 0 and "currsize=3)" in res.stdout, res.stdout + res.stderr[-2000:]
 
 
+def test_the_trim_solver_reads_its_fingerprint_when_imported_without_the_controller():
+    """A process that trims without a controller (``hsv trim``, trim maps) imports trim.solver alone: its memo's
+    roots, trim and hsv_casadi, are hashed then, before any trim, so files edited later in the process's life
+    cannot be stored under the code it runs."""
+    code = ("import os, sys, trim.solver as s, hsv_casadi.core.codegen as g; "
+            "assert 'hsv_casadi.control.controller' not in sys.modules; "
+            "before = g._cached_tree_digest.cache_info(); "
+            "[g._cached_tree_digest(os.path.realpath(r)) for r in s.BUILD_ROOTS]; "  # both already read: two hits
+            "after = g._cached_tree_digest.cache_info(); "
+            "print(len(s.BUILD_ROOTS), before.currsize, after.misses - before.misses, after.hits - before.hits)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0 and res.stdout.split() == ["2", "2", "0", "2"], res.stdout + res.stderr[-2000:]
+
+
 def test_a_failed_write_leaves_no_partial_file(memo, tmp_path, monkeypatch):
     def full_disk(*_a):
         raise OSError(28, "No space left on device")

@@ -112,3 +112,25 @@ def test_the_grid_masks_each_cell_by_its_reason_with_a_borderless_hatched_patch(
         assert set(found) == set(expected)
         for cell, (color, hatch) in expected.items():
             assert found[cell] == (to_rgba(color), hatch, 0.0), cell
+
+
+def test_the_grid_labels_v_under_the_bottom_row_and_h_beside_the_first_column_only(monkeypatch):
+    """plot_margin_grid shares its axes (sharex, sharey), so each axis is named once: V [m/s] under every panel of the
+    bottom margin row, h [km] beside every panel of the first loop column, no axis label elsewhere; the panels are
+    lettered row by row."""
+    captured = []
+    monkeypatch.setattr(mf, "save_figure", lambda fig, path: captured.append(fig) or path)
+    values = {q: np.array([[1.0, 2.0], [3.0, 4.0]]) for q, _, _ in mf.GRID_PANELS}
+    ok = np.array([["ok", "ok"], ["ok", "ok"]], dtype=object)
+    grid = SimpleNamespace(V=np.array([4500.0, 4750.0]), h=np.array([30000.0, 32000.0]), loops=("elevator", "nozzle"),
+                           trim_status=np.full((2, 2), "trimmed", dtype=object), status={"elevator": ok, "nozzle": ok},
+                           values={"elevator": values, "nozzle": values})
+    mf.plot_margin_grid(grid, "unused.png")
+    panels = [ax for ax in captured[0].axes if ax.get_label() != "<colorbar>"]
+    rows, cols = len(mf.GRID_PANELS), 2
+    assert len(panels) == rows * cols
+    for k, ax in enumerate(panels):  # created row by row (plt.subplots)
+        r, c = divmod(k, cols)
+        assert ax.get_xlabel() == (r"$V$ [m/s]" if r == rows - 1 else ""), (r, c)
+        assert ax.get_ylabel() == (r"$h$ [km]" if c == 0 else ""), (r, c)
+        assert ax.get_title(loc="left").startswith(f"({'abcdefgh'[k]}) {grid.loops[c]}: {mf.GRID_PANELS[r][1]}")

@@ -48,8 +48,11 @@ def test_bad_input_is_one_line_exit_2(capsys, argv, message):
 def test_out_writes_the_document_and_the_figures(tmp_path, capsys):
     out = tmp_path / "m"
     assert main(["margins", "--controller", "baseline", "--loop", "pitch", "--out", str(out)]) == 0
-    doc = json.loads((out / "margins.json").read_text())
+    text = (out / "margins.json").read_text()
+    doc = json.loads(text)
     assert doc["loops"][0]["margins"]["gain_margin"] == pytest.approx(0.318, abs=1e-3)
+    # written for reading and diffing like margins_grid.json: one key per line, indented one space per level
+    assert text == json.dumps(doc, indent=1) and text.startswith('{\n "controller": "baseline",\n')
     for name in ("bode.png", "nichols.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"wrote {out / 'bode.png'}" in capsys.readouterr().out

@@ -159,3 +159,24 @@ def test_one_worker_or_one_point_is_computed_in_this_process(monkeypatch):
     for speeds, workers in (([4590.28, 4700.0], 1), ([4590.28], 2)):
         grid = mg.margins_grid("l1", speeds, [33528.0], ("elevator",), workers=workers)
         assert grid.V.size == len(speeds)
+
+
+def test_a_studys_controller_settings_reach_the_grid(tmp_path, capsys):
+    """``--grid --study`` with the study's ``[controller] dt = 0.002``: the grid's loop is the 2-ms controller's, equal
+    to ``hsv margins --study`` at that point (which reports dt = 0.002), and its delay margin in whole periods counts
+    2-ms periods (ceil(delay / dt) - 1), not the default 1-ms ones."""
+    import math
+
+    study = tmp_path / "s.toml"
+    study.write_text("[controller]\ndt = 0.002\n")
+    flags = ["--study", str(study), "--controller", "l1", "--loop", "elevator"]
+    code, grid = _grid_json(capsys, [*flags, "--V-min", "4750", "--V-max", "4750", "--h-min", "34000", "--h-max",
+                                     "34000", "--workers", "1"])
+    assert code == 0 and grid["trimmed_points"] == 1
+    row = grid["points"][0]["loops"]["elevator"]
+    assert main(["margins", *flags, "--V", "4750", "--h", "34000", "--json"]) == 0
+    single = json.loads(capsys.readouterr().out)["loops"][0]
+    assert single["dt"] == 0.002
+    for q in ("gain_margin_db", "phase_margin_deg", "disk_margin", "delay_margin", "delay_periods"):
+        assert row[q] == pytest.approx(single["margins"][q], rel=1e-12), q
+    assert row["delay_periods"] == math.ceil(row["delay_margin"] / 0.002) - 1

@@ -420,6 +420,44 @@ def test_an_owned_file_that_cannot_be_read_is_not_replaced(tmp_path, monkeypatch
     assert (out / "a.txt").read_text() == "second"
 
 
+def test_an_owned_file_replaced_by_a_link_to_the_same_bytes_is_the_users_not_the_tools(tmp_path):
+    """An owned file swapped for a symbolic link to a file with the very same bytes: the link is not the regular
+    file the tool wrote, so adding a file of that name, or replacing the output, is refused, and the file the link
+    points to is not written through."""
+    import hsv_casadi.core.output_folder as of
+    from hsv_casadi.core.output_file import OutputTargetError
+    out = tmp_path / "out"
+    stage = of.open_output(out, command="test")
+    (stage.path / "a.txt").write_text("first")
+    stage.commit()
+    theirs = tmp_path / "theirs.txt"
+    theirs.write_text("first")  # the same bytes, so the same SHA-256 as the manifest's
+    (out / "a.txt").unlink()
+    (out / "a.txt").symlink_to(theirs)
+    with pytest.raises(OutputTargetError, match="a file hsv did not write"):
+        of.write_owned_file(out, "a.txt", "second")
+    with pytest.raises(OutputTargetError, match=r"were edited since \(a.txt\)"):
+        of.open_output(out, command="test")
+    assert (out / "a.txt").is_symlink() and theirs.read_text() == "first"
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o000])
+def test_a_written_file_has_the_mode_open_would_give_it_read_write_for_whom_the_umask_allows(tmp_path, umask):
+    """write_file creates its file (through a temporary one) with 0o666 less the umask, as open() and every other
+    tool would: data, never executable, group- and world-readable only where the user's umask says so."""
+    import os
+    import stat
+
+    from hsv_casadi.core.output_file import write_file
+
+    old = os.umask(umask)
+    try:
+        path = write_file(tmp_path / f"m{umask:o}.txt", "data")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(os.stat(path).st_mode) == 0o666 & ~umask and path.read_text() == "data"
+
+
 def test_a_figure_saved_to_a_path_given_as_text_makes_its_folder_and_is_a_png(tmp_path):
     """save_figure takes a str or a Path: the folder is made, the format follows the suffix, the Path returned."""
     from hsv_casadi.core.figures import save_figure

@@ -43,3 +43,16 @@ def test_the_multipliers_legend_finds_its_own_place_whatever_the_users_matplotli
     ax = figs["Uncertainty multipliers (1 = nominal)"].axes[0]
     assert [t_.get_text() for t_ in ax.get_legend().get_texts()] == ["eps_CL_alpha", "eps_CD_alpha"]
     assert ax.get_legend()._loc == 0  # matplotlib's code of "best"
+
+
+def test_every_run_figure_is_8_in_wide_and_as_tall_as_its_panels():
+    """The report's figures share the page width, 8 in, and are 1.9 in per panel plus 0.6 in for the title; the
+    multipliers' single panel is 2.8 in tall (one 1.9-in panel, the title and a legend row)."""
+    t = np.linspace(0.0, 10.0, 51)
+    run = {"t": t, **{k: 0.1 * np.sin(t) for k in ("V_error", "gamma_error", "V", "gamma", "delta_e", "phi", "beta_c")},
+           "p0": 1 + 0.1 * np.sin(t)}
+    figs = dict(rp._run_figures(["run"], [run], ("eps_CL_alpha",)))
+    sizes = {title: tuple(fig.get_size_inches()) for title, fig in figs.items()}
+    assert sizes == {"Tracking errors": (8.0, 1.9 * 2 + 0.6), "References and responses": (8.0, 1.9 * 2 + 0.6),
+                     "Effectors": (8.0, 1.9 * 3 + 0.6), "Uncertainty multipliers (1 = nominal)": (8.0, 2.8)}
+    rp._plt().close("all")

@@ -72,3 +72,41 @@ def test_no_trim_outside_the_alpha_domain(V, h, gamma_deg, kappa, throttle_max):
         assert m is None or abs(float(m.group(1))) <= math.degrees(ALPHA_LIMIT) + 1e-3, str(err)
         return
     assert abs(t.alpha) <= ALPHA_LIMIT
+
+
+def test_a_trim_whose_newton_start_lands_on_a_far_root_is_found_by_the_retry_from_the_physical_estimate(monkeypatch):
+    """Elevator held at 0.225 rad at 9600 m/s, 42 km, on a vehicle whose nozzle may swing 70 deg: Newton from the
+    closed-form start leaves the physical branch, and the retry from the physical estimate (docs/FIDELITY.md, domain
+    of the trim) finds the trim, the nozzle at -61 deg carrying the moment the elevator overshoots.  The result is at
+    rest in the independent model of eqs. (1)-(5), within every limit."""
+    import trim.solver as solver
+
+    retried = []
+    estimate = solver.physical_estimate
+    monkeypatch.setattr(solver, "physical_estimate", lambda *a: retried.append(a) or estimate(*a))
+    params = VehicleParams().replace(nozzle_limit=math.radians(70.0))
+    t = trim(9600.0, 42000.0, 0.0, fix_elevator=0.225, params=params)
+    assert len(retried) == 1  # the usual starts gave no physical root: this is the retry's trim
+    assert t.mode == "fixed_elevator" and t.delta_e == 0.225
+    assert abs(t.alpha) <= ALPHA_LIMIT and 0.0 <= t.beta <= 2.0 and math.radians(-62.0) < t.phi < math.radians(-60.0)
+    rate = reference_xdot(list(t.x), list(t.u), [1] * 5)
+    assert abs(rate[0]) < 1e-9 and abs(rate[3]) < 1e-12 and abs(rate[4]) < 1e-12  # V_dot m/s^2, gamma_dot, q_dot
+
+
+@pytest.mark.parametrize("nozzle_arm, kappa", [(0.5, 1.0), (0.8, 0.8)])
+def test_the_nozzle_authority_ratio_is_the_elevator_only_trims_moment_over_the_nozzles_reach(nozzle_arm, kappa):
+    """A nozzle too short to carry kappa of the trim moment: the message's |kappa Delta M / (T l)| is evaluated at the
+    elevator-only trim, where phi = 0, so Delta M = q_bar S c_bar c_e delta_e and T = q_bar S C_T(beta), both from the
+    independent model at that trim (itself at rest there)."""
+    from tests.reference_model import S, cbar, ce, thrust
+
+    with pytest.raises(TrimInfeasibleError) as err:
+        trim(4590.28, 33528.0, 0.0, kappa, params=VehicleParams(nozzle_arm=nozzle_arm))
+    assert err.value.reason == "nozzle_authority"
+    elevator_only = trim(4590.28, 33528.0, 0.0, 0.0)
+    x, u = list(elevator_only.x), list(elevator_only.u)
+    assert u[2] == 0.0 and max(abs(r) for r in reference_xdot(x, u, [1] * 5)[2:5]) < 1e-12
+    qbar = 0.5 * 1.2266 * math.exp(-x[1] / 7315.2) * x[0] ** 2
+    ratio = kappa * abs(qbar * S * cbar * ce * u[1]) / (thrust(x) * nozzle_arm)
+    assert ratio > 1.0
+    assert _number(r"\|kappa Delta M / \(T l\)\|", str(err.value)) == pytest.approx(ratio, rel=5e-3)  # 3 digits
