@@ -9,12 +9,7 @@ from hsv_casadi.core.validation import DURATION_RANGE
 from sims import campaign as mc
 
 from .test_campaign_integrity import TINY_SPEC
-from .test_untrusted_campaign import _members
-
-
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    return mc.run_campaign(TINY_SPEC, tmp_path_factory.mktemp("tiny"), workers=1, progress=False, plots=False)
+from .test_untrusted_campaign import _members, tiny  # noqa: F401 - the fixture: the same two-run campaign
 
 
 @pytest.mark.parametrize("extra, refused", [(1, True), (0, False)])
