@@ -127,6 +127,27 @@ def test_delay_periods_match_a_python_control_delay_line(nominal_trim):
     assert 0.05 < m.delay_margin < 0.5
 
 
+@pytest.mark.parametrize("gain", [1.5, 0.9, 0.5, 0.3, 0.1])
+def test_the_delay_count_steps_to_the_eigenvalue_boundary_from_a_wrong_estimate(gain):
+    """An integrator loop L = k / (z - 1): with N periods of delay the closed loop's poles are the roots of
+    z^N (z - 1) + k (numpy's roots, the oracle).  Started from a delay estimate up to 3 periods off either way,
+    the count steps to the largest stable N (k = 1.5: 0, stable undelayed but not with one period)."""
+    from hsv_casadi.control.loop_margins import _delay_periods
+
+    def stable(n):
+        poly = np.zeros(n + 2)
+        poly[:2] = 1.0, -1.0
+        poly[-1] += gain
+        return np.abs(np.roots(poly)).max() < 1.0
+
+    exact = next(n for n in range(100) if not stable(n + 1))
+    assert stable(exact)
+    dt = 0.01
+    for shift in range(-3, 4):
+        estimate = max(exact + shift, 0) + 0.5  # periods: the formula's N is the estimate rounded down
+        assert _delay_periods([[1.0]], [[1.0]], [[gain]], 0.0, estimate * dt, dt) == (exact, True), shift
+
+
 def test_a_round_off_split_double_pole_at_z_1_is_neutral_and_a_slow_real_instability_is_not():
     """Oracle: the exact eigenvalues.  A double integrator x1+ = x1 + x2, x2+ = x2 (a 2-fold Jordan block at z = 1)
     conjugated by an ill-conditioned similarity: numpy's eigenvalues split it into 1 +- d with d >> 1e-9 while

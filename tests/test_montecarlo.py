@@ -1,5 +1,6 @@
 """Monte Carlo campaign (sims/campaign/, hsv_casadi/cli/montecarlo.py): executors agree byte for byte, resume, divergence, aggregates, CLI."""
 import argparse
+import dataclasses
 import inspect
 import json
 import os
@@ -367,3 +368,16 @@ def test_a_study_file_campaign_starts_at_the_base_seed_it_is_given(tmp_path, cap
         assert main(["montecarlo", *flags, "--seed", "7", "--runs", "2", "--duration", "1", "--workers", "1",
                      "--no-plots", "--quiet", "--out", str(out)]) == 0
         assert sorted(p.name for p in (out / "runs").iterdir()) == ["seed-00007.json", "seed-00008.json"], flags
+
+
+def test_a_duration_of_whole_periods_but_not_whole_log_intervals_is_flown(tmp_path, capsys):
+    """0.27 s is 27 controller periods of 0.01 s but 5.4 log intervals of 0.05 s: the run is exactly that long
+    (check_sampling asks only dt to divide the duration), so the campaign accepts it and records the run a
+    direct 0.27-s simulation gives."""
+    out = tmp_path / "mc"
+    assert main(["montecarlo", "--runs", "1", "--seed", "2", "--duration", "0.27", "--workers", "1", "--no-plots",
+                 "--quiet", "--out", str(out)]) == 0, capsys.readouterr().err
+    record = mc.load_campaign(out / "campaign.npz").records[0]["metrics"][0]
+    direct = simulate_scenario(dataclasses.replace(scenarios.SCENARIOS["paper-case2"], duration=0.27),
+                               scenarios.SimulationOptions(seed=2), progress=False).metrics[0]
+    assert record["max_abs_V_error_mps"] == direct["max_abs_V_error_mps"]

@@ -80,6 +80,18 @@ def test_steps_are_normalized_windowed_and_their_error_is_si():
     assert rows[2]["steady_state_error"] == pytest.approx(gamma[-1] - (-0.01), abs=1e-15)
 
 
+def test_a_step_at_the_last_instant_or_outside_the_run_has_no_row():
+    """A step commanded at t = duration (or after the end) has no response inside the run: no row, and it does
+    not cut the window of the step before it; a step at t = 0 has its row (NaN: no sample before it)."""
+    ref = ReferenceScenario(V_step_times=(0.0, 10.0, 70.0, 80.0), V_step_sizes=(50.0, 100.0, 100.0, 100.0),
+                            gamma_step_times=(), gamma_step_sizes=())
+    t = np.arange(0.0, 70.0 + 1e-9, 0.05)
+    V = ref.V0 + 100.0 * np.where(t >= 10, _first_order(np.maximum(t - 10, 0)), 0.0)
+    rows = reference_step_metrics({"t": t, "V": V, "gamma": np.zeros_like(t)}, ref, 70.0)
+    assert [(r["channel"], r["t_step_s"], r["window_end_s"]) for r in rows] == [("V", 0.0, 10.0), ("V", 10.0, 70.0)]
+    assert math.isnan(rows[0]["rise_time_s"]) and rows[1]["rise_time_s"] == pytest.approx(2.0 * math.log(9), abs=0.06)
+
+
 def test_a_window_without_finite_samples_is_nan():
     ref = ReferenceScenario(V_step_times=(5.0,), V_step_sizes=(100.0,), gamma_step_times=(), gamma_step_sizes=())
     t = np.arange(0.0, 10.0, 0.05)
