@@ -23,3 +23,16 @@ def test_a_loop_given_without_d_is_strictly_proper_and_has_the_closed_form_margi
     # |S - 1/2|^2 = (x^2 + 3x + 1) / (4 (x^2 - x + 1)), x = w^2: its maximum 5/4 at x = 1, so alpha = 2 / sqrt 5.
     assert m.disk_margin == pytest.approx(2.0 / math.sqrt(5.0), rel=1e-9)
     assert m.dt is None and m.delay_periods is None
+
+
+def test_gain_margin_in_db_over_its_whole_domain():
+    """20 log10 GM for GM in (0, inf]; GM = 0 (|L| unbounded at the phase crossover) has no dB value: NaN, not an
+    error."""
+    import dataclasses
+
+    m = loop_margins(np.array([[0.0, 1.0], [0.0, -1.0]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]))
+    assert m.gain_margin_db == math.inf
+    assert dataclasses.replace(m, gain_margin=0.5).gain_margin_db == pytest.approx(-6.020599913279624, rel=1e-15)
+    assert dataclasses.replace(m, gain_margin=10.0).gain_margin_db == 20.0
+    assert math.isnan(dataclasses.replace(m, gain_margin=0.0).gain_margin_db)
+    assert math.isnan(dataclasses.replace(m, gain_margin=0.0).to_dict()["gain_margin_db"])

@@ -27,3 +27,16 @@ def test_the_last_window_ends_with_the_runs_last_sample():
     err[-1] = math.radians(1e-3)
     assert paper_readings(_run(t, err), scenario)["after_transients_max_abs_gamma_error_deg"] == \
         pytest.approx(1e-3, rel=1e-12)
+
+
+def test_each_window_starts_at_its_first_sample_100_s_before_the_next_step():
+    """The window of the segment ending at the 350-s step is [250, 350] s, both ends included: a peak exactly at
+    250 s (and one exactly at the 350-s step) counts, one a sample before 250 s does not."""
+    scenario = SCENARIOS["paper-case2"]
+    t = np.linspace(0.0, 800.0, 16001)
+    t[[5000, 7000]] = 250.0, 350.0  # exactly (20-Hz samples)
+    for index, counted in ((5000, True), (7000, True), (4999, False)):
+        err = np.full(t.size, math.radians(1e-3))
+        err[index] = math.radians(0.3)
+        got = paper_readings(_run(t, err), scenario)["after_transients_max_abs_gamma_error_deg"]
+        assert got == pytest.approx(0.3 if counted else 1e-3, rel=1e-12), t[index]

@@ -108,3 +108,13 @@ def test_the_datasets_metrics_text_is_canonical_whatever_the_key_order_of_metric
     text = results.load(copy).attrs["metrics_json"]
     assert text == results.load(run_dir).attrs["metrics_json"] == json.dumps(metrics["runs"], sort_keys=True)
     assert list(json.loads(text)[0]) == sorted(metrics["runs"][0])
+
+
+def test_an_unreadable_metrics_file_is_one_project_error_naming_it(tmp_path):
+    from sims.results import read_metrics
+
+    (tmp_path / "metrics.json").mkdir()  # a folder where the file should be: reading it is an OSError
+    with pytest.raises(ResultsError, match=r"cannot read .*metrics\.json: Is a directory"):
+        read_metrics(tmp_path)
+    with pytest.raises(ResultsError, match=r"cannot read .*metrics\.json: No such file"):
+        read_metrics(tmp_path / "absent")
