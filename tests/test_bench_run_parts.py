@@ -1,6 +1,7 @@
 """``hsv bench``'s own bookkeeping, with the flights and builds stubbed: each timed row flies the allocator it
 reports, the processes it starts never write into its output, the machine line names the CPU model, and
 without valgrind the instruction count is empty before anything is built."""
+import json
 import sys
 from types import SimpleNamespace
 
@@ -132,3 +133,13 @@ def test_a_timed_process_runs_in_its_environment_silently_and_a_failing_one_is_a
     assert err.value.returncode == 1
     out, errs = capfd.readouterr()  # the file descriptors themselves: a child writes there, not to sys.stdout
     assert "child" not in out and "child" not in errs
+
+
+def test_the_saved_report_is_the_json_of_the_report_two_spaces_indented_in_a_new_folder(tmp_path):
+    """The report is read by people and diffed across machines: 2-space JSON, keys in the report's order, the
+    folder made when missing."""
+    report = {"machine": {"cpu": "x"}, "rows": [{"name": "flight", "speedup": 1012.5}]}
+    path = bm.save_report(report, tmp_path / "new" / "bench.json")
+    text = path.read_text()
+    assert path == tmp_path / "new" / "bench.json" and json.loads(text) == report
+    assert text.splitlines()[:3] == ['{', '  "machine": {', '    "cpu": "x"']
