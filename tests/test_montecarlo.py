@@ -381,3 +381,17 @@ def test_a_duration_of_whole_periods_but_not_whole_log_intervals_is_flown(tmp_pa
     direct = simulate_scenario(dataclasses.replace(scenarios.SCENARIOS["paper-case2"], duration=0.27),
                                scenarios.SimulationOptions(seed=2), progress=False).metrics[0]
     assert record["max_abs_V_error_mps"] == direct["max_abs_V_error_mps"]
+
+
+def test_a_dask_campaign_without_distributed_is_refused_before_any_work(tmp_path, monkeypatch, capsys):
+    """The missing package is named up front: by the executor check itself, and by ``hsv montecarlo`` with exit 2
+    and no output folder."""
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
+    with pytest.raises(mc.CampaignError, match="needs the 'distributed' package"):
+        mc.check_executor("dask", None, None)
+    mc.check_executor("local", 2, None)  # the local pool does not need it
+    out = tmp_path / "mc"
+    assert main(["montecarlo", "--runs", "2", "--duration", "1", "--executor", "dask", "--no-plots", "--quiet",
+                 "--out", str(out)]) == 2
+    assert "needs the 'distributed' package" in capsys.readouterr().err
+    assert not out.exists()
