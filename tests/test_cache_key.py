@@ -94,3 +94,25 @@ def test_flight_key_follows_the_driver_template_and_prelude(which, tmp_path, mon
         monkeypatch.undo()
         driver._package_sources.cache_clear()
     assert flight_key(build_controller(), 1) == key
+
+
+def test_an_older_versions_bare_key_index_is_a_quiet_miss_and_is_rewritten(tmp_path, capsys):
+    """An index entry that holds only the content key (the form before the index recorded its input key) is a
+    plain miss: rebuilt without the "damaged" warning, and rewritten in the current format."""
+    opts = CodegenOptions(cache_dir=str(tmp_path), verbose=False)
+    calls = []
+    compiled_by_key("hsv_key_fn", ("s",), _builder(calls, 2.0), opts)
+    codegen._LOADED.clear()
+    (index,) = (tmp_path / "keys").iterdir()
+    current = index.read_text()
+    key = current.split()[2]
+    index.write_text(key + "\n")  # the bare content key
+    capsys.readouterr()
+    g = compiled_by_key("hsv_key_fn", ("s",), _builder(calls, 2.0), opts)
+    assert calls == [2.0, 2.0] and float(g([0.3, -1.2])) == pytest.approx(2.0 * np.sin(0.3) * -1.2)
+    assert "damaged" not in capsys.readouterr().err
+    assert index.read_text() == current
+    index.write_text("hsv-library-index 1 garbage\n")  # the current format, damaged: warned and rebuilt
+    codegen._LOADED.clear()
+    compiled_by_key("hsv_key_fn", ("s",), _builder(calls, 2.0), opts)
+    assert calls == [2.0, 2.0, 2.0] and "is damaged or records another key" in capsys.readouterr().err
