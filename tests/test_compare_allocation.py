@@ -84,6 +84,9 @@ def test_compare_allocation_text_report_shows_the_documents_numbers(capsys, tmp_
     line = next(t for t in text if "OSQP on the QP run's" in t)
     problems, d_delta_e, d_phi, fallbacks = re.findall(number, line.split("run's", 1)[1])
     assert int(problems) == qp["problems"] > 0 and int(fallbacks) == qp["osqp_fallbacks"]
+    # fallbacks are OSQP's, counted on the QP run's problems; the closed form has none
+    assert {m["allocator"]: m["allocator_fallbacks"] for m in doc["runs"]} == {"closed-form": 0,
+                                                                               "qp": qp["osqp_fallbacks"]}
     assert float(d_delta_e) == pytest.approx(qp["max_abs_delta_e_difference_rad"], rel=6e-3, abs=1e-300)
     assert float(d_phi) == pytest.approx(qp["max_abs_phi_difference_rad"], rel=6e-3, abs=1e-300)
     conditions = [t for t in text if t.startswith("  h = ")]
