@@ -60,19 +60,45 @@ def test_every_fmu_steps_the_state_its_init_makes(nominal_trim):
         assert m.step.size1_out(1) == len(m.outputs), m.identifier
 
 
-def test_every_setting_states_its_unit_before_its_source():
-    """sourced(value, unit, source): a unit is a short symbol ('1/s', 'kg m^2', '-'), the source a sentence; the
-    study reference and the README print them in that order."""
-    from hsv_casadi.control.baseline import BaselineSettings
-    from hsv_casadi.core.params import AeroCoefficients, VehicleParams
+def _sourced_dataclasses():
+    """Every dataclass defined in hsv_casadi/, allocation/, trim/, sims/ that has sourced fields."""
+    import importlib
+    import inspect
+    import pkgutil
 
-    assert dataclasses.fields(BaselineSettings)[0].metadata  # the settings are sourced fields
-    for cls in (BaselineSettings, VehicleParams, AeroCoefficients):
+    found = {}
+    for pkg in ("hsv_casadi", "allocation", "trim", "sims"):
+        for info in pkgutil.walk_packages(importlib.import_module(pkg).__path__, pkg + "."):
+            if info.name.endswith("__main__"):
+                continue  # runs the CLI
+            mod = importlib.import_module(info.name)
+            for obj in vars(mod).values():
+                if inspect.isclass(obj) and dataclasses.is_dataclass(obj) and obj.__module__ == mod.__name__ \
+                        and any("unit" in f.metadata for f in dataclasses.fields(obj)):
+                    found[f"{obj.__module__}.{obj.__qualname__}"] = obj
+    return found
+
+
+def test_every_setting_states_its_unit_before_its_source():
+    """sourced(value, unit, source): a unit is a product of SI symbols with powers, over at most one '/'
+    ('1/s', 'kg m^2', 'N m/rad', '-'), the source a sentence; the study reference and the README print them in
+    that order.  Checked on every sourced dataclass of the four packages."""
+    import re
+
+    from hsv_casadi.control.baseline import BaselineSettings
+
+    symbol = r"(?:m|s|kg|N|rad|Pa|K|W|J|g|deg)(?:\^-?\d+)?"
+    unit_form = re.compile(rf"^(?:-|(?:1|{symbol}(?: {symbol})*)(?:/{symbol}(?: {symbol})*)?)$")
+    classes = _sourced_dataclasses()
+    assert {"hsv_casadi.core.params.VehicleParams", "hsv_casadi.core.params.AeroCoefficients",
+            "allocation.closed_form.AllocationGuards", "hsv_casadi.control.scheduled.ScheduleSettings",
+            "sims.uncertainty.UncertaintySettings"} <= set(classes)
+    for name, cls in classes.items():
         for f in dataclasses.fields(cls):
             if "unit" in f.metadata:
                 unit, source = f.metadata["unit"], f.metadata["source"]
-                assert len(unit) <= 16, (cls.__name__, f.name, unit)  # 'kg m^2', 'N m/rad'; never a sentence
-                assert len(source) > len(unit), (cls.__name__, f.name)
+                assert unit_form.match(unit), (name, f.name, unit)
+                assert len(source) > len(unit) and " " in source.strip(), (name, f.name, source)
     pole = next(f for f in dataclasses.fields(BaselineSettings) if f.name == "pitch_integrator_pole")
     assert pole.metadata["unit"] == "1/s"
 

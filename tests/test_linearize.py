@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import scipy.io
 
-from hsv_casadi.core.linearize import linearize, linearize_trim, modal_analysis
+from hsv_casadi.core.errors import InputRangeError
+from hsv_casadi.core.linearize import MODE_NAMES, linearize, linearize_trim, modal_analysis
 from hsv_casadi.core.model import INPUT_NAMES, STATE_NAMES, vehicle_model
 from trim import trim
 
@@ -58,6 +59,11 @@ def test_nominal_modes(nominal_trim):
     assert len(lin.eigenvalues) == 7
     height = lin.mode("height")[0]
     assert height.neutral and abs(height.eigenvalue) < 1e-12  # family of level trims in (V, h)
+    # every mode a linearization names is one of MODE_NAMES, and a name outside them is one line, not []
+    assert {m.name for m in lin.modes} <= set(MODE_NAMES) == {"short_period", "phugoid", "height", "engine"}
+    with pytest.raises(InputRangeError, match=r"mode 'short-period' is not valid \(did you mean 'short_period'\?\); "
+                                              r"valid: short_period, phugoid, height, engine"):
+        lin.mode("short-period")
 
 
 def test_modal_labels_follow_participation():

@@ -134,3 +134,31 @@ def test_the_grid_labels_v_under_the_bottom_row_and_h_beside_the_first_column_on
         assert ax.get_xlabel() == (r"$V$ [m/s]" if r == rows - 1 else ""), (r, c)
         assert ax.get_ylabel() == (r"$h$ [km]" if c == 0 else ""), (r, c)
         assert ax.get_title(loc="left").startswith(f"({'abcdefgh'[k]}) {grid.loops[c]}: {mf.GRID_PANELS[r][1]}")
+
+
+def test_a_one_point_grid_draws_its_cell_one_envelope_step_wide_and_high(monkeypatch):
+    """A single speed and altitude have no neighbour to size the cell: it is the envelope grid's step, 250 m/s by
+    ENVELOPE_ALTITUDE_STEP (in km on the axis), centred on the point."""
+    from hsv_casadi.control.envelope_grid import ENVELOPE_ALTITUDE_STEP, ENVELOPE_SPEED_STEP
+
+    captured = []
+    monkeypatch.setattr(mf, "save_figure", lambda fig, path: captured.append(fig) or path)
+    values = {q: np.array([[np.nan]]) for q, _, _ in mf.GRID_PANELS}
+    grid = SimpleNamespace(V=np.array([4750.0]), h=np.array([30000.0]), loops=("elevator",),
+                           trim_status=np.array([["no trim"]], dtype=object),
+                           status={"elevator": np.array([[""]], dtype=object)}, values={"elevator": values})
+    mf.plot_margin_grid(grid, "unused.png")
+    panels = [ax for ax in captured[0].axes if ax.get_label() != "<colorbar>"]
+    for ax in panels:
+        (patch,) = ax.patches
+        assert (patch.get_x(), patch.get_width()) == pytest.approx((4750.0 - ENVELOPE_SPEED_STEP / 2, ENVELOPE_SPEED_STEP))
+        assert (patch.get_y(), patch.get_height()) == pytest.approx(
+            (30.0 - ENVELOPE_ALTITUDE_STEP / 2e3, ENVELOPE_ALTITUDE_STEP / 1e3))
+
+
+def test_the_magnitude_panel_marks_0_db(bode):
+    """The gain-margin bars rise from 0 dB: a thin black line across the magnitude panel marks it."""
+    _, fig, _ = bode
+    mag_ax, _ = fig.axes
+    zero = [ln for ln in mag_ax.get_lines() if list(ln.get_ydata()) == [0, 0] and list(ln.get_xdata()) == [0, 1]]
+    assert len(zero) == 1 and zero[0].get_color() == "k" and zero[0].get_linewidth() == 0.6

@@ -40,6 +40,11 @@ def test_the_velocity_panels_show_the_grid_trims_and_the_constant_scheduled_gain
         np.testing.assert_allclose(_xy(line)[1], design, rtol=1e-12)  # measured spread 5e-16
     lo, hi = ctrl.settings.velocity.bounds.omega
     assert [float(_xy(ln)[1][0]) for ln in figure[1, 1].get_lines()[3:]] == [lo, hi] == [5.0, 100.0]
+    for ax in (figure[1, 1], figure[1, 2]):  # the adaptation's bounds: thin red dashes, labelled once
+        bounds = [ln for ln in ax.get_lines() if ln.get_color() == "r"]
+        assert [float(_xy(ln)[1][0]) for ln in bounds] == [lo, hi]
+        assert all(ln.get_linestyle() == "--" and ln.get_linewidth() == 0.8 for ln in bounds)
+        assert [ln.get_label() for ln in bounds][0] == "omega_hat bounds [5, 100]"
 
 
 def test_the_flight_path_panel_shows_its_grid_trims(figure):

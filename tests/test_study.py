@@ -353,3 +353,30 @@ def test_the_slow_and_compiler_lists_name_only_tests_that_exist():
             tree = ast.parse((root / path).read_text())
             defined[path] = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
         assert function in defined[path], name
+
+
+def test_the_campaigns_study_file_is_written_once_and_another_studys_is_refused(tmp_path):
+    """OUT/study.toml: written when absent, kept as it is when it already holds this study (a resumed campaign),
+    refused when it holds another study or is a link (its runs would belong to another study)."""
+    import os
+
+    from sims import campaign as mc
+    from sims.campaign.orchestrate import write_study_file
+
+    study = Study.default().replace(scenario={"name": "short", "duration": 1.0})
+    spec = mc.CampaignSpec(study=study, runs=1)
+    out = tmp_path / "mc"
+    out.mkdir()
+    path = write_study_file(out, spec)
+    assert path == out / "study.toml" and path.read_text() == study.to_toml()
+    before = path.stat().st_mtime_ns, path.stat().st_ino
+    assert write_study_file(out, spec) == path and (path.stat().st_mtime_ns, path.stat().st_ino) == before
+    other = mc.CampaignSpec(study=study.replace(vehicle={"nozzle_arm": 20.0}), runs=1)
+    with pytest.raises(mc.CampaignError, match=r"study\.toml holds another study \(or is not a plain file\)"):
+        write_study_file(out, other)
+    assert path.read_text() == study.to_toml()
+    linked = tmp_path / "linked"
+    linked.mkdir()
+    os.symlink(path, linked / "study.toml")  # the same bytes, behind a link
+    with pytest.raises(mc.CampaignError, match="holds another study"):
+        write_study_file(linked, spec)

@@ -37,6 +37,7 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -642,18 +643,32 @@ def _map_stamp() -> tuple:
     return tuple((f.name, f.stat().st_mtime_ns) for f in sorted(MAP_DIR.glob("line_tests*.json")))
 
 
+@lru_cache(maxsize=None)
+def _files_naming(rel: str) -> tuple:
+    """Test files whose text names the module ``rel`` (its last dotted component as a word)."""
+    name = Path(rel).stem
+    if name == "__init__":
+        name = Path(rel).parent.name
+    word = re.compile(rf"\b{re.escape(name)}\b")
+    return tuple(sorted(str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("test_*.py")
+                        if word.search(p.read_text(errors="replace"))))
+
+
 def tests_for(c, cmap) -> list:
     """Node ids of the tests that execute the candidate's lines, fastest first (a C template: its readers')."""
     lines = cmap["lines"]
-    tests = set()
+    tests, named = set(), set()
     if c.file.endswith(".py"):
         for ln in range(c.line, c.last_line + 1):
             tests.update(lines.get(c.file, {}).get(str(ln), ()))
         if not tests and c.toplevel:
             # Import-time code (module / class level) runs during collection, outside any test's
-            # context: every test that executes some line of the module depends on it.
+            # context: every test that executes some line of the module depends on it, and so may
+            # every test file that names the module without calling into it (a test that inspects a
+            # class's dataclass parameters executes none of the module's lines).
             for ts in lines.get(c.file, {}).values():
                 tests.update(ts)
+            named = set(_files_naming(c.file))
     else:
         # every test that executes the Python module reading the template (a compiled build is
         # cached across tests and processes, so the reading line itself runs for only a few of them)
@@ -665,7 +680,7 @@ def tests_for(c, cmap) -> list:
     # A module- or class-scoped fixture runs inside the first test that asks for it, so its lines are
     # credited to that test alone; the file's other tests check what it built (an exported library, a
     # campaign).  Run every test of each file a selected test is in.
-    files = {t.split("::")[0] for t in tests}
+    files = {t.split("::")[0] for t in tests} | named
     tests.update(t for t in d if t.split("::")[0] in files)
     return sorted(tests, key=lambda t: (d.get(t, 0.0), t))
 

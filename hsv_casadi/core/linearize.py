@@ -103,7 +103,10 @@ class LinearModel:
     output_units: tuple = OUTPUT_UNITS
 
     def mode(self, name: str) -> list[Mode]:
-        """The modes with this name (a real pair gives two entries)."""
+        """The modes with this name (a real pair gives two entries, a mode the model lacks none); a name
+        outside :data:`MODE_NAMES` raises one line listing them."""
+        if name not in MODE_NAMES:
+            raise InputRangeError(_unknown_name("mode", name, MODE_NAMES))
         return [m for m in self.modes if m.name == name]
 
     def to_dict(self) -> dict:
@@ -124,14 +127,14 @@ class LinearModel:
                              (self.input_names, self.input_units)):
             if signal in names:
                 return units[names.index(signal)]
-        raise InputRangeError(_unknown_signal(signal, self.output_names + self.input_names))
+        raise InputRangeError(_unknown_name("signal", signal, self.output_names + self.input_names))
 
     def output_rows(self, outputs: Sequence[str]) -> list[int]:
         """Row indices of the named outputs in C and D; an unknown name raises one line listing the valid ones."""
         rows = []
         for n in outputs:
             if n not in self.output_names:
-                raise InputRangeError(_unknown_signal(n, self.output_names))
+                raise InputRangeError(_unknown_name("signal", n, self.output_names))
             rows.append(self.output_names.index(n))
         return rows
 
@@ -182,9 +185,9 @@ class LinearModel:
         return path
 
 
-def _unknown_signal(name, valid: tuple) -> str:
+def _unknown_name(kind: str, name, valid: tuple) -> str:
     near = nearest_name(name, valid)
-    return (f"signal {name!r} is not valid{f' (did you mean {near!r}?)' if near else ''}; "
+    return (f"{kind} {name!r} is not valid{f' (did you mean {near!r}?)' if near else ''}; "
             f"valid: {', '.join(valid)}")
 
 
