@@ -7,6 +7,7 @@ import hashlib
 import json
 import math
 import re
+import sys
 
 import numpy as np
 import pandas as pd
@@ -141,3 +142,16 @@ def test_the_run_files_multiplier_statistics_equal_the_realizations_sampled_agai
     assert set(saved["multipliers"]) == set(tb.campaign_parameters(c))
     assert tb.multiplier_statistics(c, out) == tb.multiplier_statistics(c)  # stored == sampled again, bit for bit
     assert tb.table_rows(c, {}, out) == tb.table_rows(c, {})
+
+
+@pytest.mark.parametrize("missing", ["pandas", "pyarrow"])
+def test_without_the_analysis_extra_the_table_is_csv_and_schema_only(small, tmp_path, monkeypatch, missing):
+    """runs.parquet needs both pandas and pyarrow: without either one the default writes the CSV and its schema,
+    and no parquet file."""
+    assert tb.analysis_available()  # this machine has the extra
+    monkeypatch.setitem(sys.modules, missing, None)  # as if not installed
+    assert not tb.analysis_available()
+    campaign = mc.load_campaign(small.path)
+    paths = tb.write_table(campaign, tmp_path, mc.read_timing(small.path.parent))
+    assert set(paths) == {"table", "table_schema"} and not (tmp_path / "runs.parquet").exists()
+    assert (tmp_path / "runs.csv").read_bytes() == (small.path.parent / "runs.csv").read_bytes()

@@ -395,3 +395,17 @@ def test_a_dask_campaign_without_distributed_is_refused_before_any_work(tmp_path
                  "--out", str(out)]) == 2
     assert "needs the 'distributed' package" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("field, value", [("kind", "corner"), ("seed", 4), ("corner", 3), ("reproduce", None)])
+def test_a_record_whose_identity_disagrees_with_its_id_is_refused(field, value):
+    """Each identity field on its own: the kind, the seed number, the reproduce command (a record that would be
+    counted as another run, or could not be re-flown).  A seed record's corner field is not its identity."""
+    record = _record("seed-00003")
+    assert mc.validate_record(record) is record
+    bad = dict(record, **{field: value})
+    if field == "corner":
+        assert mc.validate_record(bad) is bad
+        return
+    with pytest.raises(mc.CampaignError, match="has an inconsistent kind, seed/corner or reproduce field"):
+        mc.validate_record(bad)
