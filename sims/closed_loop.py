@@ -61,7 +61,7 @@ def vm_chunk_function(controller: Controller, n_intervals: int, log_every: int, 
     return interval_chunk(controller, len(exogenous_names(parameters)), n_intervals, log_every, substeps, parameters)
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Accumulator:
     """Full-rate statistics of a run (accumulated step by step in the generated code)."""
 
@@ -77,7 +77,7 @@ class _Accumulator:
     max_moment_demand: float = 0.0
 
 
-@dataclass
+@dataclass(frozen=True)
 class RunResult:
     """One closed-loop run: decimated history and full-rate statistics.
 

@@ -95,7 +95,7 @@ class SimulationOptions:
         return self.controller.allocator
 
 
-@dataclass
+@dataclass(frozen=True)
 class ScenarioResult:
     """Runs of one scenario with their metrics, and the uncertainty realization they shared."""
 

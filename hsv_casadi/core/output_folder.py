@@ -227,7 +227,7 @@ def clean_stale_stages(resolved: Path, parent: Optional[Path] = None) -> list[Pa
     return removed
 
 
-@dataclass
+@dataclass(frozen=True)
 class OutputReport:
     """What a committed output did, paths as the caller gave the target."""
 
@@ -239,7 +239,7 @@ class OutputReport:
 ExportReport = OutputReport
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Plan:
     empty: bool
     stale: list[str]  # owned, unedited, no longer written: removed

@@ -36,7 +36,7 @@ from .storage import Campaign, atomic_write, build_campaign_file, check_writable
 from .table import write_table
 
 
-@dataclass
+@dataclass(frozen=True)
 class CampaignOutcome:
     """What :func:`run_campaign` did: the loaded result, which runs it computed or reused, and the files."""
 

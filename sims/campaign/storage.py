@@ -191,7 +191,7 @@ def _write_npz(path: Path, arrays: dict) -> None:
     atomic_write(path, buf.getvalue())
 
 
-@dataclass
+@dataclass(frozen=True)
 class Campaign:
     """A finished campaign as stored in ``campaign.npz`` (:func:`load_campaign`)."""
 
