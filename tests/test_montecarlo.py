@@ -141,6 +141,17 @@ def test_one_worker_campaign_matches_direct_simulation(reference):
     assert "wall_time_s" not in json.dumps(c.records)
 
 
+def test_the_campaign_files_metadata_is_canonical_json(reference):
+    """meta_json is JSON with its keys sorted at every level: the file's bytes depend on
+    what the campaign holds, not on the order a dict was filled in (run files written by another process or
+    version, a record's keys in another order)."""
+    with np.load(reference.path) as z:
+        text = z["meta_json"].tobytes().decode()
+    doc = json.loads(text)
+    assert text == json.dumps(doc, sort_keys=True)
+    assert list(doc) == sorted(doc) and list(doc["records"][0]) == sorted(doc["records"][0])
+
+
 def test_local_pool_with_two_workers_gives_the_identical_file(reference, tmp_path):
     out = mc.run_campaign(REF, tmp_path, workers=2, progress=False, plots=False)
     assert _bytes(out.path) == _bytes(reference.path)
