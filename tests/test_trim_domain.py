@@ -2,6 +2,7 @@
 import math
 import re
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -110,3 +111,22 @@ def test_the_nozzle_authority_ratio_is_the_elevator_only_trims_moment_over_the_n
     ratio = kappa * abs(qbar * S * cbar * ce * u[1]) / (thrust(x) * nozzle_arm)
     assert ratio > 1.0
     assert _number(r"\|kappa Delta M / \(T l\)\|", str(err.value)) == pytest.approx(ratio, rel=5e-3)  # 3 digits
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.02])
+@pytest.mark.parametrize("kappa", [0.0, 0.3, 1.0])
+def test_the_newton_start_is_the_closed_form_trim_near_the_solved_one(gamma, kappa):
+    """The solver's start (lift balances effective gravity, thrust balances drag, the moment split by kappa) is
+    within a few times its measured distance of the trim at the paper's condition, level and climbing: alpha
+    2.6e-4, beta 3.5e-4, delta_e 4.6e-5, phi 8.0e-5 rad at most (an approximation: the thrust's lift and moment
+    are left out)."""
+    from hsv_casadi.core.model import vehicle_model
+    from hsv_casadi.core.params import AeroCoefficients
+    from trim.solver import _initial_guess
+
+    model = vehicle_model(VehicleParams(), AeroCoefficients())
+    start = _initial_guess(model, 4590.28, 33528.0, gamma, kappa, np.ones(model.n_parameters))
+    point = trim(4590.28, 33528.0, gamma, kappa)
+    off = np.abs(start - np.array([point.alpha, point.beta, point.delta_e, point.phi]))
+    assert np.all(off <= [1e-3, 1e-3, 2e-4, 3e-4]), off
+    assert start[3] == 0.0 if kappa == 0.0 else start[3] * point.phi > 0
