@@ -53,3 +53,24 @@ def test_the_plant_fmus_outputs_are_its_state_the_pitch_angle_dynamic_pressure_a
     assert out["dynamic_pressure"] == pytest.approx(0.5 * 1.2266 * math.exp(-x[1] / 7315.2) * x[0] ** 2, rel=1e-12)
     assert out["thrust"] == pytest.approx(reference_thrust(list(x)), rel=1e-12)
     assert ca.DM(y).numel() == len(names)
+
+
+def test_the_multipliers_are_described_as_table_1s_or_as_the_registrys_beyond_it(case2_trim):
+    """Each multiplier input of the FMUs says where it comes from: the paper's five as Table 1 uncertainty
+    multipliers, one from the registry beyond the paper with its own description."""
+    import dataclasses
+
+    from hsv_casadi.core.uncertain import PAPER_PARAMETERS
+    from hsv_casadi.export.fmu import model_description, plant_fmu
+    from sims.scenarios import SimulationOptions
+
+    from sims.uncertainty import UncertaintySettings
+
+    options = dataclasses.replace(SimulationOptions(),
+                                  uncertainty=UncertaintySettings(parameters=PAPER_PARAMETERS + ("eps_mass",)))
+    root = ET.fromstring(model_description(plant_fmu(options, case2_trim), "{00000000-0000-0000-0000-000000000000}",
+                                           1.0, 1e-3))
+    described = {v.get("name"): v.get("description") for v in root.iter("ScalarVariable")}
+    for name in PAPER_PARAMETERS:
+        assert described[name] == "Table 1 uncertainty multiplier (1 = nominal)", name
+    assert described["eps_mass"] == "vehicle mass multiplier (1 = nominal; beyond the paper's Table 1)"

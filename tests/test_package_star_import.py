@@ -29,3 +29,13 @@ def test_star_import_gives_exactly_the_public_names_and_the_lazy_ones_resolve():
     got = json.loads(r.stdout.strip().splitlines()[-1])
     assert set(got["names"]) == PUBLIC
     assert got["linearize_is_the_function"]
+
+
+def test_star_import_of_the_results_face_gives_load_only():
+    """``hsv_casadi.results`` is one function: a star import brings ``load`` and nothing of its own imports (the
+    module's ``from __future__ import annotations`` would otherwise come along as ``annotations``)."""
+    probe = ("import json; before = set(globals()); from hsv_casadi.results import *; "
+             "print(json.dumps(sorted(set(globals()) - before - {'before'})))")
+    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout.strip().splitlines()[-1]) == ["load"]
