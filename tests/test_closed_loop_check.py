@@ -68,6 +68,10 @@ def test_the_least_damped_pole_ignores_neutral_poles_and_reads_the_damping_ratio
     assert zeta == pytest.approx(0.3 / abs(-0.3 + 1.0j), rel=1e-9)
     assert pole.real == pytest.approx(-0.3, rel=1e-9) and abs(pole.imag) == pytest.approx(1.0, rel=1e-9)
     assert ClosedLoop("l1", dt, np.exp(np.array([0.01 + 0j]) * dt)).least_damped()[0] == pytest.approx(-1.0)
+    # only neutral and dead-beat poles: nothing to be damped, (1, 0); a loop not represented has no poles to read
+    assert ClosedLoop("l1", dt, np.array([1.0, 1.0 + 2e-10, 0.0])).least_damped() == (1.0, 0j)
+    with pytest.raises(ValueError, match="no poles: not representable"):
+        ClosedLoop("l1", dt, np.zeros(0), status="not representable").least_damped()
 
 
 def test_the_corner_check_fails_the_paper_pitch_loop_at_the_corners_that_diverge_and_passes_the_shipped_design():

@@ -104,7 +104,9 @@ def test_figures_have_units_one_line_per_run_and_a_legend():
         axes = [a for a in figs[name].axes if a.get_visible()]
         for ax in axes:
             assert "[" in ax.get_ylabel() and ax.get_xlabel() in ("", "time [s]")
-            assert len([ln for ln in ax.get_lines() if ln.get_gid() != LIMIT_GID]) == 4  # one per kappa
+            runs = [ln for ln in ax.get_lines() if ln.get_gid() != LIMIT_GID]
+            assert len(runs) == 4 and {ln.get_linewidth() for ln in runs} == {1.2}  # one per kappa, 1.2 pt
+            assert {ln.get_linewidth() for ln in ax.get_lines() if ln.get_gid() == LIMIT_GID} <= {0.9}  # limits thinner
         legend = axes[0].get_legend()
         assert legend is not None and [t.get_text() for t in legend.get_texts()][:4] == [
             "κ = 0", "κ = 0.3", "κ = 0.6", "κ = 1"]
