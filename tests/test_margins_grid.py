@@ -75,8 +75,10 @@ def test_json_equals_the_written_document(tmp_path, capsys):
     argv = ["--controller", "baseline", "--loop", "pitch", "--V-min", "4500", "--V-max", "4750", "--h-min", "34000",
             "--h-max", "34000", "--workers", "1"]
     code, printed = _grid_json(capsys, [*argv, "--out", str(out)])
-    written = json.loads((out / "margins_grid.json").read_text())
+    text = (out / "margins_grid.json").read_text()
+    written = json.loads(text)
     assert code == 0 and printed == written
+    assert text == json.dumps(written, indent=1)  # for reading and diffing, like margins.json: one space per level
     assert written["V"] == [4500.0, 4750.0] and written["h"] == [34000.0]
     # the baseline's fixed gains are designed at the nominal trim wherever it flies
     assert written["design"] == {"V": pytest.approx(4590.28, abs=0.01), "h": pytest.approx(33528.0)}

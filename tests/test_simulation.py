@@ -220,3 +220,12 @@ def test_a_panel_keeps_its_runs_in_view_and_shows_the_limits_within_one_span(dat
     assert lo <= view_holds[0] and hi >= view_holds[1]
     far = [v for v in limits if v < view_holds[0] or v > view_holds[1]]
     assert all(v < lo or v > hi for v in far)  # a limit beyond one span stays off the runs' axis
+
+
+def test_a_runs_compute_time_is_the_time_inside_the_chunk_calls():
+    """compute_time_s (what hsv bench reports as the loop's own speed) is positive and part of the wall time (the
+    chunk loop is the same Python for both backends; the VM needs no compiler)."""
+    options = SimulationOptions(nominal=True, backend="vm")
+    run = simulate_scenario(dataclasses.replace(SCENARIOS["paper-case2"], duration=2.0), options,
+                            progress=False).runs[0]
+    assert 0.0 < run.compute_time_s <= run.wall_time_s
