@@ -215,6 +215,14 @@ def test_kappa_filter_realization_matches_eq36():
         assert abs(G - F) < 1e-13
 
 
+def test_zoh_discretize_refuses_a_non_square_a_by_name():
+    """A 2 x 3 A has no state count: refused as an input (one line naming A and the shape it needs), not a NumPy
+    reshape error."""
+    with pytest.raises(InputRangeError, match=r"A must have shape \(2, 2\) consistent with the other matrices, "
+                                              r"got \(2, 3\)"):
+        zoh_discretize(np.zeros((2, 3)), np.zeros(2), 0.1)
+
+
 def test_kappa_filter_discrete_dc_gain_and_zoh_exact():
     A, B, C, _ = kappa_filter_state_space()
     dt = 0.05

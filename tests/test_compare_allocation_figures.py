@@ -63,6 +63,9 @@ def test_the_open_loop_panels_are_moment_elevator_nozzle_against_the_demand_in_m
             np.testing.assert_allclose(cf.get_ydata(), np.degrees(cond[f"closed_form_{key}"]))
             assert qp.get_linestyle() == "-" and cf.get_linestyle() == "--"  # solid: QP, dashed: closed form
     assert len(b.get_lines()) == len(c.get_lines()) == 4 and a.get_lines()[-1].get_label() == "achieved = demanded"
+    diagonal = a.get_lines()[-1]  # a thin black dotted guide, under the curves it guides
+    assert (diagonal.get_color(), diagonal.get_linestyle(), diagonal.get_linewidth()) == ("k", ":", 0.8)
+    assert all(ln.get_linewidth() in (1.2, 1.8) for ln in [*a.get_lines()[:-1], *b.get_lines(), *c.get_lines()])
 
 
 def test_the_closed_loop_panels_are_the_errors_and_deflections_of_each_allocator_in_degrees(figures):

@@ -86,3 +86,15 @@ def test_campaign_names_of_sims_load_on_first_use():
             "assert set(sims.__all__) <= set(dir(sims)); "
             "import pytest; pytest.raises(AttributeError, getattr, sims, 'no_such_name'); print('ok')")
     assert_snippet_prints_ok(code)
+
+
+def test_the_trim_commands_read_the_vehicle_without_the_simulation_layer():
+    """``hsv trim`` without --study builds its vehicle from the flags alone: no module of sims/ (the study file
+    reader, the scenarios) is imported."""
+    cmd = [sys.executable, "-c", _WRAPPER, "trim", "--json"]
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    (line,) = [ln for ln in res.stdout.splitlines() if ln.startswith("MODULES ")]
+    modules = set(line.split()[1:])
+    assert "trim.solver" in modules and not sorted(m for m in modules if m == "sims" or m.startswith("sims."))
