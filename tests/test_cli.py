@@ -82,6 +82,18 @@ def test_linearize_json_and_files(capsys, tmp_path):
 def test_linearize_table_lists_modes(capsys):
     code, out, _ = run(capsys, "linearize")
     assert code == 0 and "short_period" in out and "phugoid" in out and "engine" in out
+    # each matrix one row per line, 4 digits after the point in e-notation (the A matrix mixes 1e-20 and 4.6e3),
+    # and printing it leaves NumPy's own print options as they were
+    import re
+
+    import numpy as np
+
+    lines = out.splitlines()
+    start = lines.index("A (rows V, h, alpha, gamma, q, beta, beta_dot; columns V, h, alpha, gamma, q, beta, beta_dot):")
+    rows = lines[start + 1:start + 8]
+    assert rows[0].startswith("[[") and rows[-1].endswith("]]") and all(r.count("e") == 7 for r in rows)
+    assert all(re.fullmatch(r"[-+]?\d\.\d{4}e[-+]\d\d", n) for r in rows for n in r.strip("[] ").split())
+    assert np.get_printoptions()["precision"] == 8 and np.get_printoptions()["linewidth"] == 75
 
 
 def test_trim_map_writes_plot_and_data(capsys, tmp_path):

@@ -103,7 +103,6 @@ def cmd_linearize(args) -> int:
     if args.json:
         print(json.dumps(lin.to_dict()))
         return 0
-    np.set_printoptions(precision=4, linewidth=160, suppress=False)
     print(f"Linearization at V = {point.V:g} m/s, h = {point.h:g} m, gamma = {math.degrees(point.gamma):g} deg, "
           f"mode {point.mode}, kappa = {point.kappa:g}")
     for label, M, rows, cols in (("A", lin.A, lin.state_names, lin.state_names),
@@ -111,7 +110,7 @@ def cmd_linearize(args) -> int:
                                  ("C", lin.C, lin.output_names, lin.state_names),
                                  ("D", lin.D, lin.output_names, lin.input_names)):
         print(f"\n{label} (rows {', '.join(rows)}; columns {', '.join(cols)}):")
-        print(M)
+        print(np.array2string(M, precision=4, max_line_width=160, suppress_small=False))  # a row per line
     print("\nOutputs (y = C dx + D du, deviations about the trim):")
     print("  " + ", ".join(f"{n} [{u}]" for n, u in zip(lin.output_names, lin.output_units)))
     print("\nModes:")
