@@ -297,3 +297,16 @@ def test_a_six_parameter_run_can_start_from_its_own_trim():
                                                          uncertainty_corner=3), progress=False).runs[0].history
     assert h["beta"][0] == pytest.approx(paper["beta"][0] / 1.1, rel=1e-9)  # trimmed with the thrust multiplier
     assert np.max(np.abs(h["V"] - h["V"][0])) < 1.0 and np.max(np.abs(h["q"])) < 1e-3  # and it stays there
+
+
+def test_n_sigma_and_the_correlation_time_are_any_positive_number():
+    """Both are > 0 and nothing more: half a sigma and a half-second correlation are studies too; 0 is refused
+    by name (an infinite correlation time is the constant realization)."""
+    from hsv_casadi.core.errors import InputRangeError
+    from sims.uncertainty import UncertaintySettings
+
+    assert UncertaintySettings(n_sigma=0.5, correlation_time=0.5).n_sigma == 0.5
+    assert UncertaintySettings(correlation_time=math.inf).correlation_time == math.inf
+    for field in ("n_sigma", "correlation_time"):
+        with pytest.raises(InputRangeError, match=field):
+            UncertaintySettings(**{field: 0.0})
