@@ -3,10 +3,10 @@ frozen (settings, designs, results handed to tables, JSON, figures and compiled 
 one that changes on purpose, named here with why."""
 import dataclasses
 import importlib
-import inspect
-import pkgutil
 
 import pytest
+
+from tests.project_classes import project_dataclasses
 
 #: Changed on purpose, with why.
 MUTABLE = {
@@ -56,21 +56,8 @@ FROZEN = {
 }
 
 
-def _dataclasses():
-    found = {}
-    for pkg in ("hsv_casadi", "allocation", "trim", "sims"):
-        for info in pkgutil.walk_packages(importlib.import_module(pkg).__path__, pkg + "."):
-            if info.name.endswith("__main__"):
-                continue  # runs the CLI
-            mod = importlib.import_module(info.name)
-            for obj in vars(mod).values():
-                if inspect.isclass(obj) and dataclasses.is_dataclass(obj) and obj.__module__ == mod.__name__:
-                    found[f"{obj.__module__}.{obj.__qualname__}"] = obj
-    return found
-
-
 def test_every_dataclass_is_frozen_or_named_as_mutable_with_its_reason():
-    found = _dataclasses()
+    found = project_dataclasses()
     frozen = {f"{m}.{c}" for m, classes in FROZEN.items() for c in classes}
     assert set(found) == frozen | set(MUTABLE)
     assert sorted(n for n, cls in found.items() if not cls.__dataclass_params__.frozen) == sorted(MUTABLE)

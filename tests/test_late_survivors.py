@@ -60,25 +60,6 @@ def test_every_fmu_steps_the_state_its_init_makes(nominal_trim):
         assert m.step.size1_out(1) == len(m.outputs), m.identifier
 
 
-def _sourced_dataclasses():
-    """Every dataclass defined in hsv_casadi/, allocation/, trim/, sims/ that has sourced fields."""
-    import importlib
-    import inspect
-    import pkgutil
-
-    found = {}
-    for pkg in ("hsv_casadi", "allocation", "trim", "sims"):
-        for info in pkgutil.walk_packages(importlib.import_module(pkg).__path__, pkg + "."):
-            if info.name.endswith("__main__"):
-                continue  # runs the CLI
-            mod = importlib.import_module(info.name)
-            for obj in vars(mod).values():
-                if inspect.isclass(obj) and dataclasses.is_dataclass(obj) and obj.__module__ == mod.__name__ \
-                        and any("unit" in f.metadata for f in dataclasses.fields(obj)):
-                    found[f"{obj.__module__}.{obj.__qualname__}"] = obj
-    return found
-
-
 def test_every_setting_states_its_unit_before_its_source():
     """sourced(value, unit, source): a unit is a product of SI symbols with powers, over at most one '/'
     ('1/s', 'kg m^2', 'N m/rad', '-'), the source a sentence; the study reference and the README print them in
@@ -89,7 +70,10 @@ def test_every_setting_states_its_unit_before_its_source():
 
     symbol = r"(?:m|s|kg|N|rad|Pa|K|W|J|g|deg)(?:\^-?\d+)?"
     unit_form = re.compile(rf"^(?:-|(?:1|{symbol}(?: {symbol})*)(?:/{symbol}(?: {symbol})*)?)$")
-    classes = _sourced_dataclasses()
+    from tests.project_classes import project_dataclasses
+
+    classes = {n: c for n, c in project_dataclasses().items()
+               if any("unit" in f.metadata for f in dataclasses.fields(c))}
     assert {"hsv_casadi.core.params.VehicleParams", "hsv_casadi.core.params.AeroCoefficients",
             "allocation.closed_form.AllocationGuards", "hsv_casadi.control.scheduled.ScheduleSettings",
             "sims.uncertainty.UncertaintySettings"} <= set(classes)
