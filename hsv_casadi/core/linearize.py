@@ -29,7 +29,8 @@ from .errors import HsvError, InputRangeError
 from .model import (INPUT_NAMES, INPUT_UNITS, NU, NX, OUTPUT_NAMES, OUTPUT_UNITS, STATE_NAMES, STATE_UNITS,
                     VehicleModel, vehicle_model)
 from .output_folder import make_folder, new_file
-from .validation import check_finite_array, nearest_name
+from .registry import unknown_name_message
+from .validation import check_finite_array
 
 #: State groups used to name the modes ("slow" is split into phugoid and height).
 MODE_STATES: dict[str, tuple[str, ...]] = {
@@ -106,7 +107,7 @@ class LinearModel:
         """The modes with this name (a real pair gives two entries, a mode the model lacks none); a name
         outside :data:`MODE_NAMES` raises one line listing them."""
         if name not in MODE_NAMES:
-            raise InputRangeError(_unknown_name("mode", name, MODE_NAMES))
+            raise InputRangeError(unknown_name_message("mode", name, MODE_NAMES))
         return [m for m in self.modes if m.name == name]
 
     def to_dict(self) -> dict:
@@ -127,14 +128,14 @@ class LinearModel:
                              (self.input_names, self.input_units)):
             if signal in names:
                 return units[names.index(signal)]
-        raise InputRangeError(_unknown_name("signal", signal, self.output_names + self.input_names))
+        raise InputRangeError(unknown_name_message("signal", signal, self.output_names + self.input_names))
 
     def output_rows(self, outputs: Sequence[str]) -> list[int]:
         """Row indices of the named outputs in C and D; an unknown name raises one line listing the valid ones."""
         rows = []
         for n in outputs:
             if n not in self.output_names:
-                raise InputRangeError(_unknown_name("signal", n, self.output_names))
+                raise InputRangeError(unknown_name_message("signal", n, self.output_names))
             rows.append(self.output_names.index(n))
         return rows
 
@@ -183,12 +184,6 @@ class LinearModel:
             else:
                 f.write(json.dumps(self.to_dict(), indent=2).encode())
         return path
-
-
-def _unknown_name(kind: str, name, valid: tuple) -> str:
-    near = nearest_name(name, valid)
-    return (f"{kind} {name!r} is not valid{f' (did you mean {near!r}?)' if near else ''}; "
-            f"valid: {', '.join(valid)}")
 
 
 def python_control():
